@@ -1,0 +1,60 @@
+# twddr-gen: the Makefile is the index. Every target that needs Python creates the
+# virtual environment itself (.venv, exact versions from constraints.txt).
+#
+#   make demo             the main job: closed-loop experiments and tuning report into out/
+#   make test             the test suite (the README's test command)
+#   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
+#   make check-generated  fail with a diff if generated/ differs from what derive writes
+#   make contract         the outside contract check (../shared/tools/check_contract.py)
+#   make bench            benchmarks: simulation speed
+#   make bench-derive     benchmark: `make derive` from scratch
+#   make clean            remove the venv, build files and out/
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+export MPLBACKEND ?= Agg
+
+.PHONY: venv derive check-generated test contract bench bench-derive demo clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml setup.py constraints.txt
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
+
+# Regenerate generated/ and rebuild the compiled C model in place (editable install).
+derive: $(STAMP)
+	$(PY) -m derive
+	$(PY) setup.py -q build_ext --inplace >/dev/null
+
+check-generated: $(STAMP)
+	@tmp=$$(mktemp -d); \
+	$(PY) -m derive --out $$tmp >/dev/null || { rm -rf $$tmp; exit 1; }; \
+	if diff -ru generated $$tmp -x __pycache__; then \
+	  echo "check-generated: generated/ is up to date"; rm -rf $$tmp; \
+	else \
+	  echo "check-generated: generated/ differs from what derive/ writes (diff above); run: make derive"; \
+	  rm -rf $$tmp; exit 1; \
+	fi
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+contract: $(STAMP)
+	$(PY) ../shared/tools/check_contract.py
+
+bench: $(STAMP)
+	$(PY) -m twddr_gen.bench
+
+bench-derive: $(STAMP)
+	$(PY) -m derive.bench
+
+demo: $(STAMP)
+	$(PY) -m twddr_gen.simulate all --out out
+	$(PY) -m twddr_gen.tune --out out/tune
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache

@@ -1,0 +1,154 @@
+"""Printer of ``generated/EQUATIONS.md``: every derived equation in LaTeX, numbered as the
+paper numbers it, then the errata table of :mod:`derive.errata`."""
+
+import sympy as sp
+from sympy.physics.vector.printing import vlatex
+
+from .. import energy, forces, kinematics, lagrange, linearize
+from ..errata import ERRATA
+from ..symbols import ACCEL, INPUT, STATE
+from .common import banner_lines
+
+_NAMES = {
+    STATE[2]: r"\theta", STATE[3]: r"\alpha", STATE[5]: r"\dot{\theta}", STATE[6]: r"\dot{\alpha}",
+    ACCEL[0]: r"\dot{v}", ACCEL[1]: r"\ddot{\theta}", ACCEL[2]: r"\ddot{\alpha}",
+    INPUT[0]: r"\tau_L", INPUT[1]: r"\tau_R", INPUT[2]: r"F_d", INPUT[3]: r"\tau_d",
+    sp.Symbol("I_x", positive=True): r"I_x", sp.Symbol("I_y", positive=True): r"I_y",
+    sp.Symbol("I_z", positive=True): r"I_z",
+}
+
+
+def _tex(expr):
+    """LaTeX of a time-function expression (dots for rates) or a plain-symbol one."""
+    return vlatex(expr, symbol_names=_NAMES)
+
+
+def _eq(lhs, rhs, number):
+    return f"$$ {lhs} = {_tex(rhs)} \\tag{{{number}}} $$"
+
+
+def _vec(mat):
+    return _tex(sp.Matrix(mat))
+
+
+def render():
+    vb, vL, vR = kinematics.velocities()
+    wb, wL, wR = kinematics.angular_velocities()
+    # Wheels in C (rotate W components back by the spin angle), as the paper's (26)-(27).
+    wL_C = kinematics.simp(kinematics.rot_y(kinematics.q[4]) * wL)
+    wR_C = kinematics.simp(kinematics.rot_y(kinematics.q[5]) * wR)
+    cons = kinematics.rolling_constraints()
+    gl, gr = kinematics.wheel_rates()
+    Q = forces.generalized_forces()
+    E = lagrange.euler_lagrange_residuals()
+    Amat = kinematics.constraint_matrix()
+    lam = sp.Matrix(sp.symbols("lambda_1:4"))
+    Mm, F = lagrange.reduced_equations()
+    lamf = lagrange.constraint_forces()
+    A, B = linearize.state_space()
+
+    out = ["<!--"] + banner_lines("EQUATIONS.md: the derived equations and the errata of the paper.") + ["-->", ""]
+    out += [
+        "# Derived equations of motion",
+        "",
+        "Numbered as the paper numbers them; every expression below is printed by SymPy from",
+        "the derivation in `derive/` (see the README's NOTATION). $\\theta$ is yaw, $\\alpha$",
+        "pitch, $v$ the forward speed, $\\gamma_{L,R}$ the wheel angles; $\\tau_{L,R}$ the motor",
+        "torques, $F_d$, $\\tau_d$ the disturbances. Where a printed equation differs, see the",
+        "errata at the end.",
+        "",
+        "## Kinematics",
+        "",
+        _eq(r"P_b", kinematics.body_com_position(), 3),
+        _eq(r"P_L", kinematics.wheel_centre_positions()[0], 4),
+        _eq(r"P_R", kinematics.wheel_centre_positions()[1], 5),
+        "",
+        "Rolling without slip (forward velocity of each contact point zero) and no lateral slip:",
+        "",
+        f"$$ {_tex(cons[0])} = 0 \\tag{{8}} $$",
+        f"$$ {_tex(cons[1])} = 0 \\tag{{9}} $$",
+        _eq("v", kinematics.forward_speed(), 10),
+        f"$$ {_tex(cons[2])} = 0 \\tag{{11}} $$",
+        "",
+        "Inverse kinematics (wheel rates from the forward speed and yaw rate):",
+        "",
+        _eq(r"\dot{\gamma}_L", gl, 15),
+        _eq(r"\dot{\gamma}_R", gr, 16),
+        "",
+        "Velocities in G and angular velocities (body in B, wheels in C):",
+        "",
+        _eq(r"\vec v_b", vb, 22),
+        _eq(r"\vec v_L", vL, 23),
+        _eq(r"\vec v_R", vR, 24),
+        _eq(r"\vec\omega_b^B", wb, 25),
+        _eq(r"\vec\omega_L^C", wL_C, 26),
+        _eq(r"\vec\omega_R^C", wR_C, 27),
+        "",
+        "## Energies and Lagrangian",
+        "",
+        _eq("T_{trans}", kinematics.simp(energy.translational_energy()), 28),
+        _eq("T_{rot}", kinematics.simp(energy.rotational_energy()), 29),
+        _eq("V", energy.potential_energy(), 30),
+        _eq(r"\mathcal{L}", energy.lagrangian(), 31),
+        "",
+        "## Generalized forces and constraints",
+        "",
+        "Over $q = (x_c, y_c, \\theta, \\alpha, \\gamma_L, \\gamma_R)$ (eq. 32):",
+        "",
+        _eq("Q", Q, "34-39"),
+        _eq("a_{j,i}", Amat, "41-43"),
+        "",
+        "## Euler-Lagrange equations with multipliers",
+        "",
+        "$\\frac{d}{dt}\\frac{\\partial\\mathcal L}{\\partial\\dot q_i} - \\frac{\\partial\\mathcal L}"
+        "{\\partial q_i} - Q_i = \\sum_j \\lambda_j a_{j,i}$ (33, 40), row by row:",
+        "",
+    ]
+    rhs_lam = Amat.T * lam
+    for i, num in enumerate(("44", "45", "46", "47", "48", "49")):
+        out.append(f"$$ {_tex(E[i])} = {_tex(rhs_lam[i])} \\tag{{{num}}} $$")
+    out += [
+        "",
+        "## Reduced equations (multipliers eliminated)",
+        "",
+        "Projecting on the admissible velocities $\\dot q = S(q)\\,(v, \\dot\\theta, \\dot\\alpha)$ gives",
+        "$M(\\alpha)\\,(\\dot v, \\ddot\\theta, \\ddot\\alpha)^T = F$, the paper's (50)-(52):",
+        "",
+    ]
+    sd = sp.Matrix(ACCEL)
+    rows = Mm * sd
+    for i, num in enumerate(("50", "52", "51")):
+        out.append(f"$$ {_tex(rows[i])} = {_tex(F[i])} \\tag{{{num}}} $$")
+    out += [
+        "",
+        "with $\\dot x_c = v\\cos\\theta$, $\\dot y_c = v\\sin\\theta$.",
+        "",
+        "The multipliers (ground forces on the wheels: traction left, traction right along",
+        "$x_C$, lateral along $y_C$ for both wheels) on the solution:",
+        "",
+    ]
+    for i in range(3):
+        out.append(f"$$ \\lambda_{i + 1} = {_tex(lamf[i])} $$")
+    out += [
+        "",
+        "## Linearization about upright rest",
+        "",
+        "State $(x, y, \\theta, \\alpha, v, \\dot\\theta, \\dot\\alpha)$, inputs"
+        " $(\\tau_L, \\tau_R, F_d, \\tau_d)$; the paper's (55)-(57):",
+        "",
+        f"$$ A = {_tex(A)} $$",
+        "",
+        f"$$ B = {_tex(B)} \\tag{{55-57}} $$",
+        "",
+        "# Errata of the printed equations (1)-(57)",
+        "",
+        "Kind: *typo* is a misprint the paper's own geometry contradicts; *dynamics* means the",
+        "printed form, taken as it stands, changes the model. Equations not listed agree.",
+        "",
+        "| eq. | printed | derived | kind |",
+        "|---|---|---|---|",
+    ]
+    for num, printed, derived, kind in ERRATA:
+        out.append(f"| {num} | {printed} | {derived} | {kind} |")
+    out.append("")
+    return "\n".join(out)

@@ -1,0 +1,97 @@
+"""What generated/ contains: one list of functions that every printer emits alike.
+
+Each :class:`Function` names its argument groups (the arrays of the generated
+signatures, documented index by index) and its outputs (expressions in the plain symbols
+of :mod:`derive.symbols`).
+"""
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from twddr_gen.params import PARAM_DOCS, PARAM_NAMES
+
+from .. import kinematics, lagrange, linearize
+from ..symbols import ACCEL, INPUT, STATE, params, to_plain
+
+
+@dataclass(frozen=True)
+class ArgGroup:
+    """One array argument: its name, its symbols and one doc line per index."""
+
+    name: str
+    symbols: tuple
+    docs: tuple
+
+
+@dataclass(frozen=True)
+class Function:
+    name: str
+    summary: str
+    args: tuple
+    outputs: tuple          # expressions, row-major for matrices
+    shape: tuple            # output shape, () for a scalar
+    out_docs: tuple         # one line per output index (or per row for matrices)
+
+
+STATE_ARG = ArgGroup("state", STATE, (
+    "x, axle midpoint x in G [m]",
+    "y, axle midpoint y in G [m]",
+    "theta, yaw, counter-clockwise from global x [rad]",
+    "alpha, pitch, > 0 tilts the body forward [rad]",
+    "v, forward speed along the heading [m/s]",
+    "theta_dot, yaw rate [rad/s]",
+    "alpha_dot, pitch rate [rad/s]",
+))
+INPUT_ARG = ArgGroup("inputs", INPUT, (
+    "tau_L, left motor torque on the wheel about y_C [N m]",
+    "tau_R, right motor torque on the wheel about y_C [N m]",
+    "F_d, disturbance force along the heading at the body centre of mass [N]",
+    "tau_d, disturbance torque about the vertical on the body [N m]",
+))
+PARAM_ARG = ArgGroup("p", params, tuple(f"{n}, {PARAM_DOCS[n]}" for n in PARAM_NAMES))
+SPEEDS_ARG = ArgGroup("speeds", (STATE[4], STATE[5]), (
+    "v, forward speed along the heading [m/s]",
+    "theta_dot, yaw rate [rad/s]",
+))
+
+STATE_DOT_DOCS = tuple(f"d/dt {d.split(',')[0]}" for d in STATE_ARG.docs)
+ACCEL_DOCS = ("v_dot, forward acceleration [m/s^2]", "theta_ddot, yaw acceleration [rad/s^2]",
+              "alpha_ddot, pitch acceleration [rad/s^2]")
+FORCE_DOCS = (
+    "traction force of the ground on the left wheel along x_C [N] (lambda_1)",
+    "traction force of the ground on the right wheel along x_C [N] (lambda_2)",
+    "lateral force of the ground on both wheels together along y_C [N] (lambda_3)",
+)
+
+
+def functions():
+    """The functions of the generated model, in the order they are printed."""
+    acc = lagrange.accelerations()
+    Mm, F = lagrange.reduced_equations()
+    lam = lagrange.constraint_forces().xreplace(dict(zip(ACCEL, acc)))
+    A, B = linearize.state_space()
+    wl, wr = kinematics.wheel_rates()
+    wheel = [to_plain(wl), to_plain(wr)]
+    S, I, P = STATE_ARG, INPUT_ARG, PARAM_ARG
+    return (
+        Function("rhs", "State derivative f(state, inputs) of the nonlinear model, eq. (50)-(52) corrected.",
+                 (S, I, P), tuple(lagrange.rhs()), (7,), STATE_DOT_DOCS),
+        Function("accelerations", "Accelerations (v', theta_ddot, alpha_ddot) solved from M s' = F.",
+                 (S, I, P), tuple(acc), (3,), ACCEL_DOCS),
+        Function("constraint_forces", "Lagrange multipliers: the ground's forces on the wheels.",
+                 (S, I, P), tuple(lam), (3,), FORCE_DOCS),
+        Function("mass_matrix", "Reduced mass matrix M(alpha) of M s' = F, row-major 3x3.",
+                 (S, P), tuple(Mm), (3, 3), ("rows and columns: v, theta_dot, alpha_dot",)),
+        Function("forcing", "Reduced forcing F of M s' = F.",
+                 (S, I, P), tuple(F), (3,), ("v row [N]", "theta_dot row [N m]", "alpha_dot row [N m]")),
+        Function("energy", "Mechanical energy T + V [J] (potential zero at the axle height).",
+                 (S, P), (lagrange.mechanical_energy(),), (), ("T + V [J]",)),
+        Function("linear_a", "A of the linearization about upright rest, row-major 7x7, eq. (55)-(57) corrected.",
+                 (P,), tuple(A), (7, 7), ("rows: d/dt of the states; columns: the states",)),
+        Function("linear_b", "B of the linearization about upright rest, row-major 7x4.",
+                 (P,), tuple(B), (7, 4), ("rows: d/dt of the states; columns: the inputs",)),
+        Function("wheel_rates", "Inverse kinematics: wheel spin rates from (v, theta_dot), eq. (15)-(16) corrected.",
+                 (SPEEDS_ARG, P), tuple(wheel), (2,),
+                 ("gamma_L', left wheel spin rate [rad/s]", "gamma_R', right wheel spin rate [rad/s]")),
+    )

@@ -1,0 +1,131 @@
+"""Euler-Lagrange equations with Lagrange multipliers, paper eq. (33) and (40)-(52).
+
+The six coordinates ``q = (x, y, theta, alpha, gamma_L, gamma_R)`` obey
+
+.. math:: \\frac{d}{dt}\\frac{\\partial L}{\\partial \\dot q} - \\frac{\\partial L}{\\partial q}
+          = Q + A(q)^T \\lambda, \\qquad A(q) \\dot q = 0,
+
+with ``A`` the constraint matrix of eq. (41)-(43) and ``lambda`` the three multipliers
+(eq. 33, 40, 44-49). The multipliers are eliminated by projection: the admissible
+velocities are ``q' = S(q) s`` with ``s = (v, theta_dot, alpha_dot)`` and ``A S = 0``, so
+multiplying the equations by ``S^T`` removes ``A^T lambda``. With
+``q'' = S s' + S' s`` this gives the reduced equations (the paper's 50-52)
+
+.. math:: M(\\alpha)\\, \\dot s = F(\\alpha, s, \\text{inputs}).
+
+The multipliers are then recovered with the dual directions ``S_c`` (``A S_c = I``,
+:func:`derive.kinematics.speed_basis`): ``lambda = S_c^T (E - Q)``, where ``E - Q`` is
+evaluated on the solution. Their physical meaning follows from the
+rows of ``A``: ``lambda_1``, ``lambda_2`` are the forward (x_C) traction forces of the
+ground on the left and right wheel, ``lambda_3`` the total lateral (y_C) force of the
+ground on both wheels (its split between the wheels is statically indeterminate in this
+rigid model).
+"""
+
+from functools import lru_cache
+
+import sympy as sp
+
+from . import energy, forces
+from . import kinematics as kin
+from .symbols import ACCEL, STATE, q, qd, qdd, s, sd, t, theta, to_plain
+
+#: The Lagrange multipliers (plain symbols), eq. (40).
+LAMBDA = sp.symbols("lambda_1 lambda_2 lambda_3", real=True)
+
+
+@lru_cache(maxsize=None)
+def euler_lagrange_residuals():
+    """``E_i = d/dt dL/dq_i' - dL/dq_i - Q_i`` for the six coordinates, eq. (33) and (44)-(49).
+
+    The equations of motion are ``E = A^T lambda``.
+    """
+    Lag = energy.lagrangian()
+    Q = forces.generalized_forces()
+    E = sp.Matrix([sp.diff(sp.diff(Lag, qdi), t) - sp.diff(Lag, qi) for qi, qdi in zip(q, qd)])
+    return kin.simp(E - Q)
+
+
+@lru_cache(maxsize=None)
+def _on_speeds():
+    """``E`` with ``q' = S s`` and ``q'' = S s' + S' s`` substituted (functions of t)."""
+    S = kin.speed_map()
+    qd_s = S * sp.Matrix(s)
+    qdd_s = qd_s.diff(t).xreplace({qd[2]: s[1]})  # theta' = theta_dot inside S'
+    sub = {**dict(zip(qdd, qdd_s)), **dict(zip(qd, qd_s))}
+    return kin.simp(euler_lagrange_residuals().xreplace(sub)), S
+
+
+@lru_cache(maxsize=None)
+def reduced_equations():
+    """Mass matrix and forcing of the reduced equations ``M s' = F``, paper eq. (50)-(52).
+
+    Returns
+    -------
+    M : 3x3 Matrix, symmetric, depends on ``alpha`` only
+    F : 3x1 Matrix
+        Both in the plain symbols of generated code, rows ordered (v, theta_dot, alpha_dot).
+    """
+    E_s, S = _on_speeds()
+    projected = kin.simp(S.T * E_s)  # A^T lambda drops out: S^T A^T = 0
+    Mm = projected.jacobian(sp.Matrix(sd))
+    F = -projected.xreplace({sdi: 0 for sdi in sd})
+    assert kin.simp(Mm * sp.Matrix(sd) - F - projected) == sp.zeros(3, 1)
+    Mm, F = to_plain(Mm), to_plain(F)
+    assert Mm == Mm.T, "the reduced mass matrix should be symmetric"
+    return Mm.applyfunc(sp.factor_terms), F.applyfunc(sp.factor_terms)
+
+
+@lru_cache(maxsize=None)
+def accelerations():
+    """``(v', theta_dot', alpha_dot')`` solved from ``M s' = F`` (3x1, plain symbols).
+
+    ``M`` has the block structure of the paper's (50)-(52): yaw decouples from the
+    (v, alpha) pair, so the LU solve stays small.
+    """
+    Mm, F = reduced_equations()
+    return Mm.LUsolve(F)
+
+
+@lru_cache(maxsize=None)
+def constraint_forces():
+    """The Lagrange multipliers as functions of state, inputs and accelerations.
+
+    ``lambda = S_c^T (E - Q)`` with ``A S_c = I``, exact on the solution
+    ``s' = accelerations()``: e.g. ``lambda_1 = (tau_L - c (gamma_L' - alpha') - J gamma_L'') / r``,
+    the wheel's spin balance.
+
+    Returns
+    -------
+    3x1 Matrix in the plain symbols: traction left, traction right (along x_C) and the
+    total lateral force (along y_C), all forces of the ground on the wheels [N]. They do
+    not depend on ``x, y, theta`` (checked).
+    """
+    E_s, _ = _on_speeds()
+    _, S_c = kin.speed_basis()
+    lam = to_plain(kin.simp(S_c.T * E_s))
+    for coord in STATE[:3]:
+        assert all(not e.has(coord) for e in lam), "constraint forces should not depend on x, y, theta"
+    return lam.applyfunc(sp.factor_terms)
+
+
+@lru_cache(maxsize=None)
+def mechanical_energy():
+    """``T + V`` in the plain state symbols (the Lagrangian's energy on the constraints)."""
+    S = kin.speed_map()
+    T = energy.kinetic_energy().xreplace(dict(zip(qd, S * sp.Matrix(s))))
+    return sp.factor_terms(to_plain(kin.simp(T + energy.potential_energy())))
+
+
+def rhs():
+    """The 7 state derivatives ``(x', y', theta', alpha', v', theta_dot', alpha_dot')``.
+
+    ``x' = v cos(theta)``, ``y' = v sin(theta)`` from ``q' = S s``; the speeds' rates from
+    :func:`accelerations`.
+    """
+    kinematic = to_plain(kin.speed_map() * sp.Matrix(s))[:4, :]
+    return kinematic.col_join(accelerations())
+
+
+__all__ = ["LAMBDA", "ACCEL", "euler_lagrange_residuals", "reduced_equations", "accelerations",
+           "constraint_forces", "mechanical_energy", "rhs", "theta"]

@@ -1,0 +1,257 @@
+"""The generated model, loaded and checked: NumPy functions, python-control systems, C fast path.
+
+This module never restates an equation: everything comes from ``generated/`` (shipped
+as ``twddr_gen.generated``), which ``make derive`` writes. Every generated file is
+checked against ``MANIFEST.sha256`` before use; a file that differs (edited by hand, or
+half-regenerated) is refused with a message naming it and ``make derive``.
+
+Public contract (CONVENTIONS.md): :func:`nonlinear_system` and :func:`linear_system`
+with state labels ``x, y, theta, alpha, v, theta_dot, alpha_dot`` and input labels
+``tau_L, tau_R, F_d, tau_d``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.util
+import json
+import sys
+from functools import lru_cache
+from importlib import resources
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from .params import DEFAULT, Params
+
+__all__ = [
+    "STATES", "INPUTS", "CONSTRAINT_FORCES", "ModelIntegrityError", "generated_module",
+    "param_vector", "rhs", "accelerations", "constraint_forces", "mass_matrix", "energy",
+    "wheel_rates", "linear_matrices", "default_statespace", "nonlinear_system",
+    "linear_system", "c_library", "rk4_step",
+]
+
+STATES: tuple[str, ...] = ("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
+INPUTS: tuple[str, ...] = ("tau_L", "tau_R", "F_d", "tau_d")
+CONSTRAINT_FORCES: tuple[str, ...] = ("traction_L", "traction_R", "lateral")
+
+_PACKAGE = "twddr_gen.generated"
+
+
+class ModelIntegrityError(RuntimeError):
+    """A generated file does not match its manifest hash."""
+
+
+@lru_cache(maxsize=None)
+def _manifest() -> dict[str, str]:
+    root = resources.files(_PACKAGE)
+    try:
+        text = (root / "MANIFEST.sha256").read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelIntegrityError("generated/MANIFEST.sha256 is missing; run `make derive`") from None
+    entries = {}
+    for line in text.splitlines():
+        digest, name = line.split(maxsplit=1)
+        entries[name.strip()] = digest
+    return entries
+
+
+def _verified_bytes(name: str) -> bytes:
+    """The bytes of a generated file, refused unless they match the manifest."""
+    expected = _manifest().get(name)
+    if expected is None:
+        raise ModelIntegrityError(f"generated/{name} is not in generated/MANIFEST.sha256; run `make derive`")
+    try:
+        data = (resources.files(_PACKAGE) / name).read_bytes()
+    except FileNotFoundError:
+        raise ModelIntegrityError(f"generated/{name} is missing; run `make derive`") from None
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise ModelIntegrityError(
+            f"generated/{name} does not match its sha256 in generated/MANIFEST.sha256 "
+            "(edited by hand?); run `make derive` to regenerate it"
+        )
+    return data
+
+
+@lru_cache(maxsize=None)
+def generated_module() -> ModuleType:
+    """The generated NumPy/math module, after checking its hash."""
+    source = _verified_bytes("twddr_model.py")
+    name = f"{_PACKAGE}.twddr_model"
+    module = ModuleType(name)
+    module.__file__ = str(resources.files(_PACKAGE) / "twddr_model.py")
+    exec(compile(source, module.__file__, "exec"), module.__dict__)  # the verified bytes, not a re-read
+    sys.modules.setdefault(name, module)
+    return module
+
+
+def model_id() -> str:
+    """sha256 of the generator's inputs, from the generated module's banner."""
+    for line in _verified_bytes("twddr_model.py").decode().splitlines()[:6]:
+        if "inputs sha256" in line:
+            return line.rsplit(" ", 1)[-1]
+    raise ModelIntegrityError("generated/twddr_model.py has no banner; run `make derive`")
+
+
+def param_vector(params: Params | None = None) -> np.ndarray:
+    """The parameter vector ``p`` of the generated code (Table 1 when ``params`` is None)."""
+    return (DEFAULT if params is None else params).as_array()
+
+
+def rhs(state: Any, inputs: Any, params: Params | None = None) -> np.ndarray:
+    """State derivative of the nonlinear model; works on one state (7,) or a batch (..., 7).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 7)
+        ``x, y, theta, alpha, v, theta_dot, alpha_dot`` [m, m, rad, rad, m/s, rad/s, rad/s]
+    inputs : array_like, shape (..., 4)
+        ``tau_L, tau_R, F_d, tau_d`` [N m, N m, N, N m]
+    params : Params, optional
+        Robot parameters; Table 1 by default.
+    """
+    return generated_module().rhs(state, inputs, param_vector(params))
+
+
+def accelerations(state: Any, inputs: Any, params: Params | None = None) -> np.ndarray:
+    """``(v', theta_ddot, alpha_ddot)`` [m/s^2, rad/s^2, rad/s^2], shape (..., 3)."""
+    return generated_module().accelerations(state, inputs, param_vector(params))
+
+
+def constraint_forces(state: Any, inputs: Any, params: Params | None = None) -> np.ndarray:
+    """Ground forces on the wheels [N], shape (..., 3): traction left, traction right, lateral.
+
+    The traction forces act along the heading at each contact point; the lateral force
+    is the total along y_C (its split between the wheels is not determined by a rigid
+    model). Compare them with mu times the wheel loads to detect slip.
+    """
+    return generated_module().constraint_forces(state, inputs, param_vector(params))
+
+
+def mass_matrix(state: Any, params: Params | None = None) -> np.ndarray:
+    """Reduced mass matrix ``M(alpha)`` of ``M s' = F``, shape (..., 3, 3)."""
+    return generated_module().mass_matrix(state, param_vector(params))
+
+
+def energy(state: Any, params: Params | None = None) -> np.ndarray:
+    """Mechanical energy ``T + V`` [J], shape (...)."""
+    return generated_module().energy(state, param_vector(params))
+
+
+def wheel_rates(v: Any, theta_dot: Any, params: Params | None = None) -> np.ndarray:
+    """Inverse kinematics: wheel spin rates ``(gamma_L', gamma_R')`` [rad/s] from ``v``, ``theta_dot``."""
+    speeds = np.stack(np.broadcast_arrays(np.asarray(v, float), np.asarray(theta_dot, float)), axis=-1)
+    return generated_module().wheel_rates(speeds, param_vector(params))
+
+
+def linear_matrices(params: Params | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` (7x7) and ``B`` (7x4) of the linearization about upright rest."""
+    gm, p = generated_module(), param_vector(params)
+    return gm.linear_a(p), gm.linear_b(p)
+
+
+@lru_cache(maxsize=None)
+def default_statespace() -> dict[str, Any]:
+    """The committed state-space data at Table 1 (``generated/statespace_default.json``)."""
+    return json.loads(_verified_bytes("statespace_default.json"))
+
+
+def nonlinear_system(params: Params | None = None):
+    """The nonlinear model as a ``control.NonlinearIOSystem`` (outputs = the full state).
+
+    ``dynamics(t, x, u)`` is the generated right-hand side; states and inputs are
+    labelled as :data:`STATES` and :data:`INPUTS`.
+    """
+    import control as ct
+
+    gm = generated_module()
+    p = param_vector(params)
+    f = gm.rhs_scalar
+
+    def updfcn(t, x, u, _params):
+        return np.array(f(x, u, p))
+
+    def outfcn(t, x, u, _params):
+        return np.asarray(x, dtype=float)
+
+    return ct.NonlinearIOSystem(updfcn, outfcn, states=list(STATES), inputs=list(INPUTS),
+                                outputs=list(STATES), name="twddr")
+
+
+def linear_system(params: Params | None = None):
+    """The linearization about upright rest as a ``control.StateSpace`` (C = I, D = 0)."""
+    import control as ct
+
+    A, B = linear_matrices(params)
+    return ct.ss(A, B, np.eye(7), np.zeros((7, 4)), states=list(STATES), inputs=list(INPUTS),
+                 outputs=list(STATES), name="twddr_linear")
+
+
+# ---------------------------------------------------------------------------------------
+# C fast path: the generated C, compiled at install time into twddr_gen._twddr_c.
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+@lru_cache(maxsize=None)
+def c_library() -> ctypes.CDLL | None:
+    """The compiled generated C model, or None when it was not built or is stale.
+
+    The library is built by ``pip install`` from ``generated/twddr_model.c``; it is used
+    only when its ``twddr_model_id()`` equals the generated module's inputs hash (after
+    ``make derive`` in an editable checkout, ``make derive`` rebuilds it).
+    """
+    spec = importlib.util.find_spec("twddr_gen._twddr_c")
+    if spec is None or spec.origin is None:
+        return None
+    try:
+        lib = ctypes.CDLL(spec.origin)
+    except OSError:
+        return None
+    lib.twddr_model_id.restype = ctypes.c_char_p
+    if lib.twddr_model_id().decode() != model_id():
+        return None
+    lib.twddr_rk4_step.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_double, ctypes.c_int, _DOUBLE_P]
+    lib.twddr_rk4_step.restype = None
+    for name in ("rhs", "accelerations", "constraint_forces"):
+        fn = getattr(lib, f"twddr_{name}")
+        fn.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        fn.restype = None
+    return lib
+
+
+def _rk4_python(state, inputs, p, h, n_steps):
+    f = generated_module().rhs_scalar
+    z = [float(v) for v in state]
+    u = [float(v) for v in inputs]
+    for _ in range(n_steps):
+        k1 = f(z, u, p)
+        k2 = f([zi + 0.5 * h * ki for zi, ki in zip(z, k1)], u, p)
+        k3 = f([zi + 0.5 * h * ki for zi, ki in zip(z, k2)], u, p)
+        k4 = f([zi + h * ki for zi, ki in zip(z, k3)], u, p)
+        z = [zi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for zi, a, b, c, d in zip(z, k1, k2, k3, k4)]
+    return np.array(z)
+
+
+def rk4_step(state: Any, inputs: Any, params: Params | None = None, h: float = 1e-3,
+             n_steps: int = 1, use_c: bool | None = None) -> np.ndarray:
+    """Advance one state by ``n_steps`` fixed RK4 steps of ``h`` seconds, inputs held.
+
+    Uses the compiled C (``twddr_rk4_step``) when available, else the same scheme in
+    Python over the generated ``rhs_scalar``. ``use_c=True`` demands C (RuntimeError if
+    absent), ``False`` forbids it.
+    """
+    p = param_vector(params)
+    lib = c_library() if use_c is not False else None
+    if use_c and lib is None:
+        raise RuntimeError("the compiled C model is not available; reinstall with a C compiler (`make venv`)")
+    if lib is None:
+        return _rk4_python(state, inputs, p, h, n_steps)
+    z = np.ascontiguousarray(state, dtype=float).copy()
+    u = np.ascontiguousarray(inputs, dtype=float)
+    pp = np.ascontiguousarray(p)
+    lib.twddr_rk4_step(z.ctypes.data_as(_DOUBLE_P), u.ctypes.data_as(_DOUBLE_P), pp.ctypes.data_as(_DOUBLE_P),
+                       float(h), int(n_steps), z.ctypes.data_as(_DOUBLE_P))
+    return z

@@ -1,0 +1,213 @@
+"""Physical parameters of the robot: paper Table 1, and loading a user's TOML file.
+
+This module is the one place the default parameters live. ``derive/`` reads the names
+and their order from here (they fix the layout of the parameter vector ``p`` in the
+generated NumPy and C code) and the runtime reads the values.
+
+The parameter vector layout, shared with the generated code::
+
+    p[0]  m    body mass                              [kg]
+    p[1]  M    mass of one wheel                      [kg]
+    p[2]  g    gravitational acceleration             [m/s^2]
+    p[3]  L    axle to body centre of mass            [m]
+    p[4]  I_x  body inertia about x_B (roll)          [kg m^2]
+    p[5]  I_y  body inertia about y_B (pitch)         [kg m^2]
+    p[6]  I_z  body inertia about z_B (yaw)           [kg m^2]
+    p[7]  K    wheel inertia about a diameter         [kg m^2]
+    p[8]  J    wheel inertia about the axle           [kg m^2]
+    p[9]  c    viscous friction per wheel             [N m s/rad]
+    p[10] d    wheel track                            [m]
+    p[11] r    wheel radius                           [m]
+
+References
+----------
+J. Moritz, M. Musa, U. Wejinya, "Design and Modeling of a Two-wheeled Differential
+Drive Robot", Table 1.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = [
+    "PARAM_NAMES",
+    "PARAM_DOCS",
+    "Params",
+    "DEFAULT",
+    "ParamsError",
+    "load_params",
+    "params_from_mapping",
+]
+
+
+class ParamsError(ValueError):
+    """A user's parameter set is invalid; the message is one line naming the key and fix."""
+
+
+#: Names, in the order of the parameter vector ``p`` of the generated code.
+PARAM_NAMES: tuple[str, ...] = ("m", "M", "g", "L", "I_x", "I_y", "I_z", "K", "J", "c", "d", "r")
+
+#: One line per parameter: meaning and SI unit (used in generated banners and docs).
+PARAM_DOCS: dict[str, str] = {
+    "m": "body mass [kg]",
+    "M": "mass of one wheel [kg]",
+    "g": "gravitational acceleration [m/s^2]",
+    "L": "axle to body centre of mass [m]",
+    "I_x": "body inertia about x_B, roll, at its centre of mass [kg m^2]",
+    "I_y": "body inertia about y_B, pitch, at its centre of mass [kg m^2]",
+    "I_z": "body inertia about z_B, yaw, at its centre of mass [kg m^2]",
+    "K": "wheel inertia about a diameter [kg m^2]",
+    "J": "wheel inertia about the axle [kg m^2]",
+    "c": "viscous friction per wheel, motor and bearing [N m s/rad]",
+    "d": "wheel track, distance between the wheels [m]",
+    "r": "wheel radius [m]",
+}
+
+# Which physical kind each parameter is, for validation messages.
+_MASSES = ("m", "M")
+_LENGTHS = ("L", "d", "r")
+_INERTIAS = ("I_x", "I_y", "I_z", "K", "J")
+
+
+@dataclass(frozen=True)
+class Params:
+    """Robot parameters in SI units; defaults are the paper's Table 1.
+
+    The paper never gives the wheel radius. ``r = 0.05`` m is ``sqrt(2 J / M)``, the
+    radius of a uniform disc with Table 1's wheel mass ``M`` and axial inertia ``J``
+    (sqrt(2 * 2.651e-4 / 0.2121) = 0.04999 m).
+
+    ``c`` is a viscous friction coefficient per wheel in N m s/rad (Table 1 prints N s/rad).
+    """
+
+    m: float = 2.575
+    M: float = 0.2121
+    g: float = 9.81
+    L: float = 0.3895
+    I_x: float = 0.1278
+    I_y: float = 0.1248
+    I_z: float = 4.641e-3
+    K: float = 5.229e-3
+    J: float = 2.651e-4
+    c: float = 1.0
+    d: float = 0.15
+    r: float = 0.05
+
+    def as_array(self) -> np.ndarray:
+        """Parameter vector ``p`` in the order of :data:`PARAM_NAMES` (float64, shape (12,))."""
+        return np.array([getattr(self, n) for n in PARAM_NAMES], dtype=float)
+
+    def as_dict(self) -> dict[str, float]:
+        """Parameters as a plain ``{name: value}`` dict, in :data:`PARAM_NAMES` order."""
+        return {n: float(v) for n, v in asdict(self).items()}
+
+    def replace(self, **changes: float) -> "Params":
+        """A copy with some values changed, validated like a user's file."""
+        merged = {**self.as_dict(), **changes}
+        return params_from_mapping(merged)[0]
+
+
+assert tuple(f.name for f in fields(Params)) == PARAM_NAMES
+
+#: Table 1 of the paper, with r = 0.05 m (see :class:`Params`).
+DEFAULT = Params()
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if not isinstance(value, float) else f"{value:g}"
+
+
+def params_from_mapping(data: Mapping[str, Any], source: str = "parameters") -> tuple[Params, list[str]]:
+    """Validate a ``{name: value}`` mapping and fill missing keys from :data:`DEFAULT`.
+
+    Parameters
+    ----------
+    data : mapping
+        Keys are parameter names of :data:`PARAM_NAMES`; values are numbers in SI units.
+    source : str
+        Where the mapping came from (a file name), used in error messages.
+
+    Returns
+    -------
+    params : Params
+    defaulted : list of str
+        Names that were missing and took their default value.
+
+    Raises
+    ------
+    ParamsError
+        One-line message naming the key, its value and the fix: unknown key, non-numeric
+        or non-finite value, non-positive mass, length or inertia, negative friction or
+        gravity, or body inertias that violate the triangle inequality.
+    """
+    for key in data:
+        if key not in PARAM_NAMES:
+            raise ParamsError(
+                f"{source}: unknown key {key!r}; valid keys are {', '.join(PARAM_NAMES)}"
+            )
+    values: dict[str, float] = {}
+    for key in PARAM_NAMES:
+        if key not in data:
+            continue
+        raw = data[key]
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            raise ParamsError(f"{source}: {key} = {_fmt(raw)} is not a number; give it in SI units")
+        value = float(raw)
+        if not math.isfinite(value):
+            raise ParamsError(f"{source}: {key} = {_fmt(raw)} is not finite; give a finite number")
+        if key in _MASSES + _LENGTHS + _INERTIAS and value <= 0.0:
+            kind = "mass" if key in _MASSES else "length" if key in _LENGTHS else "inertia"
+            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must be positive (a {kind})")
+        if key in ("c", "g") and value < 0.0:
+            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must not be negative")
+        values[key] = value
+    defaulted = [k for k in PARAM_NAMES if k not in values]
+    p = Params(**{**DEFAULT.as_dict(), **values})
+    # A rigid body's principal inertias obey I_a + I_b >= I_c for every permutation.
+    ix, iy, iz = p.I_x, p.I_y, p.I_z
+    for a, b, c_, name in ((ix, iy, iz, "I_z"), (iy, iz, ix, "I_x"), (iz, ix, iy, "I_y")):
+        if a + b < c_ * (1.0 - 1e-12):
+            raise ParamsError(
+                f"{source}: {name} = {_fmt(c_)} exceeds the sum of the other two body inertias "
+                f"(triangle inequality I_x + I_y >= I_z and permutations); fix I_x, I_y or I_z"
+            )
+    return p, defaulted
+
+
+def load_params(path: str | Path) -> tuple[Params, list[str]]:
+    """Load a TOML parameter file: top-level keys named as in :data:`PARAM_NAMES`.
+
+    A ``[params]`` table is accepted too, so that a profile-style file works.
+
+    Returns
+    -------
+    params : Params
+    defaulted : list of str
+        Keys that were missing and took Table 1's value (callers should list them).
+
+    Raises
+    ------
+    ParamsError
+        The file is missing or unreadable, is not TOML, or holds an invalid value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read parameter file ({exc.strerror}); check the path") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamsError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    if set(data) == {"params"} and isinstance(data["params"], dict):
+        data = data["params"]
+    for key, value in data.items():
+        if isinstance(value, dict):
+            raise ParamsError(f"{path}: unexpected table [{key}]; parameters are top-level keys")
+    return params_from_mapping(data, source=str(path))
