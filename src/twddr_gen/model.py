@@ -16,7 +16,6 @@ import ctypes
 import hashlib
 import importlib.util
 import json
-import sys
 from functools import lru_cache
 from importlib import resources
 from types import ModuleType
@@ -44,11 +43,15 @@ class ModelIntegrityError(RuntimeError):
     """A generated file does not match its manifest hash."""
 
 
+def _root():
+    """Where the generated files are: the ``twddr_gen.generated`` package."""
+    return resources.files(_PACKAGE)
+
+
 @lru_cache(maxsize=None)
 def _manifest() -> dict[str, str]:
-    root = resources.files(_PACKAGE)
     try:
-        text = (root / "MANIFEST.sha256").read_text(encoding="utf-8")
+        text = (_root() / "MANIFEST.sha256").read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ModelIntegrityError("generated/MANIFEST.sha256 is missing; run `make derive`") from None
     entries = {}
@@ -64,7 +67,7 @@ def _verified_bytes(name: str) -> bytes:
     if expected is None:
         raise ModelIntegrityError(f"generated/{name} is not in generated/MANIFEST.sha256; run `make derive`")
     try:
-        data = (resources.files(_PACKAGE) / name).read_bytes()
+        data = (_root() / name).read_bytes()
     except FileNotFoundError:
         raise ModelIntegrityError(f"generated/{name} is missing; run `make derive`") from None
     if hashlib.sha256(data).hexdigest() != expected:
@@ -81,9 +84,8 @@ def generated_module() -> ModuleType:
     source = _verified_bytes("twddr_model.py")
     name = f"{_PACKAGE}.twddr_model"
     module = ModuleType(name)
-    module.__file__ = str(resources.files(_PACKAGE) / "twddr_model.py")
+    module.__file__ = str(_root() / "twddr_model.py")
     exec(compile(source, module.__file__, "exec"), module.__dict__)  # the verified bytes, not a re-read
-    sys.modules.setdefault(name, module)
     return module
 
 

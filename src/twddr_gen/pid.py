@@ -1,0 +1,514 @@
+r"""Discrete PID controller of paper eq. (68), with derivative filter, saturation and anti-windup.
+
+The paper writes the textbook continuous PID (eq. 68),
+
+.. math::
+
+    u(t) = K_P e(t) + K_I \int_0^t e(\tau)\,d\tau + K_D \frac{de(t)}{dt},
+    \qquad e = r - y,
+
+and gives the gains of its three loops in Table 1, but no sample time, no derivative
+filter, no output limit and no anti-windup. A controller that runs at a sample rate
+needs all four. This module fixes them, says how, and keeps the paper's form as the
+special case ``derivative_filter_s = 0``, ``output_limits = None``, continuous time.
+
+Controller form
+---------------
+.. math::
+
+    u = \operatorname{sat}(v), \qquad
+    v = K_P e + I + D, \qquad
+    \dot I = K_I e + \frac{1}{T_t}(u - v), \qquad
+    T_f \dot D + D = -K_D \dot y .
+
+* The derivative acts on the **measurement** ``y``, not on the error: for a constant set
+  point the two are equal (:math:`\dot e = -\dot y`), but a set-point step gives no
+  derivative kick. The loop transfer function (stability margins) is that of eq. (68)
+  with the filter, :func:`pid_transfer_function`; only the set-point path differs
+  (:func:`pid_2dof_transfer_functions`).
+* :math:`T_f` (``derivative_filter_s``) is a first-order low-pass on the derivative so
+  that the high-frequency gain is :math:`K_D/T_f` instead of infinite.
+* The :math:`(u - v)/T_t` term is back-calculation anti-windup, active only while the
+  output saturates (:math:`u \ne v`).
+
+Discretization (sample time :math:`T_s`, sample index :math:`k`)
+----------------------------------------------------------------
+.. math::
+
+    D_k &= \frac{T_f D_{k-1} - K_D (y_k - y_{k-1})}{T_f + T_s}
+        &&\text{(backward Euler: stable for every } T_f \ge 0\text{)}\\
+    v_k &= K_P e_k + I_k + D_k, \qquad u_k = \operatorname{sat}(v_k) \\
+    I_{k+1} &= I_k + K_I T_s e_k + \frac{T_s}{T_t}(u_k - v_k)
+        &&\text{(forward Euler)}
+
+Backward Euler is used for the derivative because Tustin puts the filter's pole at
+:math:`z = (2T_f - T_s)/(2T_f + T_s)`, which rings (negative pole) for :math:`T_f < T_s/2`
+and sits on the unit circle for :math:`T_f = 0`; backward Euler's pole
+:math:`T_f/(T_f+T_s)` lies in :math:`[0, 1)` for every :math:`T_f \ge 0`. Forward Euler for
+the integrator makes :math:`I_k` depend on past errors only, so the output needs no
+algebraic loop and the anti-windup term can use the saturated output of the same sample
+(Astrom and Hagglund's computer implementation). Both are first-order accurate: the
+closed loop approaches the continuous one as :math:`O(T_s)`.
+
+Anti-windup modes (``anti_windup``)
+-----------------------------------
+``"back-calculation"`` (default)
+    As above, with tracking time constant :math:`T_t` = ``tracking_time_s``. Default
+    rule (Astrom and Hagglund, "T_t between T_d and T_i, e.g. their geometric mean"):
+    :math:`T_t = \sqrt{T_i T_d} = \sqrt{K_D / K_I}` when :math:`K_D \ne 0`,
+    :math:`T_t = T_i = K_P / K_I` for a PI, and :math:`T_t = T_s` for a pure I
+    controller; in every case :math:`T_t \ge T_s` (the discrete tracking loop
+    :math:`1 - T_s/T_t` stays in :math:`[0, 1)`). Table 1 gives
+    :math:`T_t` = 0.126 s (pitch), 0.316 s (velocity), 1 s (yaw rate).
+``"clamping"``
+    Conditional integration: the integrator is frozen on a sample where the output
+    saturates *and* the error would drive it further into saturation
+    (:math:`\operatorname{sign}(K_I e) = \operatorname{sign}(v - u)`).
+``"none"``
+    Integrate always (the textbook wind-up; kept so that a test can show it).
+
+Without ``output_limits`` the three modes are identical.
+
+References
+----------
+J. Moritz, M. Musa, U. Wejinya, "Design and Modeling of a Two-wheeled Differential
+Drive Robot", Section 6, eq. (68), Table 1.
+
+K. J. Astrom, T. Hagglund, *Advanced PID Control*, ISA, 2006, Sections 3.3-3.5
+(derivative on measurement, filtering, back-calculation, discretization).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import control
+
+__all__ = [
+    "DEFAULT_DERIVATIVE_FILTER_S",
+    "DEFAULT_SAMPLE_TIME_S",
+    "ANTI_WINDUP_MODES",
+    "PIDGains",
+    "PIDTerms",
+    "PID",
+    "PITCH_GAINS",
+    "VELOCITY_GAINS",
+    "YAW_RATE_GAINS",
+    "default_tracking_time",
+    "pid_transfer_function",
+    "pid_2dof_transfer_functions",
+]
+
+#: Time constant T_f of the derivative filter for Table 1 gains [s]. The paper gives
+#: none. 5 ms puts the filter corner at 200 rad/s (32 Hz), above the bandwidth of the
+#: balance loop and five samples at the default 1 kHz rate, and keeps the pitch loop's
+#: high-frequency gain K_D/T_f = 31.7/0.005 = 6340 N m/rad finite.
+DEFAULT_DERIVATIVE_FILTER_S: float = 0.005
+
+#: Controller sample time [s]. The paper gives none; 1 kHz is a common rate for a
+#: balancing robot's inner loop.
+DEFAULT_SAMPLE_TIME_S: float = 1e-3
+
+#: Accepted values of ``PID(anti_windup=...)``.
+ANTI_WINDUP_MODES: tuple[str, ...] = ("back-calculation", "clamping", "none")
+
+AntiWindup = Literal["back-calculation", "clamping", "none"]
+
+
+def _check_finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r} is not a number; pass a finite float") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name} = {value!r} is not finite; pass a finite float")
+    return value
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    r"""Gains of one PID loop, paper eq. (68), plus the derivative filter.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain :math:`K_P` [output unit / measurement unit].
+    ki : float
+        Integral gain :math:`K_I` [output unit / (measurement unit s)].
+    kd : float
+        Derivative gain :math:`K_D` [output unit s / measurement unit].
+    derivative_filter_s : float
+        Time constant :math:`T_f \ge 0` of the first-order derivative filter [s]; 0 means
+        an unfiltered derivative. The paper gives none; the default is
+        :data:`DEFAULT_DERIVATIVE_FILTER_S`.
+
+    Raises
+    ------
+    ValueError
+        A gain is not finite, or ``derivative_filter_s`` is negative or not finite.
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    derivative_filter_s: float = DEFAULT_DERIVATIVE_FILTER_S
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd", "derivative_filter_s"):
+            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+        if self.derivative_filter_s < 0.0:
+            raise ValueError(
+                f"derivative_filter_s = {self.derivative_filter_s!r} s is negative; "
+                "pass a filter time constant >= 0 (0 = unfiltered)"
+            )
+
+    @property
+    def integral_time(self) -> float:
+        """:math:`T_i = K_P / K_I` [s]; ``inf`` without integral action."""
+        return math.inf if self.ki == 0.0 else self.kp / self.ki
+
+    @property
+    def derivative_time(self) -> float:
+        """:math:`T_d = K_D / K_P` [s]; ``inf`` if :math:`K_P = 0` and :math:`K_D \\ne 0`."""
+        if self.kd == 0.0:
+            return 0.0
+        return math.inf if self.kp == 0.0 else self.kd / self.kp
+
+
+#: Pitch loop gains of Table 1: (K_P, K_I, K_D) = (250, 2000, 31.7), alpha [rad] -> u [N m].
+PITCH_GAINS = PIDGains(250.0, 2000.0, 31.7)
+#: Forward-velocity loop gains of Table 1: (10, 250, 25), v [m/s] -> pitch set point.
+VELOCITY_GAINS = PIDGains(10.0, 250.0, 25.0)
+#: Yaw-rate loop gains of Table 1: (5, 1, 1), theta_dot [rad/s] -> phi [N m].
+YAW_RATE_GAINS = PIDGains(5.0, 1.0, 1.0)
+
+
+def default_tracking_time(gains: PIDGains, sample_time: float = DEFAULT_SAMPLE_TIME_S) -> float:
+    r"""Default back-calculation tracking time constant :math:`T_t` [s].
+
+    .. math::
+
+        T_t = \max\left(T_s,\;
+        \begin{cases}
+            \sqrt{T_i T_d} = \sqrt{|K_D / K_I|}, & K_D \ne 0,\ K_I \ne 0,\\
+            T_i = |K_P / K_I|, & K_D = 0,\ K_P \ne 0,\ K_I \ne 0,\\
+            T_s, & \text{otherwise (pure I, or no integrator)}.
+        \end{cases}\right)
+
+    Note :math:`\sqrt{T_i T_d} = \sqrt{K_D/K_I}` does not involve :math:`K_P`.
+
+    Parameters
+    ----------
+    gains : PIDGains
+    sample_time : float
+        :math:`T_s` [s], the lower bound.
+
+    Returns
+    -------
+    float
+        :math:`T_t` [s].
+    """
+    if gains.ki != 0.0 and gains.kd != 0.0:
+        tt = math.sqrt(abs(gains.kd / gains.ki))
+    elif gains.ki != 0.0 and gains.kp != 0.0:
+        tt = abs(gains.kp / gains.ki)
+    else:
+        tt = sample_time
+    return max(tt, sample_time)
+
+
+def pid_transfer_function(gains: PIDGains) -> control.TransferFunction:
+    r"""Continuous error-driven PID of eq. (68) with the derivative filter, :math:`C(s)`.
+
+    .. math::
+
+        C(s) = K_P + \frac{K_I}{s} + \frac{K_D s}{T_f s + 1}
+             = \frac{(K_P T_f + K_D) s^2 + (K_P + K_I T_f) s + K_I}{T_f s^2 + s}.
+
+    This is the controller in the loop transfer function :math:`L = C P` seen by the
+    measurement (the derivative on the measurement changes only the set-point path), so
+    it is what the tuner uses for margins. Without integral action (:math:`K_I = 0`) the
+    pole at the origin is left out. With :math:`T_f = 0` the result is improper
+    (:math:`K_D s` unfiltered); python-control stores it but cannot simulate it.
+
+    Parameters
+    ----------
+    gains : PIDGains
+
+    Returns
+    -------
+    control.TransferFunction
+        SISO, input ``e`` (error ``r - y``), output ``u``.
+    """
+    kp, ki, kd, tf_ = gains.kp, gains.ki, gains.kd, gains.derivative_filter_s
+    if ki != 0.0:
+        num = [kp * tf_ + kd, kp + ki * tf_, ki]
+        den = [tf_, 1.0, 0.0]
+    else:
+        num = [kp * tf_ + kd, kp]
+        den = [tf_, 1.0]
+    return control.tf(_trim(num), _trim(den), inputs="e", outputs="u", name="pid")
+
+
+def pid_2dof_transfer_functions(
+    gains: PIDGains,
+) -> tuple[control.TransferFunction, control.TransferFunction]:
+    r"""Set-point and measurement paths of the implemented PID, :math:`u = C_r r - C_y y`.
+
+    .. math::
+
+        C_r(s) = K_P + \frac{K_I}{s}, \qquad
+        C_y(s) = K_P + \frac{K_I}{s} + \frac{K_D s}{T_f s + 1} = C(s).
+
+    The closed loop with plant :math:`P` is :math:`Y/R = P C_r / (1 + P C_y)`.
+
+    Parameters
+    ----------
+    gains : PIDGains
+
+    Returns
+    -------
+    c_r, c_y : control.TransferFunction
+        ``c_r``: input ``r``, output ``u``; ``c_y``: input ``y``, output ``u``, sign as
+        written above (``u = c_r r - c_y y``).
+    """
+    kp, ki = gains.kp, gains.ki
+    if ki != 0.0:
+        c_r = control.tf(_trim([kp, ki]), [1.0, 0.0], inputs="r", outputs="u", name="pid_r")
+    else:
+        c_r = control.tf([kp], [1.0], inputs="r", outputs="u", name="pid_r")
+    c = pid_transfer_function(gains)
+    c_y = control.tf(c.num[0][0], c.den[0][0], inputs="y", outputs="u", name="pid_y")
+    return c_r, c_y
+
+
+def _trim(coeffs: list[float]) -> list[float]:
+    """Drop leading zero coefficients (keep at least one)."""
+    i = 0
+    while i < len(coeffs) - 1 and coeffs[i] == 0.0:
+        i += 1
+    return coeffs[i:]
+
+
+class PIDTerms(NamedTuple):
+    """The parts of the last output, for logging and tests (all in output units)."""
+
+    p: float  #: proportional term K_P e_k
+    i: float  #: integrator state I_k used in this sample
+    d: float  #: filtered derivative term D_k (on the measurement)
+    unsaturated: float  #: v_k = p + i + d
+    output: float  #: u_k = sat(v_k)
+
+
+class PID:
+    r"""Discrete PID of paper eq. (68): derivative on measurement, filter, saturation, anti-windup.
+
+    See the module docstring for the equations and the discretization. Call
+    :meth:`update` once per sample, every ``sample_time`` seconds.
+
+    Parameters
+    ----------
+    gains : PIDGains
+        :math:`K_P, K_I, K_D, T_f`.
+    sample_time : float
+        :math:`T_s > 0` [s]. The paper gives none; default
+        :data:`DEFAULT_SAMPLE_TIME_S` = 1 ms.
+    output_limits : (float, float) or None
+        ``(lo, hi)`` saturation of the output, ``lo < hi`` (either may be infinite).
+        ``None`` (default, as in the paper): no saturation.
+    anti_windup : {"back-calculation", "clamping", "none"}
+        How the integrator behaves while the output saturates; default
+        back-calculation.
+    tracking_time_s : float or None
+        Back-calculation tracking time constant :math:`T_t \ge T_s` [s]. ``None``:
+        :func:`default_tracking_time`.
+
+    Raises
+    ------
+    ValueError
+        One line naming the argument and the fix: non-positive or non-finite
+        ``sample_time``, ``lo >= hi`` or NaN limits, unknown ``anti_windup``,
+        ``tracking_time_s`` below ``sample_time``.
+
+    Examples
+    --------
+    >>> pid = PID(PIDGains(2.0, 1.0, 0.1), sample_time=0.01, output_limits=(-5, 5))
+    >>> pid.reset(measurement=0.0)
+    >>> u = pid.update(setpoint=1.0, measurement=0.0)   # 2.0: P only, no kick
+    """
+
+    def __init__(
+        self,
+        gains: PIDGains,
+        sample_time: float = DEFAULT_SAMPLE_TIME_S,
+        output_limits: tuple[float, float] | None = None,
+        anti_windup: AntiWindup = "back-calculation",
+        tracking_time_s: float | None = None,
+    ) -> None:
+        if not isinstance(gains, PIDGains):
+            raise ValueError(f"gains = {gains!r} is not a PIDGains; pass PIDGains(kp, ki, kd)")
+        self.gains: PIDGains = gains
+
+        try:
+            ts = float(sample_time)
+        except (TypeError, ValueError):
+            ts = math.nan
+        if not (math.isfinite(ts) and ts > 0.0):
+            raise ValueError(
+                f"sample_time = {sample_time!r} s is not a positive finite number; pass e.g. 1e-3"
+            )
+        self.sample_time: float = ts
+
+        if output_limits is None:
+            self.output_limits: tuple[float, float] | None = None
+        else:
+            try:
+                lo, hi = (float(v) for v in output_limits)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"output_limits = {output_limits!r} is not a pair; pass (lo, hi) or None"
+                ) from None
+            if math.isnan(lo) or math.isnan(hi) or not lo < hi:
+                raise ValueError(
+                    f"output_limits = ({lo!r}, {hi!r}) needs lo < hi; pass (lo, hi) with lo < hi or None"
+                )
+            self.output_limits = (lo, hi)
+
+        if anti_windup not in ANTI_WINDUP_MODES:
+            raise ValueError(
+                f"anti_windup = {anti_windup!r} is unknown; pass one of {', '.join(ANTI_WINDUP_MODES)}"
+            )
+        self.anti_windup: str = anti_windup
+
+        if tracking_time_s is None:
+            tt = default_tracking_time(gains, ts)
+        else:
+            tt = _check_finite("tracking_time_s", tracking_time_s)
+            if tt < ts:
+                raise ValueError(
+                    f"tracking_time_s = {tt!r} s is below sample_time = {ts!r} s; "
+                    "pass tracking_time_s >= sample_time or None"
+                )
+        self.tracking_time_s: float = tt
+
+        # Derivative update coefficients (backward Euler of T_f D' + D = -K_D y').
+        tf_ = gains.derivative_filter_s
+        self._d_keep = tf_ / (tf_ + ts)
+        self._d_gain = gains.kd / (tf_ + ts)
+
+        self._integral = 0.0
+        self._derivative = 0.0
+        self._y_prev: float | None = None
+        self._last = PIDTerms(0.0, 0.0, 0.0, 0.0, 0.0)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def integral(self) -> float:
+        """Integrator state :math:`I` that the next :meth:`update` uses [output unit]."""
+        return self._integral
+
+    @property
+    def derivative(self) -> float:
+        """Filtered derivative term :math:`D` of the last sample [output unit]."""
+        return self._derivative
+
+    @property
+    def last_terms(self) -> PIDTerms:
+        """P, I, D, unsaturated and saturated output of the last :meth:`update`."""
+        return self._last
+
+    def reset(
+        self,
+        measurement: float | None = None,
+        output: float = 0.0,
+        setpoint: float | None = None,
+    ) -> None:
+        """Clear the state, optionally for a bumpless start.
+
+        Parameters
+        ----------
+        measurement : float or None
+            The measurement :math:`y_{-1}` the derivative differences against. ``None``
+            (default): take the first :meth:`update`'s measurement, so the first sample
+            gives no derivative kick either.
+        output : float
+            The output the next :meth:`update` should give if called with ``setpoint``
+            and ``measurement`` (bumpless transfer): the integrator is set to
+            ``output - K_P (setpoint - measurement)``. Default 0.
+        setpoint : float or None
+            Set point for the bumpless computation; ``None`` means equal to
+            ``measurement`` (zero error), so the integrator is set to ``output``.
+        """
+        self._derivative = 0.0
+        self._y_prev = None if measurement is None else float(measurement)
+        if measurement is None or setpoint is None:
+            err = 0.0
+        else:
+            err = float(setpoint) - float(measurement)
+        self._integral = float(output) - self.gains.kp * err
+        self._last = PIDTerms(0.0, self._integral, 0.0, float(output), float(output))
+
+    # ----------------------------------------------------------------- update
+    def _saturate(self, v: float) -> float:
+        if self.output_limits is None:
+            return v
+        lo, hi = self.output_limits
+        return min(max(v, lo), hi)
+
+    def update(self, setpoint: float, measurement: float) -> float:
+        r"""Advance one sample: read :math:`r_k, y_k`, return :math:`u_k`.
+
+        Parameters
+        ----------
+        setpoint : float
+            :math:`r_k`, in the measurement's unit.
+        measurement : float
+            :math:`y_k`.
+
+        Returns
+        -------
+        float
+            :math:`u_k = \operatorname{sat}(K_P e_k + I_k + D_k)`.
+        """
+        r = float(setpoint)
+        y = float(measurement)
+        if self._y_prev is None:
+            self._y_prev = y
+        g = self.gains
+        ts = self.sample_time
+
+        e = r - y
+        p = g.kp * e
+        d = self._d_keep * self._derivative - self._d_gain * (y - self._y_prev)
+        i = self._integral
+        v = p + i + d
+        u = self._saturate(v)
+
+        di = g.ki * ts * e
+        if self.anti_windup == "back-calculation":
+            di += (ts / self.tracking_time_s) * (u - v)
+        elif self.anti_windup == "clamping":
+            if u != v and di * (v - u) > 0.0:
+                di = 0.0
+        self._integral = i + di
+        self._derivative = d
+        self._y_prev = y
+        self._last = PIDTerms(p, i, d, v, u)
+        return u
+
+    step = update
+    """Alias of :meth:`update`."""
+
+    def continuous_tf(self) -> control.TransferFunction:
+        """The continuous error-driven controller, :func:`pid_transfer_function` of the gains."""
+        return pid_transfer_function(self.gains)
+
+    def __repr__(self) -> str:
+        return (
+            f"PID({self.gains!r}, sample_time={self.sample_time!r}, "
+            f"output_limits={self.output_limits!r}, anti_windup={self.anti_windup!r}, "
+            f"tracking_time_s={self.tracking_time_s!r})"
+        )
