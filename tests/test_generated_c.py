@@ -1,0 +1,117 @@
+"""The generated C99 code: compiles warning-free and agrees with the NumPy module.
+
+Each test compiles ``generated/twddr_model.c`` with
+``gcc -std=c99 -Wall -Wextra -pedantic -Werror`` into a temporary shared library and
+calls it through ctypes. Tolerance: 1e-12 relative (norm-wise per output) against the
+generated NumPy code; both evaluate the same CSE'd expressions, so the residue is libm
+and operation-order rounding.
+"""
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twddr_gen.model as model
+from twddr_gen.params import DEFAULT
+
+GENERATED = Path(__file__).resolve().parents[1] / "generated"
+CC = shutil.which("gcc") or shutil.which("cc")
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
+DP = ctypes.POINTER(ctypes.c_double)
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    out = tmp_path_factory.mktemp("c") / "libtwddr_test.so"
+    cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-fPIC", "-shared",
+           str(GENERATED / "twddr_model.c"), "-I", str(GENERATED), "-o", str(out), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, f"gcc failed:\n{res.stderr}"
+    assert res.stderr == "", f"gcc printed warnings:\n{res.stderr}"
+    return ctypes.CDLL(str(out))
+
+
+def _ptr(a):
+    return a.ctypes.data_as(DP)
+
+
+def _call(lib, name, n_out, *arrays):
+    out = np.zeros(n_out)
+    arrs = [np.ascontiguousarray(a, dtype=float) for a in arrays]
+    getattr(lib, f"twddr_{name}")(*[_ptr(a) for a in arrs], _ptr(out))
+    return out
+
+
+def _rel(a, b):
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+def test_header_compiles_as_c99_and_documents_every_index():
+    text = (GENERATED / "twddr_model.h").read_text()
+    for token in ("p[12]:", "[11] r, wheel radius [m]", "state[7]:", "[6] alpha_dot", "inputs[4]:",
+                  "[3] tau_d", "DO NOT EDIT"):
+        assert token in text
+    assert "malloc" not in (GENERATED / "twddr_model.c").read_text()
+
+
+def test_c_agrees_with_numpy(lib):
+    """rhs, accelerations, constraint forces, mass matrix, forcing: 1e-12 relative at 500 points."""
+    rng = np.random.default_rng(7)
+    gm = model.generated_module()
+    worst = {}
+    for _ in range(500):
+        x = rng.uniform([-5, -5, -4, -1.4, -4, -4, -4], [5, 5, 4, 1.4, 4, 4, 4])
+        u = rng.uniform(-10, 10, 4)
+        p = DEFAULT.as_array() * rng.uniform(0.3, 3, 12)
+        p[6] = min(p[6], 0.9 * (p[4] + p[5]))
+        for name, n, args, ref in (
+            ("rhs", 7, (x, u, p), gm.rhs(x, u, p)),
+            ("accelerations", 3, (x, u, p), gm.accelerations(x, u, p)),
+            ("constraint_forces", 3, (x, u, p), gm.constraint_forces(x, u, p)),
+            ("forcing", 3, (x, u, p), gm.forcing(x, u, p)),
+            ("mass_matrix", 9, (x, p), gm.mass_matrix(x, p).ravel()),
+        ):
+            worst[name] = max(worst.get(name, 0.0), _rel(_call(lib, name, n, *args), ref))
+    assert all(w < 1e-12 for w in worst.values()), worst
+
+
+def test_c_linear_matrices_energy_wheel_rates(lib):
+    p = DEFAULT.as_array()
+    A, B = model.linear_matrices()
+    assert _rel(_call(lib, "linear_a", 49, p).reshape(7, 7), A) < 1e-12
+    assert _rel(_call(lib, "linear_b", 28, p).reshape(7, 4), B) < 1e-12
+    lib.twddr_energy.restype = ctypes.c_double
+    x = np.array([1.0, 2.0, 0.3, 0.2, 0.7, -0.4, 0.9])
+    e_c = lib.twddr_energy(_ptr(np.ascontiguousarray(x)), _ptr(p))
+    assert e_c == pytest.approx(float(model.energy(x)), rel=1e-12)
+    rates = _call(lib, "wheel_rates", 2, np.array([1.0, 2.0]), p)
+    np.testing.assert_allclose(rates, model.wheel_rates(1.0, 2.0), rtol=1e-12)
+    # and the inverse kinematics is the corrected (15)-(16): (v -+ d/2 theta_dot) / r
+    np.testing.assert_allclose(rates, [(1.0 - 0.075 * 2.0) / 0.05, (1.0 + 0.075 * 2.0) / 0.05], rtol=1e-12)
+
+
+def test_c_rk4_matches_python_rk4(lib):
+    """twddr_rk4_step equals the same RK4 in Python over the NumPy rhs (1e-12 relative)."""
+    x = np.array([0.0, 0.0, 0.2, 0.1, 0.3, 0.5, -0.2])
+    u = np.array([0.4, -0.1, 2.0, 0.3])
+    p = DEFAULT.as_array()
+    out = np.zeros(7)
+    lib.twddr_rk4_step.argtypes = [DP, DP, DP, ctypes.c_double, ctypes.c_int, DP]
+    lib.twddr_rk4_step(_ptr(x), _ptr(u), _ptr(p), 1e-3, 50, _ptr(out))
+    ref = model.rk4_step(x, u, h=1e-3, n_steps=50, use_c=False)
+    assert _rel(out, ref) < 1e-12
+
+
+def test_model_id_is_the_banner_hash(lib):
+    lib.twddr_model_id.restype = ctypes.c_char_p
+    assert lib.twddr_model_id().decode() == model.model_id()
+
+
+def test_installed_fast_path_is_current():
+    """The library built at install time is present and matches generated/ (else the
+    simulator silently runs the slow path)."""
+    assert model.c_library() is not None, "twddr_gen._twddr_c missing or stale: run `make derive`"
