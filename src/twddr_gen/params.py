@@ -162,8 +162,8 @@ def params_from_mapping(data: Mapping[str, Any], source: str = "parameters") -> 
         if not math.isfinite(value):
             raise ParamsError(f"{source}: {key} = {_fmt(raw)} is not finite; give a finite number")
         if key in _MASSES + _LENGTHS + _INERTIAS and value <= 0.0:
-            kind = "mass" if key in _MASSES else "length" if key in _LENGTHS else "inertia"
-            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must be positive (a {kind})")
+            kind = "a mass" if key in _MASSES else "a length" if key in _LENGTHS else "an inertia"
+            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must be positive ({kind})")
         if key in ("c", "g") and value < 0.0:
             raise ParamsError(f"{source}: {key} = {_fmt(raw)} must not be negative")
         values[key] = value
@@ -211,3 +211,33 @@ def load_params(path: str | Path) -> tuple[Params, list[str]]:
         if isinstance(value, dict):
             raise ParamsError(f"{path}: unexpected table [{key}]; parameters are top-level keys")
     return params_from_mapping(data, source=str(path))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m twddr_gen.params [FILE]``: check a parameter file and print the result.
+
+    Prints every parameter with its value and unit, marking those that took Table 1's
+    default. Exit code 0 when valid, 2 with a one-line message on stderr when not.
+    """
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m twddr_gen.params",
+                                 description="Check a robot parameter file (TOML) against Table 1's keys.")
+    ap.add_argument("file", nargs="?", help="TOML file of parameters (omit to print Table 1)")
+    args = ap.parse_args(argv)
+    try:
+        p, defaulted = load_params(args.file) if args.file else (DEFAULT, list(PARAM_NAMES))
+    except ParamsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for name in PARAM_NAMES:
+        mark = "  (Table 1 default)" if name in defaulted and args.file else ""
+        print(f"{name:4s} = {getattr(p, name):<10g} {PARAM_DOCS[name]}{mark}")
+    if args.file and defaulted:
+        print(f"missing keys took Table 1's values: {', '.join(defaulted)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
