@@ -5,8 +5,9 @@ Stages, each printed with its time:
 1. kinematics   eq. (3)-(16), (22)-(27): positions, velocities, constraints, S(q)
 2. energy       eq. (18)-(31): T, V, the Lagrangian
 3. lagrange     eq. (33), (40)-(52): multipliers, their elimination, M s' = F
-4. linearize    eq. (53)-(57): A, B about upright rest
-5. emit         NumPy, C99, state space JSON, EQUATIONS.md, MANIFEST.sha256
+4. loads        normal loads: heave and roll freed, held by holonomic constraints
+5. linearize    eq. (53)-(57): A, B about upright rest
+6. emit         NumPy, C99, state space JSON, EQUATIONS.md, MANIFEST.sha256
 
 The output is deterministic: the same inputs give byte-identical files under any
 PYTHONHASHSEED. Files are written to a temporary folder first and moved into place only
@@ -35,13 +36,14 @@ def _stage(name, fn):
 
 def build(out_dir):
     """Run every stage and write the generated tree into ``out_dir`` (must exist, empty)."""
-    from . import energy, kinematics, lagrange, linearize
+    from . import energy, kinematics, lagrange, linearize, loads
     from .emit import c_module, equations_md, numpy_module, spec, statespace
     from .emit.common import banner_lines
 
     _stage("kinematics", lambda: (kinematics.speed_basis(), kinematics.wheel_rates()))
     _stage("energy", energy.lagrangian)
     _stage("lagrange", lambda: (lagrange.accelerations(), lagrange.constraint_forces()))
+    _stage("loads", loads.ground_forces)
     A, B = _stage("linearize", linearize.state_space)
 
     def emit():

@@ -297,3 +297,59 @@ def test_statespace_json_matches_the_model():
     got = [complex(e["re"], e["im"]) for e in ss["open_loop_eigenvalues"]]
     np.testing.assert_allclose(got, eig, rtol=1e-9, atol=1e-9)
     assert list(PARAM_NAMES) == list(ss["parameters"])
+
+
+# --- wheel loads (derive/loads.py) --------------------------------------------------------
+
+def test_freed_model_reproduces_the_planar_ground_forces():
+    """With heave and roll freed and held, the traction and lateral multipliers equal the
+    planar model's exactly (symbolic identity): the extension changes nothing else."""
+    from derive import loads
+    lam8, lam6 = loads.ground_forces(), lagrange.constraint_forces()
+    for i in range(3):
+        assert sp.simplify(lam8[i] - lam6[i]) == 0
+
+
+def test_wheel_loads_statics():
+    """At rest, upright, each wheel carries (m/2 + M) g (1e-12 relative)."""
+    loads = model.wheel_loads(np.zeros(7), np.zeros(4))
+    expected = (DEFAULT.m / 2 + DEFAULT.M) * DEFAULT.g
+    np.testing.assert_allclose(loads, [expected, expected], rtol=1e-12)
+    # vertical Newton balance at random states: N_L + N_R = (m + 2M) g + m z_b'' with the
+    # body's height z_b = L cos(alpha), so z_b'' = -L (sin(alpha) alpha'' + cos(alpha) alpha'^2)
+    xs = random_states(RNG, 200)
+    us = RNG.uniform(-5, 5, size=(200, 4))
+    acc = model.accelerations(xs, us)
+    al, ad = xs[:, 3], xs[:, 6]
+    zdd = -DEFAULT.L * (np.sin(al) * acc[:, 2] + np.cos(al) * ad**2)
+    total = model.wheel_loads(xs, us).sum(axis=-1)
+    expected_total = (DEFAULT.m + 2 * DEFAULT.M) * DEFAULT.g + DEFAULT.m * zdd
+    np.testing.assert_allclose(total, expected_total, rtol=1e-10, atol=1e-10)
+
+
+def test_wheel_loads_steady_turn_hand_balance():
+    """Steady upright turn: N_L + N_R = weight, and the roll moment balance about the ground
+    line, (d/2)(N_L - N_R) = -[m (r + L) + 2 M r + 2 J / r] v theta_dot, written by hand
+    from d'Alembert forces of the body and wheels and the wheels' gyroscopic moment."""
+    P = DEFAULT
+    v, w = 1.5, 0.9
+    x = np.array([0, 0, 0, 0.0, v, w, 0.0])
+    u = 2 * P.c * v / P.r
+    phi = P.c * P.d * w / P.r
+    tau = [(u - phi) / 2, (u + phi) / 2, 0, 0]
+    assert np.allclose(model.accelerations(x, tau), 0, atol=1e-12)
+    N_L, N_R = model.wheel_loads(x, tau)
+    assert N_L + N_R == pytest.approx((P.m + 2 * P.M) * P.g, rel=1e-12)
+    moment = -(P.m * (P.r + P.L) + 2 * P.M * P.r + 2 * P.J / P.r) * v * w
+    assert P.d / 2 * (N_L - N_R) == pytest.approx(moment, rel=1e-12)
+    assert N_L < N_R  # the inner (left) wheel unloads in a counter-clockwise turn
+
+
+def test_wheel_lifts_in_a_fast_tight_turn():
+    """At 12 m/s and pi/3 rad/s (the paper's top set points) the inner wheel lifts."""
+    P = DEFAULT
+    v, w = 12.0, np.pi / 3
+    x = np.array([0, 0, 0, 0.0, v, w, 0.0])
+    tau = [(2 * P.c * v / P.r - P.c * P.d * w / P.r) / 2, (2 * P.c * v / P.r + P.c * P.d * w / P.r) / 2, 0, 0]
+    N_L, _ = model.wheel_loads(x, tau)
+    assert N_L < 0

@@ -115,3 +115,13 @@ def test_installed_fast_path_is_current():
     """The library built at install time is present and matches generated/ (else the
     simulator silently runs the slow path)."""
     assert model.c_library() is not None, "twddr_gen._twddr_c missing or stale: run `make derive`"
+
+
+def test_c_wheel_loads(lib):
+    rng = np.random.default_rng(11)
+    gm = model.generated_module()
+    p = DEFAULT.as_array()
+    for _ in range(200):
+        x = rng.uniform(-2, 2, 7)
+        u = rng.uniform(-5, 5, 4)
+        assert _rel(_call(lib, "wheel_loads", 2, x, u, p), gm.wheel_loads(x, u, p)) < 1e-12

@@ -4,7 +4,7 @@ paper numbers it, then the errata table of :mod:`derive.errata`."""
 import sympy as sp
 from sympy.physics.vector.printing import vlatex
 
-from .. import energy, forces, kinematics, lagrange, linearize
+from .. import energy, forces, kinematics, lagrange, linearize, loads
 from ..errata import ERRATA
 from ..symbols import ACCEL, INPUT, STATE
 from .common import banner_lines
@@ -129,7 +129,15 @@ def render():
     ]
     for i in range(3):
         out.append(f"$$ \\lambda_{i + 1} = {_tex(lamf[i])} $$")
+    N_L, N_R = loads.wheel_loads()
     out += [
+        "",
+        "Normal loads (upward ground force on each wheel; `derive/loads.py` frees the chassis",
+        "heave $z$ and roll $\\phi$ and holds them with $z \\pm \\tfrac{d}{2}\\sin\\phi + r(1 - \\cos\\phi) = 0$;",
+        "the paper has none):",
+        "",
+        f"$$ N_L = {_tex(N_L)} $$",
+        f"$$ N_R = {_tex(N_R)} $$",
         "",
         "## Linearization about upright rest",
         "",

@@ -10,7 +10,7 @@ from ..symbols import INPUT_NAMES, STATE_NAMES
 from .common import banner_lines, cse_block, used_symbols
 
 #: Functions that also get a pure-Python ``math`` twin for one state (``<name>_scalar``).
-SCALAR_TWINS = ("rhs", "accelerations", "constraint_forces", "energy")
+SCALAR_TWINS = ("rhs", "accelerations", "constraint_forces", "wheel_loads", "energy")
 
 
 def _docstring(fn, batched):
@@ -91,6 +91,7 @@ def render(functions):
         f"INPUT_NAMES = {tuple(INPUT_NAMES)!r}",
         f"PARAM_NAMES = {tuple(PARAM_NAMES)!r}",
         "CONSTRAINT_FORCE_NAMES = ('traction_L', 'traction_R', 'lateral')",
+        "WHEEL_LOAD_NAMES = ('normal_L', 'normal_R')",
         HELPERS,
     ]
     parts = []

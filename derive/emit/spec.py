@@ -11,7 +11,7 @@ import sympy as sp
 
 from twddr_gen.params import PARAM_DOCS, PARAM_NAMES
 
-from .. import kinematics, lagrange, linearize
+from .. import kinematics, lagrange, linearize, loads
 from ..symbols import ACCEL, INPUT, STATE, params, to_plain
 
 
@@ -70,6 +70,7 @@ def functions():
     acc = lagrange.accelerations()
     Mm, F = lagrange.reduced_equations()
     lam = lagrange.constraint_forces().xreplace(dict(zip(ACCEL, acc)))
+    N_L, N_R = (e.xreplace(dict(zip(ACCEL, acc))) for e in loads.wheel_loads())
     A, B = linearize.state_space()
     wl, wr = kinematics.wheel_rates()
     wheel = [to_plain(wl), to_plain(wr)]
@@ -81,6 +82,10 @@ def functions():
                  (S, I, P), tuple(acc), (3,), ACCEL_DOCS),
         Function("constraint_forces", "Lagrange multipliers: the ground's forces on the wheels.",
                  (S, I, P), tuple(lam), (3,), FORCE_DOCS),
+        Function("wheel_loads", "Normal loads on the wheels (derive/loads.py): < 0 means the wheel lifts.",
+                 (S, I, P), (N_L, N_R), (2,),
+                 ("N_L, upward force of the ground on the left wheel [N]",
+                  "N_R, upward force of the ground on the right wheel [N]")),
         Function("mass_matrix", "Reduced mass matrix M(alpha) of M s' = F, row-major 3x3.",
                  (S, P), tuple(Mm), (3, 3), ("rows and columns: v, theta_dot, alpha_dot",)),
         Function("forcing", "Reduced forcing F of M s' = F.",

@@ -27,7 +27,7 @@ from .params import DEFAULT, Params
 
 __all__ = [
     "STATES", "INPUTS", "CONSTRAINT_FORCES", "ModelIntegrityError", "generated_module",
-    "param_vector", "rhs", "accelerations", "constraint_forces", "mass_matrix", "energy",
+    "param_vector", "rhs", "accelerations", "constraint_forces", "wheel_loads", "mass_matrix", "energy",
     "wheel_rates", "linear_matrices", "default_statespace", "nonlinear_system",
     "linear_system", "c_library", "rk4_step",
 ]
@@ -35,6 +35,7 @@ __all__ = [
 STATES: tuple[str, ...] = ("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
 INPUTS: tuple[str, ...] = ("tau_L", "tau_R", "F_d", "tau_d")
 CONSTRAINT_FORCES: tuple[str, ...] = ("traction_L", "traction_R", "lateral")
+WHEEL_LOADS: tuple[str, ...] = ("normal_L", "normal_R")
 
 _PACKAGE = "twddr_gen.generated"
 
@@ -132,6 +133,14 @@ def constraint_forces(state: Any, inputs: Any, params: Params | None = None) -> 
     return generated_module().constraint_forces(state, inputs, param_vector(params))
 
 
+def wheel_loads(state: Any, inputs: Any, params: Params | None = None) -> np.ndarray:
+    """Normal loads ``(N_L, N_R)`` [N], shape (..., 2): upward ground force on each wheel.
+
+    A load below zero means the wheel lifts; ``|traction| > mu * load`` means it slips.
+    """
+    return generated_module().wheel_loads(state, inputs, param_vector(params))
+
+
 def mass_matrix(state: Any, params: Params | None = None) -> np.ndarray:
     """Reduced mass matrix ``M(alpha)`` of ``M s' = F``, shape (..., 3, 3)."""
     return generated_module().mass_matrix(state, param_vector(params))
@@ -217,7 +226,7 @@ def c_library() -> ctypes.CDLL | None:
         return None
     lib.twddr_rk4_step.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_double, ctypes.c_int, _DOUBLE_P]
     lib.twddr_rk4_step.restype = None
-    for name in ("rhs", "accelerations", "constraint_forces"):
+    for name in ("rhs", "accelerations", "constraint_forces", "wheel_loads"):
         fn = getattr(lib, f"twddr_{name}")
         fn.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
         fn.restype = None
