@@ -1,0 +1,35 @@
+"""The README's C example compiles under the strict flags, runs, and prints the model's numbers."""
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import twddr_gen.model as model
+
+ROOT = Path(__file__).resolve().parents[1]
+CC = shutil.which("gcc") or shutil.which("cc")
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler")
+def test_readme_c_example(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Using the generated C in your own program", 1)[1]
+    code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
+    (tmp_path / "example.c").write_text(code)
+    exe = tmp_path / "example"
+    res = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2",
+                          f"-I{ROOT / 'generated'}", str(tmp_path / "example.c"),
+                          str(ROOT / "generated" / "twddr_model.c"), "-lm", "-o", str(exe)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0 and not res.stderr, res.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    nums = [float(v) for v in re.findall(r"-?\d+\.\d+", out)]
+    x = np.array([0, 0, 0, 0.05, 0, 0, 0.0])
+    u = np.array([0.2, 0.2, 0, 0])
+    assert nums[0] == pytest.approx(model.rhs(x, u)[6], abs=1e-4)
+    assert nums[1] == pytest.approx(model.wheel_loads(x, u)[0], abs=1e-3)
+    assert nums[2] == pytest.approx(model.rk4_step(x, u, h=1e-3, n_steps=10, use_c=False)[3], abs=1e-5)
