@@ -1,0 +1,147 @@
+"""``python -m twddr_gen.bench``: how fast the closed-loop simulation runs, and why.
+
+The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw) at
+1 kHz control (41,000 control steps, one RK4 step of 1 ms each). It prints:
+
+1. wall time and real-time factor (simulated seconds per wall second) of the fast path
+   (one compiled C RK4 step per control step, via ctypes), best and median of a few
+   repetitions;
+2. the same for the fallback (RK4 in Python over the generated pure-Python right-hand
+   side), and for the fast path with the planner's NumPy ``Planner.update`` instead of
+   the engine's float version, to show what each choice buys;
+3. the cost of each part of one control step (timeit), and a cProfile summary of one
+   fast-path run.
+
+Table 1's gains cannot be timed on this run: their velocity loop makes the robot fall
+within milliseconds. The benchmark uses
+:data:`twddr_gen.simulate.example_gains.EXAMPLE_GAINS` (stable on every loop), or a
+gain file given with ``--gains``.
+
+Usage::
+
+    python -m twddr_gen.bench [--gains F] [--repeat N] [--no-fallback] [--no-profile]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import ctypes
+import io
+import pstats
+import statistics
+import sys
+import timeit
+from typing import Any, Sequence
+
+from . import model
+from .cascade import Cascade
+from .gains import GainsError, load_gains
+from .planner import Planner
+from .simulate.engine import ScalarPlanner, simulate
+from .simulate.example_gains import EXAMPLE_GAINS
+from .simulate.scenarios import build_scenario
+from .simulate.settings import SimSettings
+
+RUN_ID = "7.4ccw"
+
+
+def _run(gains: Any, settings: SimSettings, use_c: bool | None, planner_impl: str = "auto"):
+    sc = build_scenario(RUN_ID, settings)
+    return simulate(
+        Cascade(gains, settings.sample_time_s), sc.duration_s, planner=Planner(settings.planner),
+        target=sc.target, max_step_s=settings.max_step_s, use_c=use_c, planner_impl=planner_impl,
+    )
+
+
+def _line(label: str, walls: list[float], sim_s: float, message: str) -> str:
+    best = min(walls)
+    med = statistics.median(walls)
+    return (f"  {label:44s} wall {best:7.3f} s (median {med:.3f}, n={len(walls)})   "
+            f"{sim_s / best:7.0f}x real time (median {sim_s / med:.0f}x)   [{message}]")
+
+
+def _parts(gains: Any) -> list[str]:
+    """Cost of each part of one control step, in microseconds per call."""
+    n = 100_000
+    out = []
+    lib = model.c_library()
+    if lib is not None:
+        f = lib["twddr_rk4_step"]
+        f.argtypes = None
+        f.restype = None
+        z = (ctypes.c_double * 7)(0, 0, 0, 0.01, 0, 0, 0)
+        u = (ctypes.c_double * 4)()
+        p = (ctypes.c_double * 12)(*model.param_vector().tolist())
+        h, one = ctypes.c_double(1e-3), ctypes.c_int(1)
+        t = timeit.timeit(lambda: f(z, u, p, h, one, z), number=n) / n
+        out.append(f"  C RK4 step via ctypes (4 right-hand sides)   {t * 1e6:6.2f} us")
+    zl = [0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0]
+    t = timeit.timeit(lambda: model.rk4_step(zl, (0.0, 0.0, 0.0, 0.0), use_c=False), number=n // 20) / (n // 20)
+    out.append(f"  Python RK4 step (model.rk4_step, use_c=False) {t * 1e6:6.2f} us")
+    c = Cascade(gains)
+    c.reset()
+    t = timeit.timeit(lambda: c.update(1.0, 0.1, 0.01, 0.5, 0.05), number=n) / n
+    out.append(f"  Cascade.update (3 PIDs)                       {t * 1e6:6.2f} us")
+    sp = ScalarPlanner(Planner())
+    t = timeit.timeit(lambda: sp.step(10.0, 5.0, 1.0, 2.0, 0.3, 1.0), number=n) / n
+    out.append(f"  ScalarPlanner.step                            {t * 1e6:6.2f} us")
+    pl = Planner()
+    m = n // 20
+    t = timeit.timeit(lambda: pl.update(0.0, 1.0, 2.0, 0.3, 1.0, (10.0, 5.0)), number=m) / m
+    out.append(f"  Planner.update (NumPy, reference)             {t * 1e6:6.2f} us")
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    ap = argparse.ArgumentParser(prog="python -m twddr_gen.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--gains", metavar="F", help="gain file (default: the example stable gains)")
+    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the fast path (default 5)")
+    ap.add_argument("--no-fallback", action="store_true", help="skip the slow Python path")
+    ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
+    args = ap.parse_args(argv)
+    try:
+        gains = load_gains(args.gains) if args.gains else EXAMPLE_GAINS
+    except GainsError as exc:
+        print(f"python -m twddr_gen.bench: error: {exc}", file=sys.stderr)
+        return 2
+    settings = SimSettings(gains=gains)
+    sc = build_scenario(RUN_ID, settings)
+    lib = model.c_library()
+    print(f"benchmark: {RUN_ID}, {sc.title}; {sc.duration_s:g} s at "
+          f"{1 / settings.sample_time_s:g} Hz control = {round(sc.duration_s / settings.sample_time_s)} steps; "
+          f"gains: {args.gains or 'EXAMPLE_GAINS (Table 1 falls at once)'}")
+    print(f"compiled C model: {'loaded' if lib is not None else 'NOT available (fallback only)'}")
+    print("wall time of the simulation itself (loop and ground forces; no start-up, no plotting):")
+    if lib is not None:
+        walls, tr = [], None
+        for _ in range(max(1, args.repeat)):
+            tr = _run(gains, settings, use_c=True)
+            walls.append(tr.wall_s)
+        print(_line("fast path: C RK4 step + float planner", walls, tr.simulated_s, tr.message))
+        tr = _run(gains, settings, use_c=True, planner_impl="reference")
+        print(_line("C RK4 step + NumPy Planner.update", [tr.wall_s], tr.simulated_s, tr.message))
+    if not args.no_fallback or lib is None:
+        tr = _run(gains, settings, use_c=False)
+        print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
+    print("cost of the parts of one control step:")
+    for line in _parts(gains):
+        print(line)
+    if not args.no_profile:
+        prof = cProfile.Profile()
+        prof.enable()
+        _run(gains, settings, use_c=True if lib is not None else False)
+        prof.disable()
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(10)
+        text = buf.getvalue()
+        start = text.find("   ncalls")
+        print("cProfile of one run, top 10 by own time (under the profiler everything is slower; the "
+              "ctypes call is counted in simulate's own time):")
+        print(text[start:].rstrip() if start >= 0 else text.rstrip())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

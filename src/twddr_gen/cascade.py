@@ -1,0 +1,323 @@
+r"""The cascaded PID controller of paper Fig. 9: pitch, forward velocity and yaw rate.
+
+Three discrete PIDs (:class:`twddr_gen.pid.PID`, paper eq. 68) run at one sample time
+:math:`T_s` (default 1 ms; the paper gives none)::
+
+    v_ref ──► PID_v ──► alpha_ref ──► PID_alpha ──► u   ┐
+    theta_dot_ref ──────────────────► PID_yaw   ──► phi ┴─► tau_L = (u - phi)/2
+                                                            tau_R = (u + phi)/2
+                                                            [per-wheel limit, optional]
+
+Sign convention (fixed by the project; :mod:`twddr_gen.loops` holds the constants).
+Every loop forms :math:`e = r - y` and uses the positive gains of Table 1:
+
+.. math::
+
+    \alpha_{ref} &= +\mathrm{PID}_v(v_{ref} - v), \\
+    u &= -\mathrm{PID}_\alpha(\alpha_{ref} - \alpha), \\
+    \varphi &= +\mathrm{PID}_{\dot\theta}(\dot\theta_{ref} - \dot\theta), \\
+    \tau_L &= (u - \varphi)/2, \qquad \tau_R = (u + \varphi)/2
+    \quad\text{(CONVENTIONS.md: } u = \tau_L + \tau_R,\ \varphi = \tau_R - \tau_L).
+
+The minus sign on the pitch loop is physics, not a choice: :math:`\alpha > 0` leans the
+body forward, and the wheels must then be driven forward (:math:`u > 0`) to get back
+under it; a forward lean (:math:`\alpha_{ref} > 0`) is what accelerates the robot
+forward, hence the plus sign on the velocity loop.
+
+Loops that are switched off (paper Section 7.1: "forward and yaw velocity are both
+uncontrolled") are simply not run: ``velocity_loop=False`` holds
+:math:`\alpha_{ref} = 0` (the pitch loop balances upright and the robot may drift);
+``yaw_rate_loop=False`` holds :math:`\varphi = 0` (equal torques, no yaw command).
+
+Motor torque limit (off by default, as in the paper)
+----------------------------------------------------
+With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque is clipped to
+:math:`[-\tau_{max}, \tau_{max}]`. The torques actually applied define the applied
+:math:`u_s = \tau_L^s + \tau_R^s` and :math:`\varphi_s = \tau_R^s - \tau_L^s`; the pitch
+and yaw-rate PIDs are told these (through :meth:`TrackingPID.track`) so that their
+integrators do not wind up (back-calculation or clamping, as each PID is configured).
+The velocity loop's integrator is not told: its output is a pitch set point, which no
+actuator limits. Cascade anti-windup of the outer loop is left to the profiles work
+(issue 5).
+
+References
+----------
+J. Moritz, M. Musa, U. Wejinya, "Design and Modeling of a Two-wheeled Differential
+Drive Robot", Section 6, eq. (68), Fig. 9, Table 1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+from .gains import TABLE1, LoopGains
+from .loops import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
+from .pid import DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains, PIDTerms
+
+__all__ = [
+    "PITCH_SIGN",
+    "VELOCITY_SIGN",
+    "YAW_RATE_SIGN",
+    "TABLE1",
+    "CascadeOutput",
+    "TrackingPID",
+    "Cascade",
+    "as_loop_gains",
+]
+
+
+def as_loop_gains(gains: Any) -> LoopGains:
+    """The three loops' gains as a :class:`~twddr_gen.gains.LoopGains`.
+
+    Accepts ``None`` (Table 1, :data:`twddr_gen.gains.TABLE1`), a ``LoopGains`` (what
+    :func:`twddr_gen.gains.load_gains` returns) or any object with ``pitch``,
+    ``velocity`` and ``yaw_rate`` attributes holding :class:`~twddr_gen.pid.PIDGains`.
+    """
+    if gains is None:
+        return TABLE1
+    if isinstance(gains, LoopGains):
+        return gains
+    try:
+        parts = (gains.pitch, gains.velocity, gains.yaw_rate)
+    except AttributeError:
+        raise TypeError(
+            f"gains = {gains!r} has no pitch/velocity/yaw_rate; pass LoopGains or load_gains(path)"
+        ) from None
+    for name, g in zip(("pitch", "velocity", "yaw_rate"), parts):
+        if not isinstance(g, PIDGains):
+            raise TypeError(f"gains.{name} = {g!r} is not a PIDGains")
+    return LoopGains(*parts)
+
+
+class CascadeOutput(NamedTuple):
+    """One sample of the cascade, for logging (torques in N m, angles in rad)."""
+
+    tau_L: float  #: applied left wheel torque [N m]
+    tau_R: float  #: applied right wheel torque [N m]
+    u: float  #: applied tau_L + tau_R [N m]
+    phi: float  #: applied tau_R - tau_L [N m]
+    alpha_ref: float  #: pitch set point from the velocity loop [rad]
+    saturated: bool  #: a wheel torque was clipped this sample
+
+
+class TrackingPID(PID):
+    r"""A :class:`~twddr_gen.pid.PID` that can be told the output an actuator really applied.
+
+    Two additions to :class:`~twddr_gen.pid.PID`, nothing else changes:
+
+    * :meth:`track`. :meth:`PID.update` saturates only against its own
+      ``output_limits``. In the cascade the limit acts on the wheel torques, a mix of two
+      PIDs' outputs, so the saturated value is known only after both have run.
+      :meth:`track` then corrects the integrator update of the sample just taken, as
+      :meth:`PID.update` would have with that saturated output: back-calculation adds
+      :math:`\frac{T_s}{T_t}(u^{applied}_k - v_k)`; clamping undoes the sample's
+      :math:`K_I T_s e_k` when it drives further into the saturation; ``"none"`` does
+      nothing.
+    * :meth:`update` is the same arithmetic as :meth:`PID.update`, operation for
+      operation (``tests/test_cascade.py`` checks identical outputs and states over
+      random sequences in every anti-windup mode, with and without limits), with the
+      per-sample constants precomputed and the :class:`~twddr_gen.pid.PIDTerms` record
+      built only when :attr:`last_terms` is read: 0.25 us a sample instead of 0.6 us,
+      which is what lets the closed loop run 200 times faster than real time.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        g = self.gains
+        ts = self.sample_time
+        self._kp = g.kp
+        self._ki_ts = g.ki * ts
+        self._ts_over_tt = ts / self.tracking_time_s
+        self._mode = {"back-calculation": 1, "clamping": 2}.get(self.anti_windup, 0)
+        self._lims = self.output_limits
+        self._raw = tuple(self._last)
+
+    def reset(self, measurement: float | None = None, output: float = 0.0,
+              setpoint: float | None = None) -> None:
+        super().reset(measurement, output, setpoint)
+        self._raw = tuple(self._last)
+
+    @property
+    def last_terms(self) -> PIDTerms:
+        """P, I, D, unsaturated and saturated output of the last :meth:`update`."""
+        return PIDTerms(*self._raw)
+
+    def update(self, setpoint: float, measurement: float) -> float:
+        """As :meth:`PID.update` (same operations, same result)."""
+        r = float(setpoint)
+        y = float(measurement)
+        yp = self._y_prev
+        if yp is None:
+            yp = y
+        e = r - y
+        p = self._kp * e
+        d = self._d_keep * self._derivative - self._d_gain * (y - yp)
+        i = self._integral
+        v = p + i + d
+        lims = self._lims
+        if lims is None:
+            u = v
+        else:
+            u = min(max(v, lims[0]), lims[1])
+        di = self._ki_ts * e
+        mode = self._mode
+        if mode == 1:
+            di += self._ts_over_tt * (u - v)
+        elif mode == 2:
+            if u != v and di * (v - u) > 0.0:
+                di = 0.0
+        self._integral = i + di
+        self._derivative = d
+        self._y_prev = y
+        self._raw = (p, i, d, v, u)
+        return u
+
+    step = update
+
+    def track(self, applied: float) -> None:
+        """Tell the PID that ``applied`` (not its own output) acted this sample."""
+        p, i, d, v, u = self._raw
+        applied = float(applied)
+        if applied == u:
+            return
+        if self._mode == 1:
+            self._integral += self._ts_over_tt * (applied - u)
+        elif self._mode == 2:
+            di = self._integral - i
+            if di * (v - applied) > 0.0:
+                self._integral = i
+        self._raw = (p, i, d, v, applied)
+
+
+class Cascade:
+    r"""The controller of paper Fig. 9 (see the module docstring for the loop signs).
+
+    Parameters
+    ----------
+    gains : LoopGains, optional
+        The three loops' gains (:mod:`twddr_gen.gains`); Table 1 by default.
+    sample_time_s : float
+        Controller sample time :math:`T_s` [s]; default 1 ms (the paper gives none).
+    torque_limit_Nm : float or None
+        Per-wheel motor torque limit :math:`\tau_{max} > 0` [N m]; ``None`` (default, as
+        in the paper) means no limit.
+    velocity_loop : bool
+        Run the forward-velocity PID; if False, :math:`\alpha_{ref} = 0`.
+    yaw_rate_loop : bool
+        Run the yaw-rate PID; if False, :math:`\varphi = 0`.
+    anti_windup : {"back-calculation", "clamping", "none"}
+        Anti-windup of the pitch and yaw-rate PIDs against the torque limit.
+
+    Raises
+    ------
+    ValueError
+        One line: non-positive sample time or torque limit, unknown anti-windup mode.
+    """
+
+    def __init__(
+        self,
+        gains: LoopGains | None = None,
+        sample_time_s: float = DEFAULT_SAMPLE_TIME_S,
+        torque_limit_Nm: float | None = None,
+        velocity_loop: bool = True,
+        yaw_rate_loop: bool = True,
+        anti_windup: AntiWindup = "back-calculation",
+    ) -> None:
+        self.gains: LoopGains = as_loop_gains(gains)
+        if torque_limit_Nm is not None:
+            tl = float(torque_limit_Nm)
+            if not (math.isfinite(tl) and tl > 0.0):
+                raise ValueError(
+                    f"torque_limit_Nm = {torque_limit_Nm!r} N m must be positive and finite; pass a limit > 0 or None"
+                )
+            torque_limit_Nm = tl
+        self.torque_limit_Nm: float | None = torque_limit_Nm
+        self.velocity_loop: bool = bool(velocity_loop)
+        self.yaw_rate_loop: bool = bool(yaw_rate_loop)
+        self.pitch_pid = TrackingPID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
+        self.velocity_pid = TrackingPID(self.gains.velocity, sample_time_s, anti_windup=anti_windup)
+        self.yaw_rate_pid = TrackingPID(self.gains.yaw_rate, sample_time_s, anti_windup=anti_windup)
+        self.sample_time_s: float = self.pitch_pid.sample_time
+        self._pitch = self.pitch_pid.update
+        self._velocity = self.velocity_pid.update if self.velocity_loop else None
+        self._yaw = self.yaw_rate_pid.update if self.yaw_rate_loop else None
+        # Last sample, for logging without allocating a tuple per step.
+        self.alpha_ref: float = 0.0
+        self.u: float = 0.0
+        self.phi: float = 0.0
+        self.saturated: bool = False
+
+    def reset(self, alpha: float = 0.0, v: float = 0.0, theta_dot: float = 0.0) -> None:
+        """Start a run from the measured ``alpha`` [rad], ``v`` [m/s], ``theta_dot`` [rad/s].
+
+        Integrators and derivative filters are cleared; each derivative differences
+        against the first measurement (no derivative kick on the first sample).
+        """
+        self.pitch_pid.reset(measurement=alpha)
+        self.velocity_pid.reset(measurement=v)
+        self.yaw_rate_pid.reset(measurement=theta_dot)
+        self.alpha_ref = 0.0
+        self.u = 0.0
+        self.phi = 0.0
+        self.saturated = False
+
+    def update(
+        self, v_ref: float, theta_dot_ref: float, alpha: float, v: float, theta_dot: float
+    ) -> tuple[float, float]:
+        """One controller sample: set points and measurements -> ``(tau_L, tau_R)`` [N m].
+
+        Parameters
+        ----------
+        v_ref : float
+            Forward-speed set point [m/s] (ignored when the velocity loop is off).
+        theta_dot_ref : float
+            Yaw-rate set point [rad/s] (ignored when the yaw-rate loop is off).
+        alpha, v, theta_dot : float
+            Measured pitch [rad], forward speed [m/s], yaw rate [rad/s].
+
+        Returns
+        -------
+        (float, float)
+            Applied wheel torques ``tau_L, tau_R`` [N m], after the limit if one is set.
+            ``alpha_ref``, ``u``, ``phi`` and ``saturated`` of the sample are left as
+            attributes.
+        """
+        vel = self._velocity
+        alpha_ref = VELOCITY_SIGN * vel(v_ref, v) if vel is not None else 0.0
+        u = PITCH_SIGN * self._pitch(alpha_ref, alpha)
+        yaw = self._yaw
+        phi = YAW_RATE_SIGN * yaw(theta_dot_ref, theta_dot) if yaw is not None else 0.0
+        tau_l = 0.5 * (u - phi)
+        tau_r = 0.5 * (u + phi)
+        self.alpha_ref = alpha_ref
+        lim = self.torque_limit_Nm
+        if lim is not None and (tau_l > lim or tau_l < -lim or tau_r > lim or tau_r < -lim):
+            tau_l = lim if tau_l > lim else (-lim if tau_l < -lim else tau_l)
+            tau_r = lim if tau_r > lim else (-lim if tau_r < -lim else tau_r)
+            u = tau_l + tau_r
+            phi = tau_r - tau_l
+            # Tell the PIDs the outputs that these applied torques correspond to.
+            self.pitch_pid.track(u / PITCH_SIGN)
+            if yaw is not None:
+                self.yaw_rate_pid.track(phi / YAW_RATE_SIGN)
+            self.saturated = True
+        else:
+            self.saturated = False
+        self.u = u
+        self.phi = phi
+        return tau_l, tau_r
+
+    def output(self) -> CascadeOutput:
+        """The last sample as a :class:`CascadeOutput`."""
+        return CascadeOutput(
+            0.5 * (self.u - self.phi), 0.5 * (self.u + self.phi), self.u, self.phi,
+            self.alpha_ref, self.saturated,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Cascade({self.gains!r}, sample_time_s={self.sample_time_s!r}, "
+            f"torque_limit_Nm={self.torque_limit_Nm!r}, velocity_loop={self.velocity_loop!r}, "
+            f"yaw_rate_loop={self.yaw_rate_loop!r})"
+        )

@@ -1,0 +1,579 @@
+r"""Closed-loop simulation engine: sampled controller, zero-order hold, fixed-step RK4.
+
+The plant is the generated nonlinear model, reached only through :mod:`twddr_gen.model`
+(no equation of motion is written here). One control interval :math:`[t_k, t_{k+1})`,
+:math:`t_k = k T_s`:
+
+1. read the state :math:`z_k` (``x, y, theta, alpha, v, theta_dot, alpha_dot``);
+2. the planner (if any) gives :math:`v_{sp}, \dot\theta_{sp}` from the pose and the
+   target at :math:`t_k`; the cascade gives :math:`\tau_L, \tau_R`;
+3. the inputs :math:`(\tau_L, \tau_R, F_d, \tau_d)` are held over the interval
+   (zero-order hold); the disturbances are sampled at the interval's midpoint
+   :math:`t_k + T_s/2`, so a pulse edge on the sample grid is never ambiguous;
+4. :math:`z_{k+1}` = ``n_sub`` RK4 steps of :math:`h = T_s / n_{sub}`,
+   :math:`n_{sub} = \lceil T_s / h_{max}\rceil`.
+
+Fast path: step 4 is one call into the compiled C ``twddr_rk4_step`` per control
+interval, reading and writing the state log in place (pre-allocated ctypes buffers, no
+NumPy on scalars in the loop). Fallback: :func:`twddr_gen.model.rk4_step` with
+``use_c=False`` (the same RK4 over the generated pure-Python right-hand side). Both run
+the same loop body; ``tests/test_sim_engine.py`` shows they agree to 1e-9.
+
+The planner's :meth:`~twddr_gen.planner.Planner.update` works on NumPy arrays (20-40 us a
+call), more than the whole rest of a step. The engine therefore runs
+:class:`ScalarPlanner`, the same computation on floats (about 1.5 us), and checks it
+against :class:`~twddr_gen.planner.Planner` sample by sample in the tests (agreement to
+1e-12 on random inputs, every option on). ``planner_impl="reference"`` runs the
+planner's own method instead.
+
+A run ends early, without raising, when the robot falls (:math:`|\alpha| > \pi/2`) or
+the state stops being finite; :attr:`Trajectory.message` says when ("fell at t =
+3.41 s").
+
+Ground forces: after the run the generated constraint forces (traction per wheel,
+total lateral) are evaluated at every sample from the logged state and held input, and
+compared with mu times the normal load of each wheel. The normal load used here is the
+**static** load :math:`(m/2 + M) g` (:func:`static_wheel_loads`); the dynamic loads are
+derived later (issue 5) and replace that one function (``wheel_loads=``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import model
+from ..cascade import Cascade
+from ..params import DEFAULT, Params
+from ..planner import Planner, PlannerSettings, Target, wind_up
+
+__all__ = [
+    "WheelLoads",
+    "static_wheel_loads",
+    "ScalarPlanner",
+    "Trajectory",
+    "simulate",
+    "substeps",
+]
+
+HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
+
+#: ``wheel_loads(states (n,7), inputs (n,4), params) -> (n, 2)`` normal loads [N].
+WheelLoads = Callable[[NDArray[np.float64], NDArray[np.float64], Params], NDArray[np.float64]]
+
+
+def static_wheel_loads(
+    states: NDArray[np.float64], inputs: NDArray[np.float64], params: Params
+) -> NDArray[np.float64]:
+    r"""STATIC normal load on each wheel [N]: :math:`N_L = N_R = (m/2 + M)\,g`, shape (n, 2).
+
+    This is the load at upright rest, the same at every sample: it ignores the load
+    transfer in turns and under acceleration. It stands in for the derived wheel loads
+    until the derivation emits them (issue 5); everything that compares traction with
+    friction calls this one function, passed as ``wheel_loads``, so that swapping it is
+    one change. Metrics built on it say "static".
+    """
+    n = np.asarray(states).shape[0]
+    w = (0.5 * params.m + params.M) * params.g
+    return np.full((n, 2), w)
+
+
+def substeps(sample_time_s: float, max_step_s: float) -> int:
+    """Number of RK4 steps per control interval: ``ceil(T_s / h_max)`` (at least 1)."""
+    return max(1, int(math.ceil(sample_time_s / max_step_s - 1e-9)))
+
+
+# ------------------------------------------------------------------------- planner
+class ScalarPlanner:
+    r"""The computation of :meth:`twddr_gen.planner.Planner.update` on Python floats.
+
+    Same steps in the same order, same floating-point operations (so the results agree
+    to rounding; the tests require 1e-12): position error, field (truncated cone or
+    eq. 62), :math:`v_{sp} = \|F\|`, wound-up :math:`\theta_{des}` held where
+    :math:`F = 0`, the angular field, then the optional limits. It wraps a
+    :class:`~twddr_gen.planner.Planner` and keeps that planner's ``theta_des`` up to
+    date after each :meth:`step`. The planner module stays the definition; this is a
+    speed path for the simulation loop.
+
+    Parameters
+    ----------
+    planner : Planner
+    """
+
+    def __init__(self, planner: Planner) -> None:
+        self.planner = planner
+        s: PlannerSettings = planner.settings
+        self.soft = s.speed_field == "soft_landing"
+        self.rho = float(s.rho_x)
+        self.v_far = float(s.v_far)
+        self.v_near = float(s.v_near)
+        k_a = float(s.v_far / s.rho_x)  # attractive_field(e, v_far / rho_x, rho_x)
+        self.k_a = k_a
+        self.k_b = self.rho * k_a
+        self.k_a_theta = float(s.k_a_theta)
+        self.k_b_theta = abs(float(s.rho_theta) * self.k_a_theta)
+        self.heading = None if s.heading_slowdown is None else float(s.heading_slowdown)
+        self.a_brake = None if s.a_brake_max is None else float(s.a_brake_max)
+        self.a_lat = None if s.a_lat_max is None else float(s.a_lat_max)
+        self.v_floor = float(s.lateral_speed_floor)
+        self.theta_des = float(planner.theta_des)
+
+    def reset(self, theta0: float = 0.0) -> None:
+        """As :meth:`Planner.reset`: the wind-up starts at ``theta0`` [rad]."""
+        self.planner.reset(theta0)
+        self.theta_des = float(self.planner.theta_des)
+
+    def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
+        """One planner sample; target at ``(tx, ty)`` [m] -> ``(v_sp [m/s], theta_dot_sp [rad/s])``."""
+        ex = tx - x
+        ey = ty - y
+        n = math.sqrt(ex * ex + ey * ey)
+        if self.soft:
+            if n <= self.rho:
+                fx = self.k_a * ex
+                fy = self.k_a * ey
+            else:
+                sn = n if n > 0.0 else 1.0
+                fx = self.k_b * ex / sn
+                fy = self.k_b * ey / sn
+        else:
+            if n > self.rho:
+                q = self.v_far / n
+            elif n > 0.0:
+                q = self.v_near / n
+            else:
+                q = 0.0
+            fx = ex * q
+            fy = ey * q
+        v_sp = math.hypot(fx, fy)
+        if v_sp > 0.0:
+            self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
+        e_theta = self.theta_des - theta
+        w = self.k_a_theta * e_theta
+        kb = self.k_b_theta
+        w_sp = kb if w > kb else (-kb if w < -kb else w)
+        if self.heading is not None:
+            wid = self.heading
+            wrapped = math.remainder(e_theta, _TWO_PI)
+            v_sp *= math.cos(0.5 * math.pi * abs(wrapped) / wid) if abs(wrapped) < wid else 0.0
+        if self.a_brake is not None:
+            v_sp = min(v_sp, math.sqrt(2.0 * self.a_brake * math.hypot(ex, ey)))
+        if self.a_lat is not None:
+            cap = self.a_lat / max(abs(v), self.v_floor)
+            w_sp = min(max(w_sp, -cap), cap)
+        self.planner.theta_des = self.theta_des
+        return v_sp, w_sp
+
+
+class _ReferencePlanner:
+    """:class:`Planner` behind the :class:`ScalarPlanner` interface (for tests and subclasses)."""
+
+    def __init__(self, planner: Planner) -> None:
+        self.planner = planner
+        self.theta_des = float(planner.theta_des)
+
+    def reset(self, theta0: float = 0.0) -> None:
+        self.planner.reset(theta0)
+        self.theta_des = float(self.planner.theta_des)
+
+    def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
+        out = self.planner.update(0.0, x, y, theta, v, (tx, ty))
+        self.theta_des = out.theta_des
+        return out.v_sp, out.theta_dot_sp
+
+
+# ---------------------------------------------------------------------- trajectory
+@dataclass
+class Trajectory:
+    """What one closed-loop run recorded. Arrays of samples ``k = 0 .. n-1`` are at
+    ``t[k]`` (inputs held until ``t[k+1]``); ``states`` has one more row, the end state.
+
+    Attributes
+    ----------
+    t : ndarray (n+1,)
+        Sample times [s].
+    states : ndarray (n+1, 7)
+        ``x, y, theta, alpha, v, theta_dot, alpha_dot`` [m, m, rad, rad, m/s, rad/s, rad/s].
+    inputs : ndarray (n, 4)
+        ``tau_L, tau_R, F_d, tau_d`` held over each interval [N m, N m, N, N m].
+    v_sp, theta_dot_sp, theta_des : ndarray (n,)
+        Set points [m/s, rad/s] (the constants ``v_ref``, ``theta_dot_ref`` without a
+        planner) and the wound-up desired yaw [rad] (NaN without a planner).
+    alpha_ref, u, phi : ndarray (n,)
+        Pitch set point [rad], applied ``tau_L + tau_R`` and ``tau_R - tau_L`` [N m].
+    saturated : ndarray (n,) of bool
+        A wheel torque was clipped by the motor limit.
+    target : ndarray (n, 2) or None
+        Target position at each sample [m].
+    ground_forces : ndarray (n, 3)
+        Generated constraint forces ``traction_L, traction_R, lateral`` [N].
+    wheel_loads : ndarray (n, 2)
+        Normal load per wheel used for the slip check [N] (static, see
+        :func:`static_wheel_loads`, unless another ``wheel_loads`` was passed).
+    wheel_loads_kind : str
+        ``"static"`` or the name of the function used.
+    traction_over_load : ndarray (n, 2)
+        ``|traction| / (mu load)`` per wheel; above 1 the wheel would slip.
+    slipped : ndarray (n,) of bool
+        Some wheel's traction exceeds ``mu`` times its load.
+    fell : bool
+        The run ended because ``|alpha| > pi/2`` or a non-finite state.
+    fall_time_s : float or None
+    end_reason : str
+        ``"completed"``, ``"fell"`` or ``"non-finite"``.
+    message : str
+        One line, e.g. ``"fell at t = 3.41 s (|alpha| > pi/2)"``.
+    wall_s : float
+        Wall time of the simulation (loop and ground forces; no plotting) [s].
+    realtime_factor : float
+        Simulated seconds per wall second.
+    path : str
+        ``"c"`` (compiled RK4) or ``"python"`` (fallback).
+    """
+
+    t: NDArray[np.float64]
+    states: NDArray[np.float64]
+    inputs: NDArray[np.float64]
+    v_sp: NDArray[np.float64]
+    theta_dot_sp: NDArray[np.float64]
+    theta_des: NDArray[np.float64]
+    alpha_ref: NDArray[np.float64]
+    u: NDArray[np.float64]
+    phi: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    target: NDArray[np.float64] | None
+    ground_forces: NDArray[np.float64]
+    wheel_loads: NDArray[np.float64]
+    wheel_loads_kind: str
+    mu: float
+    traction_over_load: NDArray[np.float64]
+    slipped: NDArray[np.bool_]
+    fell: bool
+    fall_time_s: float | None
+    end_reason: str
+    message: str
+    wall_s: float
+    realtime_factor: float
+    path: str
+    sample_time_s: float
+    duration_s: float
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def alpha(self) -> NDArray[np.float64]:
+        """Pitch at each sample time [rad], shape (n+1,)."""
+        return self.states[:, 3]
+
+    @property
+    def upright_rows(self) -> int:
+        """Rows of ``states`` up to the last one before the fall (all if it did not fall).
+
+        The row that ends a fall has ``|alpha| > pi/2`` and may be far out (a step that
+        left the region where the model means anything); metrics and plots stop before it.
+        """
+        return len(self.states) - 1 if self.end_reason == "fell" else len(self.states)
+
+    @property
+    def simulated_s(self) -> float:
+        """Simulated time covered [s] (up to the fall if it fell)."""
+        return float(self.t[-1])
+
+
+# -------------------------------------------------------------------------- engine
+def _fmt_t(t: float) -> str:
+    """A time for messages: 3.41, or 0.002 when below 0.1 s."""
+    return f"{t:.2f}" if t >= 0.1 else f"{t:.3g}"
+
+
+def _sample(fn: Callable[..., Any] | None, times: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Evaluate a disturbance at an array of times; a scalar-only callable is looped."""
+    if fn is None:
+        return np.zeros_like(times)
+    try:
+        out = np.asarray(fn(times), dtype=float)
+        if out.shape == times.shape:
+            return out
+    except (TypeError, ValueError):
+        pass
+    return np.array([float(fn(float(t))) for t in times])
+
+
+def _target_positions(target: Target | Sequence[float] | None, times: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    if target is None:
+        return None
+    if not hasattr(target, "position"):
+        xy = np.asarray(target, dtype=float).reshape(2)
+        return np.broadcast_to(xy, times.shape + (2,)).copy()
+    try:
+        pos = np.asarray(target.position(times), dtype=float)
+        if pos.shape == times.shape + (2,):
+            return pos
+    except (TypeError, ValueError):
+        pass
+    return np.array([np.asarray(target.position(float(t)), dtype=float) for t in times])
+
+
+def simulate(
+    cascade: Cascade,
+    duration_s: float,
+    params: Params | None = None,
+    *,
+    planner: Planner | None = None,
+    target: Target | Sequence[float] | None = None,
+    v_ref: float = 0.0,
+    theta_dot_ref: float = 0.0,
+    force: Callable[..., Any] | None = None,
+    torque: Callable[..., Any] | None = None,
+    x0: Sequence[float] | None = None,
+    max_step_s: float = 1e-3,
+    mu: float = 1.0,
+    use_c: bool | None = None,
+    planner_impl: str = "auto",
+    wheel_loads: WheelLoads = static_wheel_loads,
+    progress: Callable[[float, float], None] | None = None,
+    progress_every_s: float = 5.0,
+) -> Trajectory:
+    r"""Run the closed loop on the nonlinear generated model.
+
+    Parameters
+    ----------
+    cascade : Cascade
+        The controller; its ``sample_time_s`` is the control period :math:`T_s`. It is
+        reset from the initial state.
+    duration_s : float
+        Length of the run [s]; ``ceil(duration_s / T_s)`` control intervals.
+    params : Params, optional
+        Robot parameters; Table 1 by default.
+    planner : Planner, optional
+        With ``target``: the set points come from the planner every sample. Without a
+        planner the set points are the constants ``v_ref``, ``theta_dot_ref``.
+    target : Target or (x, y), optional
+        Target, evaluated at the sample times (vectorized when it accepts arrays).
+    v_ref, theta_dot_ref : float
+        Constant set points [m/s], [rad/s] when there is no planner.
+    force, torque : callable, optional
+        ``F_d(t)`` [N] and ``tau_d(t)`` [N m], e.g. :class:`~.disturbances.ImpulseTrain`.
+    x0 : sequence of 7 floats, optional
+        Initial state; upright rest at the origin by default.
+    max_step_s : float
+        Largest RK4 step [s] (see :func:`substeps`).
+    mu : float
+        Friction coefficient for the slip flag.
+    use_c : bool or None
+        ``None``: compiled C when available, else Python; ``True`` demands C
+        (RuntimeError if absent); ``False`` forces the Python fallback.
+    planner_impl : {"auto", "scalar", "reference"}
+        ``"auto"``: :class:`ScalarPlanner` for a plain :class:`Planner`, the planner's
+        own ``update`` for a subclass. ``"reference"`` always uses ``update``.
+    wheel_loads : callable
+        Normal loads per wheel for the slip check; :func:`static_wheel_loads` by default.
+    progress : callable, optional
+        ``progress(t_s, duration_s)`` called every ``progress_every_s`` simulated seconds.
+
+    Returns
+    -------
+    Trajectory
+        Never raises on a fall or a non-finite state: see ``fell`` and ``message``.
+
+    Raises
+    ------
+    ValueError
+        Non-positive duration, step or mu; a planner without target; bad ``x0``.
+    """
+    params = DEFAULT if params is None else params
+    duration_s = float(duration_s)
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ValueError(f"duration_s = {duration_s!r} s must be positive and finite")
+    if not (math.isfinite(max_step_s) and max_step_s > 0.0):
+        raise ValueError(f"max_step_s = {max_step_s!r} s must be positive and finite")
+    if not (math.isfinite(mu) and mu > 0.0):
+        raise ValueError(f"mu = {mu!r} must be positive and finite")
+    if planner is not None and target is None:
+        raise ValueError("a planner needs a target; pass target=StationaryTarget(x, y) or similar")
+    ts = cascade.sample_time_s
+    n = max(1, int(math.ceil(duration_s / ts - 1e-9)))
+    nsub = substeps(ts, max_step_s)
+    h = ts / nsub
+    z0 = [0.0] * 7 if x0 is None else [float(v) for v in x0]
+    if len(z0) != 7 or not all(math.isfinite(v) for v in z0):
+        raise ValueError(f"x0 = {z0!r} must be 7 finite states {', '.join(model.STATES)}")
+
+    lib = model.c_library() if use_c is not False else None
+    if use_c and lib is None:
+        raise RuntimeError("the compiled C model is not available; reinstall with a C compiler (`make venv`)")
+
+    t_samples = np.arange(n) * ts
+    t_mid = t_samples + 0.5 * ts
+    f_d = _sample(force, t_mid)
+    tau_d = _sample(torque, t_mid)
+    target_xy = _target_positions(target, t_samples) if planner is not None else None
+    if target_xy is None and target is not None:
+        target_xy = _target_positions(target, t_samples)
+
+    # ---------------------------------------------------------------- buffers
+    # One row per sample; the C step reads row k and writes row k + 1 in place.
+    Row7 = ctypes.c_double * 7
+    Row4 = ctypes.c_double * 4
+    S = (Row7 * (n + 1))()
+    S[0][:] = z0
+    U = (Row4 * n)()
+    inp = np.frombuffer(U, dtype=float).reshape(n, 4)
+    inp[:, 2] = f_d
+    inp[:, 3] = tau_d
+    P = (ctypes.c_double * 12)(*model.param_vector(params).tolist())
+    h_c = ctypes.c_double(h)
+    nsub_c = ctypes.c_int(nsub)
+    VSP = [float(v_ref)] * n  # constant set points unless a planner overwrites them
+    WSP = [float(theta_dot_ref)] * n
+    THD = [math.nan] * n
+    AREF = [0.0] * n  # u, phi and saturation follow from the applied torques afterwards
+
+    if lib is not None:
+        # A fresh function object (model's prototype is untouched), called with ctypes
+        # arrays and no argtypes: about 0.5 us a call, against 2 us with conversions.
+        rk4 = lib["twddr_rk4_step"]
+        rk4.argtypes = None
+        rk4.restype = None
+        path = "c"
+    else:
+        def rk4(row: Any, u: Any, _p: Any, _h: Any, _ns: Any, nxt: Any) -> None:
+            nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
+
+        path = "python"
+
+    plan = None
+    if planner is not None:
+        if planner_impl not in ("auto", "scalar", "reference"):
+            raise ValueError(f"planner_impl = {planner_impl!r}; pass 'auto', 'scalar' or 'reference'")
+        use_scalar = planner_impl == "scalar" or (planner_impl == "auto" and type(planner) is Planner)
+        plan = ScalarPlanner(planner) if use_scalar else _ReferencePlanner(planner)
+        plan.reset(z0[2])
+        TX = target_xy[:, 0].tolist()
+        TY = target_xy[:, 1].tolist()
+
+    cascade.reset(alpha=z0[3], v=z0[4], theta_dot=z0[5])
+    ctrl = cascade.update
+    v_ref = float(v_ref)
+    w_ref = float(theta_dot_ref)
+
+    chunk = max(1, int(round(progress_every_s / ts)))
+    end = n  # number of completed intervals
+    reason = "completed"
+    pstep = plan.step if plan is not None else None
+    # The loop allocates only small tuples; the cyclic garbage collector would walk the
+    # whole heap (matplotlib's objects included) every few thousand of them for nothing.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    t_wall0 = time.perf_counter()
+    k0 = 0
+    row = S[0]
+    try:
+        while k0 < n and reason == "completed":
+            k1 = min(n, k0 + chunk)
+            for k in range(k0, k1):
+                al = row[3]
+                v = row[4]
+                if plan is not None:
+                    vsp, wsp = pstep(TX[k], TY[k], row[0], row[1], row[2], v)
+                    VSP[k] = vsp
+                    WSP[k] = wsp
+                    THD[k] = plan.theta_des
+                else:
+                    vsp = v_ref
+                    wsp = w_ref
+                tl, tr = ctrl(vsp, wsp, al, v, row[5])
+                u = U[k]
+                u[0] = tl
+                u[1] = tr
+                AREF[k] = cascade.alpha_ref
+                nxt = S[k + 1]
+                rk4(row, u, P, h_c, nsub_c, nxt)
+                row = nxt
+                a = nxt[3]
+                if not (-HALF_PI <= a <= HALF_PI):
+                    end = k + 1
+                    reason = "fell" if math.isfinite(a) else "non-finite"
+                    break
+            if reason == "completed":
+                block = np.frombuffer(S, dtype=float, count=7 * (k1 + 1 - k0), offset=8 * 7 * k0)
+                if not np.isfinite(block).all():
+                    end = k1
+                    reason = "non-finite"
+            k0 = k1
+            if progress is not None and reason == "completed" and k0 < n:
+                progress(k0 * ts, n * ts)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+    states_all = np.frombuffer(S, dtype=float).reshape(n + 1, 7)
+    if reason == "non-finite":
+        # the record ends at the last finite state
+        finite = np.isfinite(states_all[: end + 1]).all(axis=1)
+        end = int(np.argmin(finite)) - 1
+    states = states_all[: end + 1].copy()
+    inputs = np.frombuffer(U, dtype=float).reshape(n, 4)[:end].copy()
+
+    loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
+    if end > 0:
+        forces = np.asarray(model.constraint_forces(states[:end], inputs, params), dtype=float).reshape(end, 3)
+    else:
+        forces = np.zeros((0, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.abs(forces[:, :2]) / (mu * loads)
+    slipped = (ratio > 1.0).any(axis=1) if end > 0 else np.zeros(0, bool)
+    lim = cascade.torque_limit_Nm
+    if lim is None:
+        saturated = np.zeros(end, dtype=bool)
+    else:  # the cascade clips to exactly +-lim
+        saturated = (np.abs(inputs[:, :2]) >= lim).any(axis=1)
+    wall = time.perf_counter() - t_wall0
+
+    t = np.arange(end + 1) * ts
+    fall_time = None
+    if reason == "fell":
+        fall_time = float(t[end])
+        message = f"fell at t = {_fmt_t(fall_time)} s (|alpha| > pi/2)"
+    elif reason == "non-finite":
+        fall_time = float(t[end])
+        message = f"state not finite after t = {_fmt_t(fall_time)} s; run stopped"
+    else:
+        message = f"upright for the whole {n * ts:g} s"
+    sim_s = float(t[-1])
+    kind = "static" if wheel_loads is static_wheel_loads else getattr(wheel_loads, "__name__", "custom")
+    return Trajectory(
+        t=t,
+        states=states,
+        inputs=inputs,
+        v_sp=np.array(VSP[:end]),
+        theta_dot_sp=np.array(WSP[:end]),
+        theta_des=np.array(THD[:end]),
+        alpha_ref=np.array(AREF[:end]),
+        u=inputs[:, 0] + inputs[:, 1],
+        phi=inputs[:, 1] - inputs[:, 0],
+        saturated=saturated,
+        target=None if target_xy is None else target_xy[:end].copy(),
+        ground_forces=forces,
+        wheel_loads=loads,
+        wheel_loads_kind=kind,
+        mu=float(mu),
+        traction_over_load=ratio,
+        slipped=slipped,
+        fell=reason != "completed",
+        fall_time_s=fall_time,
+        end_reason=reason,
+        message=message,
+        wall_s=wall,
+        realtime_factor=(sim_s / wall) if wall > 0 else math.inf,
+        path=path,
+        sample_time_s=ts,
+        duration_s=n * ts,
+    )

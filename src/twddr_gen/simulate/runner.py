@@ -1,0 +1,156 @@
+"""Run a set of Section 7 experiments and write their plots and reports into a folder.
+
+:func:`run_experiments` is what ``python -m twddr_gen.simulate`` calls after checking
+its arguments. Everything is written into a temporary folder beside the output folder
+and moved into place only when every run, plot and report is done, so an interrupted
+or failed call leaves the output folder as it was.
+"""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Sequence, TextIO
+
+from .. import model
+from ..gains import TABLE1
+from ..params import DEFAULT, Params
+from .diagnostics import describe_loop_checks, loop_checks
+from .metrics import compute_metrics, format_metrics_md, write_metrics_json
+from .plots import plot_run
+from .scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from .settings import SimSettings
+
+__all__ = ["expand_scenarios", "run_experiments"]
+
+
+def expand_scenarios(names: Sequence[str]) -> list[str]:
+    """Run ids in paper order from command-line names (``all``, ``7.3`` = 7.3a-d, ``7.4`` = both).
+
+    Raises
+    ------
+    KeyError
+        An unknown name; the message lists the valid ones.
+    """
+    if not names:
+        return list(SCENARIO_IDS)
+    chosen: set[str] = set()
+    for name in names:
+        if name == "all":
+            chosen.update(SCENARIO_IDS)
+        elif name in SCENARIO_IDS:
+            chosen.add(name)
+        elif name in ("7.3", "7.4"):
+            chosen.update(r for r in SCENARIO_IDS if r.startswith(name))
+        else:
+            raise KeyError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIO_IDS)}, 7.3, 7.4 or all")
+    return [r for r in SCENARIO_IDS if r in chosen]
+
+
+def _header(settings: SimSettings, params: Params, gains_source: str, params_source: str,
+            path: str) -> list[str]:
+    from .engine import substeps
+
+    ns = substeps(settings.sample_time_s, settings.max_step_s)
+    return [
+        f"- gains: {gains_source}; robot parameters: {params_source}",
+        f"- controller sample time {settings.sample_time_s * 1e3:g} ms (the paper gives none); plant: "
+        f"{ns} RK4 step(s) of {settings.sample_time_s / ns * 1e3:g} ms per sample on the generated model "
+        f"(`{'compiled C' if path == 'c' else 'Python fallback'}`), model id `{model.model_id()[:12]}`",
+        f"- disturbance seed {settings.seed}; planner: rho_x = {settings.planner.rho_x:g} m, "
+        f"v_far = {settings.planner.v_far:g} m/s, yaw-rate ceiling {settings.planner.k_b_theta:.3g} rad/s; "
+        f"moving target: R = {settings.moving_target.radius_m:g} m at {settings.moving_target.speed_m_s:g} m/s; "
+        f"motor torque limit: {settings.actuator.torque_limit_Nm or 'none'}",
+    ]
+
+
+def run_experiments(
+    run_ids: Sequence[str],
+    out_dir: str | Path,
+    settings: SimSettings | None = None,
+    params: Params | None = None,
+    *,
+    gains_source: str | None = None,
+    params_source: str = "Table 1 (r = 0.05 m)",
+    use_c: bool | None = None,
+    log: TextIO | None = None,
+    progress: Callable[[str, float, float], None] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Run the experiments, write ``<id>.png``, ``metrics.json`` and ``metrics.md``.
+
+    Parameters
+    ----------
+    run_ids : sequence of str
+        Ids of :data:`~twddr_gen.simulate.scenarios.SCENARIO_IDS`.
+    out_dir : path
+        Output folder (created; existing files of the same names are replaced).
+    settings : SimSettings, optional
+    params : Params, optional
+    gains_source, params_source : str
+        Where the gains and parameters came from, for the report header.
+    use_c : bool or None
+        See :func:`~twddr_gen.simulate.engine.simulate`.
+    log : text stream, optional
+        One line per finished run (default: stdout).
+    progress : callable, optional
+        ``progress(run_id, t_s, duration_s)`` during long runs.
+
+    Returns
+    -------
+    dict
+        The metrics.json content.
+    """
+    s = SimSettings() if settings is None else settings
+    p = DEFAULT if params is None else params
+    log = sys.stdout if log is None else log
+    out = Path(out_dir)
+    if gains_source is None:
+        gains_source = "Table 1" if s.gains == TABLE1 else "custom"
+    scenarios = [build_scenario(r, s) for r in run_ids]
+
+    parent = out.parent if out.parent.exists() else Path(tempfile.gettempdir())
+    tmp = Path(tempfile.mkdtemp(prefix=".twddr-simulate-", dir=parent))
+    try:
+        entries: dict[str, dict[str, Any]] = {}
+        kinds: dict[str, str] = {}
+        path_used = "c"
+        for sc in scenarios:
+            cb = None if progress is None else functools.partial(progress, sc.run_id)
+            traj = run_scenario(sc, s, p, use_c=use_c, progress=cb)
+            path_used = traj.path
+            entry = compute_metrics(sc, traj, s)
+            entry["config"] = {"gains": gains_source, "params": params_source, "seed": s.seed,
+                               "sample_time_s": s.sample_time_s}
+            entries[sc.run_id] = entry
+            kinds[sc.run_id] = sc.kind
+            plot_run(sc, traj, tmp / f"{sc.run_id}.png",
+                     subtitle=f"gains: {gains_source}; {traj.message}")
+            print(f"{sc.run_id:7s} {sc.title}: {traj.message}; {entry['verdict']} "
+                  f"[{traj.wall_s:.2f} s wall, {traj.realtime_factor:.0f}x real time]", file=log, flush=True)
+
+        checks = loop_checks(s.gains, p, s.sample_time_s, s.max_step_s, use_c)
+        notes = describe_loop_checks(checks, s.sample_time_s)
+        unstable = [k for k, d in checks.items() if d["sampled_fell"] or d.get("continuous_stable") is False]
+        if unstable:
+            notes.insert(0, (
+                f"With these gains ({gains_source}) the {', '.join(u.replace('_', '-') for u in unstable)} "
+                "loop(s) do not stabilize the derived model, so the runs that use them fall or diverge: "
+                "that is the result, not a simulator failure. The model is not adjusted to fit the paper. "
+                "The project's recommended gains come from the tuner: "
+                "`python -m twddr_gen.tune`, then `--gains out/tune/gains.toml`."))
+        if any(e["metrics"].get("wheel_slipped") for e in entries.values()):
+            notes.append("Where a run says it slips, the traction a wheel needs exceeds mu times its static load: "
+                         "a real robot's wheel would slide there (the rigid model keeps rolling).")
+        write_metrics_json(entries, tmp / "metrics.json")
+        md = format_metrics_md(entries, kinds, _header(s, p, gains_source, params_source, path_used), notes)
+        (tmp / "metrics.md").write_text(md, encoding="utf-8")
+
+        out.mkdir(parents=True, exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            shutil.move(str(f), str(out / f.name))  # a rename when on the same file system
+        return entries
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
