@@ -95,14 +95,15 @@ def test_a_short_run_writes_plots_and_metrics(tmp_path, capsys, gains_file):
         assert e["config"]["seed"] == 5
         m = e["metrics"]
         assert {"max_abs_alpha_rad", "max_traction_over_load", "wheel_slipped", "max_torque_Nm"} <= set(m)
-        assert m["normal_load"] == "static"
+        assert m["normal_load"] == "derived"
+        assert {"min_normal_load_N", "wheel_lifted"} <= set(m)
     assert data["7.1"]["paper"]["max_abs_alpha_rad"] == 0.47
     assert {"settling_time_s", "settling_band"} <= set(data["7.1"]["metrics"])
     assert {"max_abs_yaw_rate_error_rad_s", "recovery_time_s"} <= set(data["7.2"]["metrics"])
     assert {"final_distance_m", "arrival_time_s"} <= set(data["7.3a"]["metrics"])
     assert {"mean_distance_m", "yaw_setpoint_continuous"} <= set(data["7.4cw"]["metrics"])
     md = (out / "metrics.md").read_text()
-    assert "| 7.3a | Fig. 12a | reaches the target" in md and "static" in md
+    assert "| 7.3a | Fig. 12a | reaches the target" in md and "normal load" in md
     assert all(p.stat().st_size > 10_000 for p in out.glob("*.png"))
     assert "7.4cw" in capsys.readouterr().out
 

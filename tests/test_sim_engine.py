@@ -3,7 +3,7 @@
 Layers: cross-method agreement (C fast path against the Python fallback with the
 reference planner, to 1e-9; the float planner against Planner.update, to 1e-12; the
 fixed-step RK4 closed loop against solve_ivp at rtol 1e-10); physics (mirror symmetry of
-the closed loop; static wheel loads at rest); behaviours (a fall or a divergence is
+the closed loop; wheel loads at rest); behaviours (a fall or a divergence is
 reported, not raised; impulses have the stated period, width and bounds; the same seed
 gives the same run); the stabilizing example gains checked on the linear loops.
 """
@@ -31,7 +31,9 @@ from twddr_gen.simulate import (
     rng_for,
     run_scenario,
     simulate,
+    derived_wheel_loads,
     static_wheel_loads,
+    wheel_slip_ratio,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
 from twddr_gen.simulate.engine import substeps
@@ -150,17 +152,29 @@ def test_closed_loop_mirror_symmetry():
     assert np.abs(a.states[:, 1]).max() > 1.0
 
 
-def test_static_wheel_loads_and_no_traction_at_rest():
-    """(m/2 + M) g per wheel = 14.71 N; at upright rest no traction is needed."""
+def test_wheel_loads_at_rest_and_no_traction():
+    """(m/2 + M) g per wheel = 14.71 N at upright rest, static and derived alike; at rest no
+    traction is needed and no wheel lifts."""
     loads = static_wheel_loads(np.zeros((3, 7)), np.zeros((3, 4)), DEFAULT)
     np.testing.assert_allclose(loads, (0.5 * 2.575 + 0.2121) * 9.81, rtol=1e-12)
+    np.testing.assert_allclose(derived_wheel_loads(np.zeros((3, 7)), np.zeros((3, 4)), DEFAULT), loads, rtol=1e-12)
     run = simulate(Cascade(EXAMPLE_GAINS), 0.2)
-    assert run.wheel_loads_kind == "static"
-    assert np.abs(run.ground_forces).max() < 1e-12 and not run.slipped.any()
+    assert run.wheel_loads_kind == "derived"
+    assert np.abs(run.ground_forces).max() < 1e-12 and not run.slipped.any() and not run.lifted.any()
+    np.testing.assert_allclose(run.wheel_loads, loads[0, 0], rtol=1e-12)
+
+
+def test_slip_ratio_shares_the_lateral_force_by_load():
+    """sqrt(F_t^2 + (F_lat N_i / sum N)^2) / (mu N_i); a wheel without load that needs force: inf."""
+    forces = np.array([[3.0, 4.0, 10.0], [1.0, 0.0, 0.0]])
+    loads = np.array([[10.0, 30.0], [-1.0, 20.0]])
+    r = wheel_slip_ratio(forces, loads, 0.5)
+    np.testing.assert_allclose(r[0], [np.hypot(3.0, 2.5) / 5.0, np.hypot(4.0, 7.5) / 15.0], rtol=1e-12)
+    assert r[1, 0] == np.inf and r[1, 1] == 0.0
 
 
 def test_slip_flag_follows_mu():
-    """7.2's yaw-torque pulses need more traction than mu = 1 of the static load gives;
+    """7.2's yaw-torque pulses need more traction than mu = 1 of the wheel loads gives;
     with mu = 1000 nothing slips; the ratio scales as 1/mu."""
     s = SimSettings(gains=EXAMPLE_GAINS)
     sc = build_scenario("7.2", s)

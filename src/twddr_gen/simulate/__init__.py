@@ -23,7 +23,8 @@ Example
 """
 
 from .disturbances import ImpulseTrain, rng_for
-from .engine import ScalarPlanner, Trajectory, simulate, static_wheel_loads
+from .engine import (ScalarPlanner, Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
+                     wheel_slip_ratio)
 from .example_gains import EXAMPLE_GAINS
 from .metrics import PAPER_CLAIMS, compute_metrics
 from .runner import expand_scenarios, run_experiments
@@ -59,5 +60,7 @@ __all__ = [
     "run_experiments",
     "run_scenario",
     "simulate",
+    "derived_wheel_loads",
     "static_wheel_loads",
+    "wheel_slip_ratio",
 ]

@@ -31,10 +31,10 @@ the state stops being finite; :attr:`Trajectory.message` says when ("fell at t =
 3.41 s").
 
 Ground forces: after the run the generated constraint forces (traction per wheel,
-total lateral) are evaluated at every sample from the logged state and held input, and
-compared with mu times the normal load of each wheel. The normal load used here is the
-**static** load :math:`(m/2 + M) g` (:func:`static_wheel_loads`); the dynamic loads are
-derived later (issue 5) and replace that one function (``wheel_loads=``).
+total lateral) and the derived normal loads (``derive/loads.py``) are evaluated at every
+sample from the logged state and held input. A wheel **lifts** where its load is below
+zero and **slips** where the horizontal force it needs exceeds mu times its load
+(:func:`wheel_slip_ratio`).
 """
 
 from __future__ import annotations
@@ -56,7 +56,9 @@ from ..planner import Planner, PlannerSettings, Target, wind_up
 
 __all__ = [
     "WheelLoads",
+    "derived_wheel_loads",
     "static_wheel_loads",
+    "wheel_slip_ratio",
     "ScalarPlanner",
     "Trajectory",
     "simulate",
@@ -75,15 +77,46 @@ def static_wheel_loads(
 ) -> NDArray[np.float64]:
     r"""STATIC normal load on each wheel [N]: :math:`N_L = N_R = (m/2 + M)\,g`, shape (n, 2).
 
-    This is the load at upright rest, the same at every sample: it ignores the load
-    transfer in turns and under acceleration. It stands in for the derived wheel loads
-    until the derivation emits them (issue 5); everything that compares traction with
-    friction calls this one function, passed as ``wheel_loads``, so that swapping it is
-    one change. Metrics built on it say "static".
+    The load at upright rest, the same at every sample: it ignores the load transfer in
+    turns and under acceleration. For comparison only (``wheel_loads=static_wheel_loads``);
+    the default is :func:`derived_wheel_loads`. Metrics built on it say "static".
     """
     n = np.asarray(states).shape[0]
     w = (0.5 * params.m + params.M) * params.g
     return np.full((n, 2), w)
+
+
+def derived_wheel_loads(
+    states: NDArray[np.float64], inputs: NDArray[np.float64], params: Params
+) -> NDArray[np.float64]:
+    """Normal load on each wheel [N] from the derived model (``model.wheel_loads``), shape (n, 2).
+
+    Includes the load transfer in turns (centripetal and gyroscopic roll moments) and
+    under pitch motion; a value below zero means the wheel would lift.
+    """
+    return np.asarray(model.wheel_loads(states, inputs, params), dtype=float).reshape(-1, 2)
+
+
+def wheel_slip_ratio(forces: NDArray[np.float64], loads: NDArray[np.float64], mu: float) -> NDArray[np.float64]:
+    r"""Horizontal force each wheel needs over what friction can give, shape (n, 2).
+
+    .. math:: \frac{\sqrt{F_{t,i}^2 + F_{l,i}^2}}{\mu N_i}, \qquad
+              F_{l,i} = F_{lat} \frac{N_i}{N_L + N_R},
+
+    with the traction :math:`F_{t,i}` of each wheel and the total lateral force
+    :math:`F_{lat}` shared in proportion to the loads (the rigid model leaves the split
+    undetermined; this is the split that loads both wheels equally close to sliding).
+    A wheel with no load (:math:`N_i \le 0`) gets ``inf`` if it needs any force.
+    """
+    forces = np.asarray(forces, dtype=float)
+    loads = np.asarray(loads, dtype=float)
+    total = loads.sum(axis=1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(total > 0, np.clip(loads, 0.0, None) / total, 0.5)
+        horizontal = np.hypot(forces[:, :2], forces[:, 2:3] * share)
+        ratio = np.where(loads > 0, horizontal / (mu * np.where(loads > 0, loads, 1.0)),
+                         np.where(horizontal > 0, np.inf, 0.0))
+    return ratio
 
 
 def substeps(sample_time_s: float, max_step_s: float) -> int:
@@ -216,14 +249,17 @@ class Trajectory:
     ground_forces : ndarray (n, 3)
         Generated constraint forces ``traction_L, traction_R, lateral`` [N].
     wheel_loads : ndarray (n, 2)
-        Normal load per wheel used for the slip check [N] (static, see
-        :func:`static_wheel_loads`, unless another ``wheel_loads`` was passed).
+        Normal load per wheel [N] (derived, :func:`derived_wheel_loads`, unless another
+        ``wheel_loads`` was passed).
     wheel_loads_kind : str
-        ``"static"`` or the name of the function used.
+        ``"derived"``, ``"static"`` or the name of the function used.
     traction_over_load : ndarray (n, 2)
-        ``|traction| / (mu load)`` per wheel; above 1 the wheel would slip.
+        Horizontal force needed over ``mu`` times the load, per wheel
+        (:func:`wheel_slip_ratio`); above 1 the wheel would slip.
     slipped : ndarray (n,) of bool
-        Some wheel's traction exceeds ``mu`` times its load.
+        Some wheel needs more than ``mu`` times its load.
+    lifted : ndarray (n,) of bool
+        Some wheel's load is below zero (it would leave the ground).
     fell : bool
         The run ended because ``|alpha| > pi/2`` or a non-finite state.
     fall_time_s : float or None
@@ -256,6 +292,7 @@ class Trajectory:
     mu: float
     traction_over_load: NDArray[np.float64]
     slipped: NDArray[np.bool_]
+    lifted: NDArray[np.bool_]
     fell: bool
     fall_time_s: float | None
     end_reason: str
@@ -337,7 +374,7 @@ def simulate(
     mu: float = 1.0,
     use_c: bool | None = None,
     planner_impl: str = "auto",
-    wheel_loads: WheelLoads = static_wheel_loads,
+    wheel_loads: WheelLoads = derived_wheel_loads,
     progress: Callable[[float, float], None] | None = None,
     progress_every_s: float = 5.0,
 ) -> Trajectory:
@@ -374,7 +411,8 @@ def simulate(
         ``"auto"``: :class:`ScalarPlanner` for a plain :class:`Planner`, the planner's
         own ``update`` for a subclass. ``"reference"`` always uses ``update``.
     wheel_loads : callable
-        Normal loads per wheel for the slip check; :func:`static_wheel_loads` by default.
+        Normal loads per wheel for the lift and slip checks; :func:`derived_wheel_loads`
+        (the derived model) by default.
     progress : callable, optional
         ``progress(t_s, duration_s)`` called every ``progress_every_s`` simulated seconds.
 
@@ -527,9 +565,9 @@ def simulate(
         forces = np.asarray(model.constraint_forces(states[:end], inputs, params), dtype=float).reshape(end, 3)
     else:
         forces = np.zeros((0, 3))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.abs(forces[:, :2]) / (mu * loads)
+    ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
     slipped = (ratio > 1.0).any(axis=1) if end > 0 else np.zeros(0, bool)
+    lifted = (loads < 0.0).any(axis=1) if end > 0 else np.zeros(0, bool)
     lim = cascade.torque_limit_Nm
     if lim is None:
         saturated = np.zeros(end, dtype=bool)
@@ -548,7 +586,8 @@ def simulate(
     else:
         message = f"upright for the whole {n * ts:g} s"
     sim_s = float(t[-1])
-    kind = "static" if wheel_loads is static_wheel_loads else getattr(wheel_loads, "__name__", "custom")
+    kind = {static_wheel_loads: "static", derived_wheel_loads: "derived"}.get(
+        wheel_loads, getattr(wheel_loads, "__name__", "custom"))
     return Trajectory(
         t=t,
         states=states,
@@ -567,6 +606,7 @@ def simulate(
         mu=float(mu),
         traction_over_load=ratio,
         slipped=slipped,
+        lifted=lifted,
         fell=reason != "completed",
         fall_time_s=fall_time,
         end_reason=reason,

@@ -28,9 +28,13 @@ Definitions (every key carries its unit):
     the largest change of :math:`\theta_{des}` between samples, and whether that change
     stayed below :math:`\pi/2` (a jump of the unwound atan2 would be about :math:`2\pi`).
 ``max_traction_over_load``, ``wheel_slipped``, ``first_slip_s``
-    Largest :math:`|F_{traction}| / (\mu N)` over both wheels, whether it exceeded 1,
-    and when first. :math:`N` is the **static** load :math:`(m/2 + M) g` per wheel
-    (``normal_load`` = ``"static"``) until the wheel loads are derived (issue 5).
+    Largest horizontal ground force a wheel needs over :math:`\mu N` (traction and its
+    share of the lateral force, :func:`~twddr_gen.simulate.engine.wheel_slip_ratio`),
+    whether it exceeded 1, and when first. :math:`N` is the derived normal load
+    (``normal_load`` = ``"derived"``).
+``min_normal_load_N``, ``wheel_lifted``, ``first_lift_s``
+    Smallest normal load on either wheel, whether it went below zero (the wheel would
+    leave the ground), and when first.
 ``max_torque_Nm``
     Largest :math:`|\tau_L|, |\tau_R|`.
 """
@@ -220,6 +224,10 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
     m["max_traction_over_load"] = _r(float(np.nanmax(ratio)) if ratio.size else 0.0)
     m["wheel_slipped"] = bool(traj.slipped.any())
     m["first_slip_s"] = _r(float(ts[np.argmax(traj.slipped)])) if traj.slipped.any() else None
+    loads = traj.wheel_loads
+    m["min_normal_load_N"] = _r(float(loads.min())) if loads.size else None
+    m["wheel_lifted"] = bool(traj.lifted.any())
+    m["first_lift_s"] = _r(float(ts[np.argmax(traj.lifted)])) if traj.lifted.any() else None
     m["normal_load"] = traj.wheel_loads_kind
     m["mu"] = traj.mu
 
@@ -325,8 +333,9 @@ def format_metrics_md(
         keys = _MD_KEYS.get(kinds[rid], ())
         ours = [e["message"].split(" (")[0].split(";")[0]]
         ours += [f"{k} = {_fmt(m.get(k))}" for k in keys if k in m]
-        ours.append(f"max traction/load (static) = {_fmt(m.get('max_traction_over_load'))}"
-                    + (" (slips)" if m.get("wheel_slipped") else ""))
+        ours.append(f"max force/(mu load) = {_fmt(m.get('max_traction_over_load'))}"
+                    + (" (slips)" if m.get("wheel_slipped") else "")
+                    + (f"; a wheel lifts (min load {_fmt(m.get('min_normal_load_N'))} N)" if m.get("wheel_lifted") else ""))
         lines.append(
             f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {'; '.join(ours)} | "
             f"{e['verdict']} | {e['wall_s']:.3g} | {e['realtime_factor']:.0f} |"
@@ -334,8 +343,9 @@ def format_metrics_md(
     lines.append("")
     lines += ["Definitions: settling and recovery use a band of 2 % of each pulse's peak deviation "
               "(at least 1 mrad or 1 mrad/s) held until the next pulse; arrival is the first time within "
-              "rho_x of the target; traction/load compares each wheel's traction with mu times its "
-              "**static** load (m/2 + M) g (dynamic wheel loads come later). Full definitions: "
+              "rho_x of the target; force/(mu load) compares the horizontal force each wheel needs "
+              "(traction and its share of the lateral force) with mu times its derived normal load; "
+              "a wheel lifts where its load is below zero. Full definitions: "
               "`twddr_gen.simulate.metrics`.", ""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]

@@ -142,8 +142,11 @@ def run_experiments(
                 "The project's recommended gains come from the tuner: "
                 "`python -m twddr_gen.tune`, then `--gains out/tune/gains.toml`."))
         if any(e["metrics"].get("wheel_slipped") for e in entries.values()):
-            notes.append("Where a run says it slips, the traction a wheel needs exceeds mu times its static load: "
+            notes.append("Where a run says it slips, the force a wheel needs exceeds mu times its normal load: "
                          "a real robot's wheel would slide there (the rigid model keeps rolling).")
+        if any(e["metrics"].get("wheel_lifted") for e in entries.values()):
+            notes.append("Where a run says a wheel lifts, its derived normal load went below zero: a real "
+                         "robot would tip onto one wheel there (the model keeps both on the ground).")
         write_metrics_json(entries, tmp / "metrics.json")
         md = format_metrics_md(entries, kinds, _header(s, p, gains_source, params_source, path_used), notes)
         (tmp / "metrics.md").write_text(md, encoding="utf-8")
