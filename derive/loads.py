@@ -24,7 +24,7 @@ from sympy.physics.mechanics import dynamicsymbols
 
 from .kinematics import rot_y, rot_z, vee
 from .symbols import (ACCEL, F_d, I_x, I_y, I_z, J, K, M, STATE, alpha, c, d, g, gamma_L,
-                      gamma_R, L, m, r, s, sd, t, tau_L, tau_R, tau_d, theta, to_plain, v, w, a, x, y)
+                      gamma_R, L, m, r, s, t, tau_L, tau_R, tau_d, theta, to_plain, v, w, a, x, y)
 from .trig import reduce_trig
 
 z, phi = dynamicsymbols("z phi", real=True)

@@ -1,7 +1,7 @@
 """Tests of the cascade of paper Fig. 9, src/twddr_gen/cascade.py.
 
-Layers: TrackingPID is PID (identical outputs and states, exact equality) plus a
-``track`` that reproduces PID's own saturation exactly; the loop signs and the mixing
+Layers: PID.update equals its documented form and ``PID.track`` reproduces PID's own
+saturation exactly; the loop signs and the mixing
 of CONVENTIONS.md on single samples; loops switched off; the per-wheel torque limit
 and its anti-windup as behaviours; argument validation.
 """
@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, TrackingPID, as_loop_gains
+from twddr_gen.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, as_loop_gains
 from twddr_gen.gains import TABLE1, LoopGains
 from twddr_gen.pid import PID, PIDGains
 
@@ -27,29 +27,47 @@ def _sequence(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return rng.normal(0.0, 1.0, n), np.cumsum(rng.normal(0.0, 0.1, n))
 
 
+def _reference_pid(gains, ts, limits, mode, tt, r, y):
+    """The PID of pid.py's docstring written out plainly: P on the error, forward-Euler I,
+    backward-Euler filtered D on the measurement, saturation, then anti-windup."""
+    i = d = 0.0
+    yp = y[0]
+    out = []
+    for rk, yk in zip(r, y):
+        e = rk - yk
+        d = (gains.derivative_filter_s * d - gains.kd * (yk - yp)) / (gains.derivative_filter_s + ts)
+        v = gains.kp * e + i + d
+        u = v if limits is None else min(max(v, limits[0]), limits[1])
+        di = gains.ki * ts * e
+        if mode == "back-calculation":
+            di += ts / tt * (u - v)
+        elif mode == "clamping" and u != v and di * (v - u) > 0:
+            di = 0.0
+        i += di
+        yp = yk
+        out.append(u)
+    return np.array(out)
+
+
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("limits", [None, (-2.0, 1.5)])
-def test_tracking_pid_update_is_pid_update(mode, limits):
-    """Same outputs, integrator, derivative and last terms as PID, bit for bit (==)."""
-    ref = PID(GAINS, 1e-3, output_limits=limits, anti_windup=mode)
-    fast = TrackingPID(GAINS, 1e-3, output_limits=limits, anti_windup=mode)
+def test_pid_update_is_the_documented_form(mode, limits):
+    """PID.update (precomputed constants) equals the plain form of its docstring (1e-12)."""
+    pid = PID(GAINS, 1e-3, output_limits=limits, anti_windup=mode)
     r, y = _sequence(2000, 7)
-    for k in range(len(r)):
-        if k == 900:  # a reset in the middle, bumpless
-            ref.reset(measurement=y[k], output=0.3, setpoint=r[k])
-            fast.reset(measurement=y[k], output=0.3, setpoint=r[k])
-        assert fast.update(r[k], y[k]) == ref.update(r[k], y[k])
-        assert fast.integral == ref.integral
-        assert fast.derivative == ref.derivative
-    assert fast.last_terms == ref.last_terms
+    got = np.array([pid.update(rk, yk) for rk, yk in zip(r, y)])
+    ref = _reference_pid(GAINS, 1e-3, limits, mode, pid.tracking_time_s, r, y)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+    if limits is not None:
+        assert np.any(got == limits[0]) or np.any(got == limits[1])
 
 
 @pytest.mark.parametrize("mode", ("back-calculation", "clamping"))
 def test_track_reproduces_pid_own_saturation(mode):
-    """An unlimited TrackingPID told sat(v) behaves exactly like a PID saturating itself."""
+    """An unlimited PID told sat(v) through track() behaves exactly like a PID saturating itself."""
     lo, hi = -1.0, 0.8
     ref = PID(GAINS, 1e-3, output_limits=(lo, hi), anti_windup=mode)
-    trk = TrackingPID(GAINS, 1e-3, anti_windup=mode)
+    trk = PID(GAINS, 1e-3, anti_windup=mode)
     r, y = _sequence(3000, 3)
     r = 3.0 * r  # saturate often
     saturated = 0

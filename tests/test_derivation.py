@@ -14,7 +14,7 @@ import twddr_gen.model as model
 from twddr_gen.params import DEFAULT, PARAM_NAMES
 
 from derive import kinematics, lagrange, linearize
-from derive.symbols import ACCEL, INPUT, STATE, params
+from derive.symbols import INPUT, STATE, params
 
 RNG = np.random.default_rng(20261213)
 

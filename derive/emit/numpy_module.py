@@ -1,6 +1,5 @@
 """Printer of ``generated/twddr_model.py``: NumPy (batched) and ``math`` (one state) code."""
 
-import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 

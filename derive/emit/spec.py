@@ -7,7 +7,6 @@ of :mod:`derive.symbols`).
 
 from dataclasses import dataclass
 
-import sympy as sp
 
 from twddr_gen.params import PARAM_DOCS, PARAM_NAMES
 

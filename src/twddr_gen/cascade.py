@@ -34,7 +34,7 @@ Motor torque limit (off by default, as in the paper)
 With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque is clipped to
 :math:`[-\tau_{max}, \tau_{max}]`. The torques actually applied define the applied
 :math:`u_s = \tau_L^s + \tau_R^s` and :math:`\varphi_s = \tau_R^s - \tau_L^s`; the pitch
-and yaw-rate PIDs are told these (through :meth:`TrackingPID.track`) so that their
+and yaw-rate PIDs are told these (through :meth:`~twddr_gen.pid.PID.track`) so that their
 integrators do not wind up (back-calculation or clamping, as each PID is configured).
 The velocity loop's integrator is not told: its output is a pitch set point, which no
 actuator limits. Cascade anti-windup of the outer loop is left to the profiles work
@@ -53,7 +53,7 @@ from typing import Any, NamedTuple
 
 from .gains import TABLE1, LoopGains
 from .loops import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
-from .pid import DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains, PIDTerms
+from .pid import DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
 
 __all__ = [
     "PITCH_SIGN",
@@ -61,7 +61,6 @@ __all__ = [
     "YAW_RATE_SIGN",
     "TABLE1",
     "CascadeOutput",
-    "TrackingPID",
     "Cascade",
     "as_loop_gains",
 ]
@@ -99,95 +98,6 @@ class CascadeOutput(NamedTuple):
     phi: float  #: applied tau_R - tau_L [N m]
     alpha_ref: float  #: pitch set point from the velocity loop [rad]
     saturated: bool  #: a wheel torque was clipped this sample
-
-
-class TrackingPID(PID):
-    r"""A :class:`~twddr_gen.pid.PID` that can be told the output an actuator really applied.
-
-    Two additions to :class:`~twddr_gen.pid.PID`, nothing else changes:
-
-    * :meth:`track`. :meth:`PID.update` saturates only against its own
-      ``output_limits``. In the cascade the limit acts on the wheel torques, a mix of two
-      PIDs' outputs, so the saturated value is known only after both have run.
-      :meth:`track` then corrects the integrator update of the sample just taken, as
-      :meth:`PID.update` would have with that saturated output: back-calculation adds
-      :math:`\frac{T_s}{T_t}(u^{applied}_k - v_k)`; clamping undoes the sample's
-      :math:`K_I T_s e_k` when it drives further into the saturation; ``"none"`` does
-      nothing.
-    * :meth:`update` is the same arithmetic as :meth:`PID.update`, operation for
-      operation (``tests/test_cascade.py`` checks identical outputs and states over
-      random sequences in every anti-windup mode, with and without limits), with the
-      per-sample constants precomputed and the :class:`~twddr_gen.pid.PIDTerms` record
-      built only when :attr:`last_terms` is read: 0.25 us a sample instead of 0.6 us,
-      which is what lets the closed loop run 200 times faster than real time.
-    """
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        g = self.gains
-        ts = self.sample_time
-        self._kp = g.kp
-        self._ki_ts = g.ki * ts
-        self._ts_over_tt = ts / self.tracking_time_s
-        self._mode = {"back-calculation": 1, "clamping": 2}.get(self.anti_windup, 0)
-        self._lims = self.output_limits
-        self._raw = tuple(self._last)
-
-    def reset(self, measurement: float | None = None, output: float = 0.0,
-              setpoint: float | None = None) -> None:
-        super().reset(measurement, output, setpoint)
-        self._raw = tuple(self._last)
-
-    @property
-    def last_terms(self) -> PIDTerms:
-        """P, I, D, unsaturated and saturated output of the last :meth:`update`."""
-        return PIDTerms(*self._raw)
-
-    def update(self, setpoint: float, measurement: float) -> float:
-        """As :meth:`PID.update` (same operations, same result)."""
-        r = float(setpoint)
-        y = float(measurement)
-        yp = self._y_prev
-        if yp is None:
-            yp = y
-        e = r - y
-        p = self._kp * e
-        d = self._d_keep * self._derivative - self._d_gain * (y - yp)
-        i = self._integral
-        v = p + i + d
-        lims = self._lims
-        if lims is None:
-            u = v
-        else:
-            u = min(max(v, lims[0]), lims[1])
-        di = self._ki_ts * e
-        mode = self._mode
-        if mode == 1:
-            di += self._ts_over_tt * (u - v)
-        elif mode == 2:
-            if u != v and di * (v - u) > 0.0:
-                di = 0.0
-        self._integral = i + di
-        self._derivative = d
-        self._y_prev = y
-        self._raw = (p, i, d, v, u)
-        return u
-
-    step = update
-
-    def track(self, applied: float) -> None:
-        """Tell the PID that ``applied`` (not its own output) acted this sample."""
-        p, i, d, v, u = self._raw
-        applied = float(applied)
-        if applied == u:
-            return
-        if self._mode == 1:
-            self._integral += self._ts_over_tt * (applied - u)
-        elif self._mode == 2:
-            di = self._integral - i
-            if di * (v - applied) > 0.0:
-                self._integral = i
-        self._raw = (p, i, d, v, applied)
 
 
 class Cascade:
@@ -235,9 +145,9 @@ class Cascade:
         self.torque_limit_Nm: float | None = torque_limit_Nm
         self.velocity_loop: bool = bool(velocity_loop)
         self.yaw_rate_loop: bool = bool(yaw_rate_loop)
-        self.pitch_pid = TrackingPID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
-        self.velocity_pid = TrackingPID(self.gains.velocity, sample_time_s, anti_windup=anti_windup)
-        self.yaw_rate_pid = TrackingPID(self.gains.yaw_rate, sample_time_s, anti_windup=anti_windup)
+        self.pitch_pid = PID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
+        self.velocity_pid = PID(self.gains.velocity, sample_time_s, anti_windup=anti_windup)
+        self.yaw_rate_pid = PID(self.gains.yaw_rate, sample_time_s, anti_windup=anti_windup)
         self.sample_time_s: float = self.pitch_pid.sample_time
         self._pitch = self.pitch_pid.update
         self._velocity = self.velocity_pid.update if self.velocity_loop else None
