@@ -43,7 +43,9 @@ with :math:`w = -y` (derivative on the measurement, the default, as ``pid.PID``)
 Plant facts on Table 1's parameters (tested in ``tests/test_loops.py``): the pitch plant
 :math:`\alpha/u = -35.8\,s / ((s + 768.6)(s - 3.99)(s + 3.95))` has one unstable pole
 and a zero at the origin, which cancels the pitch PID's integrator (a constant torque
-balanced by friction gives a constant speed at :math:`\alpha = 0`). With the pitch loop
+balanced by friction gives a constant speed at :math:`\alpha = 0`). So a PD alone cannot
+balance this model, whatever its gains (the closed-loop polynomial keeps the plant's
+negative constant term): the integrator is what stabilizes it. With the pitch loop
 closed that cancelled mode is the drift of :math:`v`, and :math:`v/\alpha_{ref}`
 integrates; it also has the right-half-plane zero of :math:`v/u` at +4.17 rad/s (the
 wheels move back before the robot can lean forward). The yaw-rate plant is first order,

@@ -1,0 +1,164 @@
+"""PID loop analysis and design for the three loops of paper Fig. 9 (issue 4).
+
+Modules
+-------
+analysis
+    One loop under one gain set: stability (poles and Nyquist count), margins both ways,
+    Ms, step metrics, hidden modes, sampled-data check.
+design
+    :class:`Targets`, :func:`check_targets`, :func:`design_gains` (staged ITAE
+    minimization with the targets as constraints), :func:`analyse_gains`.
+report
+    Figures and ``report.md``; :class:`Section` for extra report sections.
+__main__
+    The CLI, ``python -m twddr_gen.tune``.
+
+Programmatic use::
+
+    from twddr_gen.tune import run_tune, write_outputs, Section
+    result = run_tune()                              # Table 1 params and gains
+    write_outputs(result, "out/tune", extra_sections=[Section("Title", "markdown")])
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from ..gains import TABLE1, LoopGains, write_gains
+from ..params import DEFAULT, Params
+from .analysis import LoopAnalysis, Margins, StepMetrics, analyse_loop
+from .design import Design, TargetCheck, Targets, analyse_gains, check_targets, design_gains
+from .report import Section, TuneResult, loop_figures, render_report
+
+__all__ = [
+    "Targets",
+    "TargetCheck",
+    "LoopAnalysis",
+    "Margins",
+    "StepMetrics",
+    "Design",
+    "Section",
+    "TuneResult",
+    "analyse_loop",
+    "analyse_gains",
+    "check_targets",
+    "design_gains",
+    "run_tune",
+    "write_outputs",
+]
+
+
+def run_tune(params: Params | None = None, targets: Targets | None = None, baseline: LoopGains | None = None,
+             baseline_label: str = "Table 1", params_source: str = "Table 1 (defaults)",
+             defaulted: Sequence[str] = (),
+             progress: Callable[[str], None] | None = None) -> TuneResult:
+    """Analyse a baseline gain set (Table 1 by default), then design gains; no files written.
+
+    Parameters
+    ----------
+    params : Params, optional
+        Robot parameters; Table 1 by default.
+    targets : Targets, optional
+    baseline : LoopGains, optional
+        Gains to analyse first and to start the design from; :data:`twddr_gen.gains.TABLE1`.
+    baseline_label : str
+        Their name in the report.
+    params_source, defaulted
+        For the report: where the parameters came from and which keys were defaulted.
+    progress : callable, optional
+        Called with one line of text per finished loop analysis and design stage.
+
+    Raises
+    ------
+    twddr_gen.loops.LoopPlantError
+        A loop plant is uncontrollable (or a PID improper).
+    """
+    from ..model import model_id
+
+    params = params or DEFAULT
+    targets = targets or Targets()
+    baseline = baseline or TABLE1
+    say = progress or (lambda line: None)
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    analyses, checks = analyse_gains(baseline, params, targets, baseline_label)
+    seconds["analysis"] = time.perf_counter() - t0
+    for a in analyses:
+        if a.stable:
+            m = a.margins
+            gm = f"GM up {m.gm_up_db:.1f} dB" if m.gm_up != float("inf") else "GM up inf"
+            if m.gm_down is not None:
+                gm += f", GM down {m.gm_down_db:.1f} dB"
+            text = (f"stable, PM {m.pm:.1f} deg at {m.w_pm:.3g} rad/s, {gm}, Ms {m.ms:.3g}"
+                    + (f", UNSTABLE when sampled (|z| = {a.sampled_radius:.3g})" if a.sampled_radius >= 1 else ""))
+        else:
+            text = f"UNSTABLE (closed-loop poles up to Re = {max(a.poles.real):.3g} 1/s)"
+        say(f"{a.loop.name}: {baseline_label} gains: {text}")
+    t1 = time.perf_counter()
+    design = design_gains(params, targets, baseline, progress=lambda loop, msg: say(f"{loop}: {msg}"))
+    seconds["design"] = time.perf_counter() - t1
+    for dl in design.loops:
+        a = dl.analysis
+        m = a.margins_sampled
+        fails = [c for c in dl.checks if not c.ok]
+        status = "meets every target" if not fails else "FAILS " + "; ".join(c.text for c in fails)
+        say(f"{dl.loop}: designed kp={dl.gains.kp:.4g} ki={dl.gains.ki:.4g} kd={dl.gains.kd:.4g}: "
+            f"PM {m.pm:.1f} deg, Ms {m.ms:.3g}, crossover {a.margins.crossover:.3g} rad/s: {status}")
+    return TuneResult(params, params_source, tuple(defaulted), targets, baseline_label, baseline, analyses,
+                      checks, design, seconds, model_id())
+
+
+def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Sequence[Section] = (),
+                  command: str = "python -m twddr_gen.tune") -> Path:
+    """Write ``report.md``, the PNGs and ``gains.toml`` into ``out_dir``, all or nothing.
+
+    Everything is written into a temporary directory beside ``out_dir`` and moved into
+    place at the end; an existing ``out_dir`` is replaced only then. On any error the
+    temporary directory is removed and ``out_dir`` is left as it was.
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"--out {out_dir} exists and is not a directory")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700
+        t0 = time.perf_counter()
+        figures = {}
+        for b, dl in zip(result.baseline, result.design.loops):
+            figures[dl.loop] = loop_figures([b, dl.analysis], tmp, dl.loop)
+        d = result.design
+        tg = result.targets
+        comment = (f"Designed by `{command}` for {result.params_source}.\n"
+                   f"Targets: PM >= {tg.pm_deg:g} deg, GM >= {tg.gm_db:g} dB, Ms <= {tg.ms:g}, "
+                   f"crossover ratio >= {tg.crossover_ratio:g}, pitch settling < {tg.pitch_settling_s:g} s, "
+                   f"T_s = {tg.sample_time_s:g} s.\n"
+                   + ("Every target met." if d.met else
+                      "NOT every target met: " + "; ".join(f"{c.loop} {c.text}" for c in d.failures())))
+        write_gains(tmp / "gains.toml", d.gains, comment=comment)
+        result.seconds["report"] = time.perf_counter() - t0
+        text = render_report(result, figures, extra_sections, "gains.toml", command)
+        (tmp / "report.md").write_text(text, encoding="utf-8")
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            os.replace(out_dir, old)
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

@@ -1,0 +1,168 @@
+"""``python -m twddr_gen.tune``: analyse Table 1's gains, design new ones, write a report.
+
+Usage::
+
+    python -m twddr_gen.tune [--params F] [--out DIR] [--pm DEG] [--gm DB] [--ms X]
+                             [--gains F] [--ratio X] [--settling S] [--sample-time S]
+                             [--max-crossover W] [--quiet]
+
+Writes ``DIR/report.md`` (default ``out/tune``), root-locus, Bode and step PNGs per
+loop and ``DIR/gains.toml`` (the designed gains, in the format
+``python -m twddr_gen.simulate --gains`` reads). Everything is written into a temporary
+directory and moved into place at the end, so ``DIR`` is never half-written.
+
+Exit codes
+----------
+0
+    Done; the designed gains meet every target.
+2
+    Bad input (unreadable or invalid parameter or gain file, a bad option value, an
+    uncontrollable plant, an unusable output directory): one line on stderr, nothing
+    written.
+3
+    Done, but no gains found meet every target: the report and ``gains.toml`` hold the
+    closest gains found, and stderr names each failed target with its value.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import NoReturn, Sequence
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_TARGETS_NOT_MET = 3
+
+PROG = "python -m twddr_gen.tune"
+
+
+class _BadInput(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
+        sys.stderr.write(f"{PROG}: error: {message}; see --help\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _number(name: str, lo: float, hi: float, what: str, lo_open: bool = True):
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} {text!r} is not a number; give {what}") from None
+        ok = math.isfinite(x) and (x > lo if lo_open else x >= lo) and x < hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{name} {text} is out of range; give {what}")
+        return x
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description=(
+        "Analyse the three PID loops of the two-wheeled robot (pitch, forward velocity, yaw rate) "
+        "with Table 1's gains on the linear model, design gains that meet the targets, and write "
+        "report.md, PNGs and gains.toml."),
+        epilog="Exit codes: 0 every target met; 2 bad input (one line on stderr, nothing written); "
+               "3 no gains meet every target (closest written, failures on stderr).")
+    p.add_argument("--params", metavar="F", help="TOML parameter file (default: paper Table 1)")
+    p.add_argument("--out", metavar="DIR", default="out/tune", help="output directory (default: out/tune)")
+    p.add_argument("--gains", metavar="F", help="gain file to analyse (and start from) instead of Table 1")
+    p.add_argument("--pm", metavar="DEG", type=_number("--pm", 0, 90, "a phase margin in (0, 90) deg"),
+                   default=45.0, help="minimum phase margin [deg] (default 45)")
+    p.add_argument("--gm", metavar="DB", type=_number("--gm", 0, 60, "a gain margin in (0, 60) dB"),
+                   default=6.0, help="minimum gain margin, both ways where they exist [dB] (default 6)")
+    p.add_argument("--ms", metavar="X", type=_number("--ms", 1, 100, "a peak sensitivity in (1, 100)"),
+                   default=2.0, help="maximum peak sensitivity Ms (default 2)")
+    p.add_argument("--ratio", metavar="X", type=_number("--ratio", 1, 1e3, "a ratio in [1, 1000)", False),
+                   default=5.0, help="minimum pitch/velocity crossover ratio (default 5)")
+    p.add_argument("--settling", metavar="S", type=_number("--settling", 0, 1e3, "a time > 0 s"),
+                   default=1.0, help="maximum pitch settling time [s] (default 1)")
+    p.add_argument("--sample-time", metavar="S", type=_number("--sample-time", 0, 1, "a time in (0, 1) s"),
+                   default=None, help="controller sample time [s] (default 0.001, as twddr_gen.pid)")
+    p.add_argument("--max-crossover", metavar="W", type=_number("--max-crossover", 0, 1e9, "a frequency > 0"),
+                   default=None, help="highest allowed crossover [rad/s] (default pi/(10 T_s))")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (module docstring)."""
+    args = build_parser().parse_args(argv)
+    t_start = time.perf_counter()
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t_start:5.1f} s] {line}", flush=True)
+
+    try:
+        from ..gains import GainsError, load_gains
+        from ..loops import LoopPlantError
+        from ..params import DEFAULT, ParamsError, load_params
+        from ..pid import DEFAULT_SAMPLE_TIME_S
+        from . import run_tune, write_outputs
+        from .design import Targets
+
+        try:
+            targets = Targets(pm_deg=args.pm, gm_db=args.gm, ms=args.ms, crossover_ratio=args.ratio,
+                              pitch_settling_s=args.settling,
+                              sample_time_s=args.sample_time or DEFAULT_SAMPLE_TIME_S,
+                              max_crossover_rad_s=args.max_crossover)
+        except ValueError as exc:
+            raise _BadInput(str(exc)) from None
+        try:
+            if args.params:
+                params, defaulted = load_params(args.params)
+                source = str(args.params)
+            else:
+                params, defaulted, source = DEFAULT, [], "Table 1 (defaults)"
+            baseline, label = None, "Table 1"
+            if args.gains:
+                baseline, label = load_gains(args.gains), f"given ({Path(args.gains).name})"
+                for name, g in baseline:
+                    if g.kd != 0.0 and g.derivative_filter_s <= 0.0:
+                        raise _BadInput(f"{args.gains}: {name}.derivative_filter_s = 0 with kd = {g.kd:g}: "
+                                        "the tuner needs a filtered derivative; give derivative_filter_s > 0")
+        except (ParamsError, GainsError) as exc:
+            raise _BadInput(str(exc)) from None
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise _BadInput(f"--out {out} exists and is not a directory; give a directory")
+        parent = out.parent if str(out.parent) else Path(".")
+        if parent.exists() and not parent.is_dir():
+            raise _BadInput(f"--out {out}: {parent} is not a directory")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _BadInput(f"--out {out}: cannot create {parent} ({exc.strerror})") from None
+
+        try:
+            result = run_tune(params, targets, baseline, label, source, defaulted, progress=say)
+        except LoopPlantError as exc:
+            raise _BadInput(str(exc)) from None
+        command = " ".join(["python -m twddr_gen.tune"] + [shlex.quote(a) for a in
+                                                           (argv if argv is not None else sys.argv[1:])])
+        try:
+            write_outputs(result, out, command=command)
+        except OSError as exc:
+            raise _BadInput(f"--out {out}: cannot write ({exc.strerror or exc})") from None
+    except _BadInput as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return EXIT_BAD_INPUT
+    say(f"wrote {out / 'report.md'}, {out / 'gains.toml'} and 9 PNGs "
+        f"in {time.perf_counter() - t_start:.1f} s")
+    if not result.design.met:
+        for c in result.design.failures():
+            sys.stderr.write(f"{PROG}: target not met: {c.loop}: {c.name}: {c.text} (closest found)\n")
+        return EXIT_TARGETS_NOT_MET
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,444 @@
+"""Figures and the markdown report of ``python -m twddr_gen.tune``.
+
+Extending the report: :func:`render_report` takes ``extra_sections``, a sequence of
+:class:`Section` (title, markdown body), appended after the loop sections and before
+the method. A later closed-loop simulation check (paper 7.1) plugs in there without
+touching this module::
+
+    result = run_tune(...)                      # twddr_gen.tune.run_tune
+    write_outputs(result, out_dir, extra_sections=[Section("Experiment 7.1", body)])
+
+Figures use matplotlib's object API with the Agg canvas (no pyplot, no display).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import control as ct
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..gains import LoopGains
+from ..loops import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
+from ..params import Params
+from .analysis import DISTURBANCE_PULSES, LoopAnalysis, frequency_grid
+from .design import Design, TargetCheck, Targets
+
+__all__ = ["Section", "TuneResult", "loop_figures", "render_report", "fmt_poles"]
+
+_LOOP_TITLES = {
+    "pitch": "Pitch loop: alpha_ref -> u -> alpha",
+    "velocity": "Forward velocity loop: v_ref -> alpha_ref -> v (pitch loop closed)",
+    "yaw_rate": "Yaw-rate loop: theta_dot_ref -> phi -> theta_dot",
+}
+_STYLES = ("-", "--", ":", "-.")
+_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple")
+
+
+@dataclass(frozen=True)
+class Section:
+    """An extra report section: a title (``##`` heading) and a markdown body."""
+
+    title: str
+    body: str
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Everything ``python -m twddr_gen.tune`` computed, for the report and the files.
+
+    Attributes
+    ----------
+    params : Params
+    params_source : str
+        ``"Table 1 (defaults)"`` or the file name.
+    defaulted : tuple of str
+        Parameter keys the file left out (Table 1's values used).
+    targets : Targets
+    baseline_label : str
+        ``"Table 1"`` or the gain file analysed instead.
+    baseline_gains : LoopGains
+    baseline : (pitch, velocity, yaw_rate) LoopAnalysis
+    baseline_checks : tuple of TargetCheck
+    design : Design
+    seconds : dict
+        Wall time per step [s].
+    model_id : str
+    """
+
+    params: Params
+    params_source: str
+    defaulted: tuple[str, ...]
+    targets: Targets
+    baseline_label: str
+    baseline_gains: LoopGains
+    baseline: tuple[LoopAnalysis, ...]
+    baseline_checks: tuple[TargetCheck, ...]
+    design: Design
+    seconds: dict[str, float] = field(default_factory=dict)
+    model_id: str = ""
+
+
+# ------------------------------------------------------------------------------ helpers
+def _f(x: float | None, digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, (float, np.floating)):
+        if math.isnan(x):
+            return "-"
+        if math.isinf(x):
+            return "inf" if x > 0 else "-inf"
+    return f"{x:.{digits}g}"
+
+
+def fmt_poles(poles: np.ndarray, digits: int = 3) -> str:
+    """Closed-loop poles, one of each conjugate pair as ``a±bj``, slowest last."""
+    out = []
+    for p in sorted(np.asarray(poles, complex), key=lambda z: (-abs(z.real), -abs(z.imag))):
+        if p.imag < -1e-9 * max(1.0, abs(p)):
+            continue
+        if abs(p.imag) <= 1e-9 * max(1.0, abs(p)):
+            out.append(_f(p.real, digits))
+        else:
+            out.append(f"{_f(p.real, digits)}±{_f(abs(p.imag), digits)}j")
+    return ", ".join(out)
+
+
+def _cell(text: str) -> str:
+    """A markdown table cell: pipes escaped."""
+    return str(text).replace("|", "\\|")
+
+
+def _table_row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(_cell(c) for c in cells) + " |"
+
+
+def _radius(x: float) -> str:
+    return f"{x:.4f}" if x < 10 else _f(x)
+
+
+def _margin_cells(a: LoopAnalysis, sampled: bool = False) -> list[str]:
+    if not a.stable:
+        return ["-", "-", "-", "-", "-"]
+    m = a.margins_sampled if sampled else a.margins
+    if sampled and not m.valid:
+        return ["n/a", "n/a", "n/a: |L| >= 1 at pi/T_s", "-", "n/a"]
+    up = f"{_f(m.gm_up_db)} @ {_f(m.w_gm_up)}" if math.isfinite(m.gm_up) else "none (inf)"
+    down = f"{_f(m.gm_down_db)} @ {_f(m.w_gm_down)}" if m.gm_down is not None else "none"
+    pm = f"{_f(m.pm)} @ {_f(m.w_pm)}" if m.gain_crossovers else "none"
+    wc = ", ".join(_f(w) for w in m.gain_crossovers) or "-"
+    return [up, down, pm, wc, _f(m.ms)]
+
+
+def _row(a: LoopAnalysis) -> str:
+    g = a.gains
+    stab = ("yes" if a.stable else "**no**") + f" (N={a.nyquist_count}, P={a.open_loop_rhp})"
+    st = a.step
+    step = [_f(st.rise_time), _f(st.settling_time), _f(st.overshoot)] if st else ["-", "-", "-"]
+    cells = [a.loop.name, a.label, _f(g.kp, 4), _f(g.ki, 4), _f(g.kd, 4), _f(g.derivative_filter_s * 1e3),
+             stab] + _margin_cells(a) + step + [fmt_poles(a.poles), _radius(a.sampled_radius)]
+    return _table_row(cells)
+
+
+# ------------------------------------------------------------------------------ figures
+def _save(fig: Figure, path: Path) -> None:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+
+
+def _root_locus(ax, a: LoopAnalysis, zoom: float | None) -> None:
+    L = a.loop_tf
+    gains = np.concatenate([np.logspace(-4, 0, 300, endpoint=False), np.logspace(0, 4, 300)])
+    try:
+        loci = ct.root_locus_map(L, gains=gains).loci
+        ax.plot(loci.real, loci.imag, color="0.55", lw=0.9)
+    except Exception:  # pragma: no cover - a locus that python-control cannot sort
+        pass
+    ax.plot(a.L.poles.real, a.L.poles.imag, "x", color="k", ms=7, label="open-loop poles")
+    if a.L.zeros.size:
+        ax.plot(a.L.zeros.real, a.L.zeros.imag, "o", mfc="none", color="k", ms=7, label="open-loop zeros")
+    cl = a.poles
+    ax.plot(cl.real, cl.imag, "s", color="tab:red" if not a.stable else "tab:blue", ms=6,
+            label="closed-loop poles (current gains)")
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.axhline(0.0, color="k", lw=0.6)
+    pts = np.concatenate([cl, a.L.poles, a.L.zeros])
+    if zoom is None:
+        r = float(np.max(np.abs(pts))) * 1.15 if pts.size else 1.0
+    else:
+        r = zoom
+    inside = pts[np.abs(pts) <= r]
+    right = max(0.35 * r, 1.2 * float(np.max(inside.real))) if inside.size else 0.35 * r
+    ax.set_xlim(-r, right)
+    ax.set_ylim(-0.7 * r, 0.7 * r)
+    ax.set_xlabel("Re s [1/s]")
+    ax.set_ylabel("Im s [rad/s]")
+    ax.grid(True, lw=0.3)
+
+
+def _dominant_radius(a: LoopAnalysis) -> float:
+    p = np.asarray(a.poles, complex)
+    if p.size == 0:
+        return 1.0
+    slow = np.sort(np.abs(p))
+    return float(max(4.0 * slow[min(len(slow) - 1, 1)], 1e-3))
+
+
+def loop_figures(analyses: Sequence[LoopAnalysis], out_dir: Path, loop: str) -> dict[str, str]:
+    """Root-locus, Bode and step PNGs of one loop, every gain set on the same figure.
+
+    Returns ``{"root_locus": file name, "bode": ..., "step": ...}`` relative to ``out_dir``.
+    """
+    out_dir = Path(out_dir)
+    files = {}
+    unit_y, unit_u = analyses[0].loop.measurement_unit, analyses[0].loop.command_unit
+
+    # root locus: one column per gain set, full view and zoom on the dominant poles
+    fig = Figure(figsize=(5.2 * len(analyses), 8.0), layout="constrained")
+    axes = fig.subplots(2, len(analyses), squeeze=False)
+    for j, a in enumerate(analyses):
+        _root_locus(axes[0, j], a, None)
+        axes[0, j].set_title(f"{a.label}: root locus of L = C G (gain k from 1e-4 to 1e4)", fontsize=9)
+        _root_locus(axes[1, j], a, _dominant_radius(a))
+        axes[1, j].set_title(f"{a.label}: zoom on the slow closed-loop poles", fontsize=9)
+    axes[0, 0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(_LOOP_TITLES[loop], fontsize=10)
+    files["root_locus"] = f"{loop}_root_locus.png"
+    _save(fig, out_dir / files["root_locus"])
+
+    # Bode of L with margins and crossovers marked
+    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    for j, a in enumerate(analyses):
+        L = a.L
+        w = frequency_grid(L, 100)
+        Lw = L(1j * w)
+        style, color = _STYLES[j % 4], _COLORS[j % 4]
+        ax_m.semilogx(w, 20 * np.log10(np.abs(Lw)), style, color=color, label=a.label)
+        ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(Lw))), style, color=color, label=a.label)
+        m = a.margins
+        if not a.stable:
+            continue
+        for wc, pm in zip(m.gain_crossovers, m.phase_margins):
+            ax_m.plot(wc, 0.0, "o", color=color)
+            ph = float(np.degrees(np.unwrap(np.angle(L(1j * np.array([w[0], wc])))))[-1])
+            ax_p.plot(wc, ph, "o", color=color)
+            ax_p.annotate(f"PM {pm:.1f} deg\n@ {wc:.3g} rad/s", (wc, ph), fontsize=7, color=color,
+                          xytext=(5, 5), textcoords="offset points")
+        for w180, k in zip(m.phase_crossovers, m.gain_factors):
+            if not (math.isfinite(w180) and w180 > 0):
+                continue
+            mag = 20 * math.log10(abs(complex(L(1j * w180))))
+            ax_m.plot(w180, mag, "v", color=color)
+            ax_m.annotate(f"GM {20 * math.log10(k):+.1f} dB\n@ {w180:.3g} rad/s", (w180, mag), fontsize=7,
+                          color=color, xytext=(5, -20), textcoords="offset points")
+        if m.gm_down is not None and m.w_gm_down == 0.0:
+            ax_m.annotate(f"{a.label}: GM down {m.gm_down_db:.1f} dB at w = 0 (L(0) = {L.dc():.3g})",
+                          (w[0], 20 * math.log10(abs(L.dc()))), fontsize=7, color=color,
+                          xytext=(5, 8), textcoords="offset points")
+    ax_m.axhline(0.0, color="k", lw=0.6)
+    ax_p.axhline(-180.0, color="k", lw=0.6)
+    ax_m.set_ylabel("|L(jw)| [dB]")
+    ax_p.set_ylabel("arg L(jw) [deg]")
+    ax_p.set_xlabel("w [rad/s]")
+    ax_m.legend(fontsize=8)
+    ax_m.grid(True, which="both", lw=0.3)
+    ax_p.grid(True, which="both", lw=0.3)
+    fig.suptitle(f"{_LOOP_TITLES[loop]}: loop transfer function (continuous)", fontsize=10)
+    files["bode"] = f"{loop}_bode.png"
+    _save(fig, out_dir / files["bode"])
+
+    # closed-loop step responses
+    fig = Figure(figsize=(8.0, 4.8), layout="constrained")
+    ax = fig.subplots()
+    shown = False
+    for j, a in enumerate(analyses):
+        style, color = _STYLES[j % 4], _COLORS[j % 4]
+        if not a.stable or a.step is None or a.step_time.size == 0:
+            ax.plot([], [], style, color=color, label=f"{a.label}: unstable, no step response")
+            continue
+        st = a.step
+        ax.plot(a.step_time, a.step_output, style, color=color,
+                label=f"{a.label}: rise {st.rise_time:.3g} s, settling {st.settling_time:.3g} s, "
+                      f"overshoot {st.overshoot:.3g} %")
+        ax.axhline(st.final_value, color=color, lw=0.5)
+        ax.axhspan(st.final_value * 0.98, st.final_value * 1.02, color=color, alpha=0.08)
+        if math.isfinite(st.settling_time):
+            ax.axvline(st.settling_time, color=color, lw=0.6, ls=":")
+        shown = True
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{analyses[0].loop.measurement} [{unit_y}] per unit set-point step")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8)
+    if not shown:
+        ax.text(0.5, 0.5, "no stable closed loop", transform=ax.transAxes, ha="center")
+    fig.suptitle(f"{_LOOP_TITLES[loop]}\nclosed-loop unit step of {analyses[0].loop.setpoint} "
+                 f"(PID derivative on the measurement; command {analyses[0].loop.command} in {unit_u})",
+                 fontsize=9)
+    files["step"] = f"{loop}_step.png"
+    _save(fig, out_dir / files["step"])
+    return files
+
+
+# ------------------------------------------------------------------------------- report
+_HEADER = ("| loop | gains | Kp | Ki | Kd | T_f [ms] | stable (Nyquist) | GM up [dB @ rad/s] | "
+           "GM down [dB @ rad/s] | PM [deg @ rad/s] | crossovers [rad/s] | Ms | rise [s] | "
+           "settling [s] | overshoot [%] | closed-loop poles [1/s] | sampled max \\|z\\| |")
+
+
+def _checks_table(result: TuneResult) -> list[str]:
+    base = {(c.loop, c.name): c for c in result.baseline_checks}
+    des = {(c.loop, c.name): c for d in result.design.loops for c in d.checks}
+    keys = list(dict.fromkeys(list(des) + list(base)))
+    lines = [f"| loop | target | {result.baseline_label} | designed |", "|---|---|---|---|"]
+    for k in keys:
+        def cell(c: TargetCheck | None) -> str:
+            if c is None:
+                return "-"
+            return ("ok: " if c.ok else "**FAIL**: ") + c.text
+        lines.append(_table_row([k[0], k[1], cell(base.get(k)), cell(des.get(k))]))
+    return lines
+
+
+def _summary(result: TuneResult) -> list[str]:
+    lines = []
+    for a in result.baseline:
+        if not a.stable:
+            lines.append(f"- **{a.loop.name}**, {result.baseline_label} gains: **unstable** on this model "
+                         f"(closed-loop poles {fmt_poles(a.poles)}; Nyquist N = {a.nyquist_count}, "
+                         f"P = {a.open_loop_rhp}).")
+            continue
+        m = a.margins
+        gm = []
+        if math.isfinite(m.gm_up):
+            gm.append(f"GM up {_f(m.gm_up_db)} dB")
+        if m.gm_down is not None:
+            gm.append(f"GM down {_f(m.gm_down_db)} dB (gain reduction)")
+        extra = ""
+        if a.sampled_radius >= 1.0:
+            extra = f"; **unstable when sampled at {a.sample_time_s * 1e3:g} ms** (|z| = {a.sampled_radius:.3g})"
+        st = a.step
+        lines.append(f"- **{a.loop.name}**, {result.baseline_label} gains: stable, PM {_f(m.pm)} deg at "
+                     f"{_f(m.w_pm)} rad/s, {', '.join(gm) or 'no finite GM'}, Ms {_f(m.ms)}; step: rise "
+                     f"{_f(st.rise_time)} s, settling {_f(st.settling_time)} s, overshoot {_f(st.overshoot)} %"
+                     f"{extra}.")
+    d = result.design
+    if d.met:
+        lines.append("- **Designed gains meet every target** (table below).")
+    else:
+        lines.append("- **The design does not meet every target.** Failed (best gains found):")
+        for c in d.failures():
+            lines.append(f"  - {c.loop}: {c.name}: {c.text}")
+    return lines
+
+
+def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
+                  extra_sections: Sequence[Section] = (), gains_file: str = "gains.toml",
+                  command: str = "python -m twddr_gen.tune") -> str:
+    """The markdown text of ``report.md``.
+
+    Parameters
+    ----------
+    result : TuneResult
+    figures : dict
+        ``{loop: {"root_locus": file, "bode": file, "step": file}}`` (:func:`loop_figures`).
+    extra_sections : sequence of Section
+        Appended after the loop sections (e.g. a nonlinear closed-loop check).
+    gains_file : str
+        Name of the written gain file.
+    command : str
+        The command line that produced the report.
+    """
+    tg = result.targets
+    d = result.design
+    lines = ["# twddr-gen: PID loop analysis and design", ""]
+    lines += [f"Produced by `{command}`.", ""]
+    src = result.params_source
+    if result.defaulted and src != "Table 1 (defaults)":
+        src += f" (defaulted to Table 1: {', '.join(result.defaulted)})"
+    lines += [f"- Parameters: {src}. Model id `{result.model_id[:16]}`.",
+              f"- Controller sample time T_s = {tg.sample_time_s * 1e3:g} ms (the paper gives none); derivative "
+              f"filter T_f = {tg.derivative_filter_s * 1e3:g} ms for the designed gains (the paper gives none "
+              "either; Table 1's gains are analysed with 5 ms).",
+              f"- Targets: PM >= {tg.pm_deg:g} deg, GM >= {tg.gm_db:g} dB both ways where they exist, "
+              f"Ms <= {tg.ms:g}, pitch crossover >= {tg.crossover_ratio:g} x velocity crossover, pitch settling "
+              f"< {tg.pitch_settling_s:g} s; for the sampled controller: PM, GM and Ms with the half-sample "
+              f"delay exp(-s T_s/2){'' if tg.sample_delay else ' (off)'}, every crossover <= "
+              f"{_f(tg.crossover_limit)} rad/s, sampled closed loop stable.",
+              f"- Designed gains written to `{gains_file}` (`python -m twddr_gen.simulate --gains {gains_file}`).",
+              ""]
+    lines += ["## Summary", ""] + _summary(result) + [""]
+    lines += ["## Results", "",
+              "Margins of the continuous loop transfer function L = C G (as `control.stability_margins` "
+              "defines them). GM up: factor by which the loop gain may rise; GM down: factor (negative dB) "
+              "to which it may fall before instability, the margin that matters for the open-loop unstable "
+              "pitch plant. Stability is decided by the closed-loop poles and the Nyquist count "
+              "(N = -P), never by margins. Step metrics by `control.step_info` (2 % settling, 10-90 % "
+              "rise, overshoot over the final value).", "", _HEADER,
+              "|" + "---|" * (_HEADER.replace("\\|", "").count("|") - 1)]
+    for b, dl in zip(result.baseline, d.loops):
+        lines += [_row(b), _row(dl.analysis)]
+    lines += ["", "Margins with the half-sample delay exp(-s T_s/2) of the zero-order hold (what the "
+              "design targets use):", "",
+              "| loop | gains | GM up [dB @ rad/s] | GM down [dB @ rad/s] | PM [deg @ rad/s] | crossovers "
+              "[rad/s] | Ms | disturbance pulse peak |", "|---|---|---|---|---|---|---|---|"]
+    for b, dl in zip(result.baseline, d.loops):
+        for a in (b, dl.analysis):
+            amp, width = DISTURBANCE_PULSES.get(a.loop.disturbance, (math.nan, math.nan))
+            peak = (f"{_f(a.disturbance_peak)} {a.loop.measurement_unit} ({a.loop.disturbance} {amp:g} "
+                    f"{a.loop.disturbance_unit} for {width * 1e3:g} ms)") if a.stable else "-"
+            lines.append(_table_row([a.loop.name, a.label] + _margin_cells(a, sampled=True) + [peak]))
+    lines += ["", "## Target checks", ""] + _checks_table(result) + [""]
+    for dl, b in zip(d.loops, result.baseline):
+        name = dl.loop
+        lines += [f"## {_LOOP_TITLES[name]}", ""]
+        figs = figures.get(name, {})
+        for kind, caption in (("root_locus", "Root locus"), ("bode", "Bode"), ("step", "Step")):
+            if kind in figs:
+                lines.append(f"![{caption}, {name}]({figs[kind]})")
+        lines.append("")
+        for a in (b, dl.analysis):
+            notes = list(a.notes)
+            if a.nyquist_count is None:
+                notes.append("Nyquist count not available")
+            elif a.nyquist_count == -a.open_loop_rhp:
+                notes.append(f"Nyquist: N = {a.nyquist_count} encirclements of -1, P = {a.open_loop_rhp} "
+                             "open-loop RHP poles: N = -P, no closed-loop RHP pole")
+            else:
+                notes.append(f"Nyquist: N = {a.nyquist_count}, P = {a.open_loop_rhp}: Z = N + P = "
+                             f"{a.nyquist_count + a.open_loop_rhp} closed-loop RHP poles")
+            lines.append(f"- {a.label}: " + "; ".join(notes) + ".")
+        lines.append(f"- Designed: {dl.evaluations} cost evaluations in the search.")
+        lines.append("")
+    for sec in extra_sections:
+        lines += [f"## {sec.title}", "", sec.body.rstrip(), ""]
+    lines += ["## Conventions and method", "",
+              f"- Loop signs (`twddr_gen.loops`): u = {PITCH_SIGN:+g} PID_alpha(alpha_ref - alpha), "
+              f"alpha_ref = {VELOCITY_SIGN:+g} PID_v(v_ref - v), phi = {YAW_RATE_SIGN:+g} "
+              "PID_yaw(theta_dot_ref - theta_dot); tau_L = (u - phi)/2, tau_R = (u + phi)/2. Gains are positive.",
+              "- PID (paper eq. 68 with a filter): C(s) = Kp + Ki/s + Kd s/(T_f s + 1); as `twddr_gen.pid.PID` "
+              "runs it, the derivative acts on the measurement, so the set point sees Kp + Ki/s.",
+              "- Velocity plant v/alpha_ref includes the pitch loop closed by the same gain set's pitch gains.",
+              "- The pitch plant alpha/u has a zero at s = 0 that cancels the PID integrator; the cancelled "
+              "mode (the speed drift) is a hidden mode of the pitch loop at s = 0, unobservable from alpha and "
+              "closed by the velocity loop; the velocity loop is required to be stable in every mode.",
+              "- Sampled check: plant under a zero-order hold, PIDs discretized as `pid.PID` does "
+              "(backward-Euler filter, forward-Euler integrator), outer loop first, at T_s.",
+              "- Design method: see `twddr_gen.tune.design` (staged ITAE minimization over log-gains with the "
+              "targets as penalty constraints; pitch first, velocity behind the pitch loop, a joint "
+              "cascade refinement, velocity again behind the final pitch loop, yaw rate).", ""]
+    st = d.stage_gains
+    if st:
+        lines.append("Intermediate stages: " + "; ".join(
+            f"{k}: ({_f(g.kp, 4)}, {_f(g.ki, 4)}, {_f(g.kd, 4)})" for k, g in st.items()
+            if hasattr(g, "kp")) + ".")
+        lines.append("")
+    if result.seconds:
+        lines.append("Run time: " + ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items()) + ".")
+        lines.append("")
+    return "\n".join(lines)

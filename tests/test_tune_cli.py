@@ -1,0 +1,160 @@
+"""``python -m twddr_gen.tune``: the default run, its files, bad input, all-or-nothing output."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from twddr_gen.gains import TABLE1, load_gains
+from twddr_gen.tune import Section, TuneResult, write_outputs
+from twddr_gen.tune.__main__ import EXIT_BAD_INPUT, EXIT_OK, EXIT_TARGETS_NOT_MET, main
+from twddr_gen.tune.design import Design, LoopDesign, Targets, analyse_gains
+from twddr_gen.tune.report import render_report
+
+LOOPS = ("pitch", "velocity", "yaw_rate")
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tune")
+    out = root / "out"
+    so, se = io.StringIO(), io.StringIO()
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
+        rc = main(["--out", str(out)])
+    return {"rc": rc, "out": out, "root": root, "stdout": so.getvalue(), "stderr": se.getvalue(),
+            "seconds": time.perf_counter() - t0}
+
+
+def test_default_run_meets_every_target(default_run):
+    assert default_run["rc"] == EXIT_OK, default_run["stderr"]
+    # re-analyse the written gains independently of the design run
+    gains = load_gains(default_run["out"] / "gains.toml")
+    _, checks = analyse_gains(gains, targets=Targets(), label="designed")
+    assert all(c.ok for c in checks), [c.text for c in checks if not c.ok]
+
+
+def test_default_run_files(default_run):
+    out = default_run["out"]
+    report = (out / "report.md").read_text()
+    for loop in LOOPS:
+        assert f"| {loop} | Table 1 |" in report and f"| {loop} | designed |" in report
+        for kind in ("root_locus", "bode", "step"):
+            png = out / f"{loop}_{kind}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+            assert f"]({png.name})" in report
+    assert "GM down" in report and "Nyquist" in report
+    assert not [p for p in default_run["root"].iterdir() if ".tmp-" in p.name or ".old-" in p.name]
+
+
+def test_default_run_progress_lines(default_run):
+    lines = default_run["stdout"].splitlines()
+    for loop in LOOPS:
+        assert any(f"] {loop}: Table 1 gains:" in ln for ln in lines)
+        assert any(f"] {loop}: designed kp=" in ln and "meets every target" in ln for ln in lines)
+    assert "wrote" in lines[-1]
+
+
+def _run(argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse errors
+        rc = exc.code
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+@pytest.mark.parametrize("case", ["pm-text", "pm-negative", "ms-below-1", "unknown-option", "params-missing",
+                                  "params-bad-key", "gains-negative", "gains-unfiltered", "out-is-file"])
+def test_bad_input_exits_2_with_one_line(case, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--out", str(out)]
+    if case == "pm-text":
+        argv += ["--pm", "abc"]
+    elif case == "pm-negative":
+        argv += ["--pm", "-5"]
+    elif case == "ms-below-1":
+        argv += ["--ms", "0.5"]
+    elif case == "unknown-option":
+        argv += ["--bogus"]
+    elif case == "params-missing":
+        argv += ["--params", str(tmp_path / "nope.toml")]
+    elif case == "params-bad-key":
+        (tmp_path / "p.toml").write_text("mass = 3.0\n")
+        argv += ["--params", str(tmp_path / "p.toml")]
+    elif case == "gains-negative":
+        (tmp_path / "g.toml").write_text((Path(__file__).parents[1] / "src/twddr_gen/data/gains_table1.toml")
+                                         .read_text().replace("kp = 250.0", "kp = -250.0"))
+        argv += ["--gains", str(tmp_path / "g.toml")]
+    elif case == "gains-unfiltered":
+        text = (Path(__file__).parents[1] / "src/twddr_gen/data/gains_table1.toml").read_text()
+        (tmp_path / "g.toml").write_text(text.replace("derivative_filter_s = 0.005", "derivative_filter_s = 0.0", 1))
+        argv += ["--gains", str(tmp_path / "g.toml")]
+    elif case == "out-is-file":
+        out.write_text("not a directory")
+    rc, so, se = _run(argv, capsys)
+    assert rc == EXIT_BAD_INPUT
+    assert len(se.strip().splitlines()) == 1 and "error" in se and "Traceback" not in se
+    assert so == ""
+    assert case == "out-is-file" or not out.exists()
+
+
+def test_bad_input_subprocess_no_traceback(tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, "-m", "twddr_gen.tune", "--params", str(tmp_path / "nope.toml"),
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def _fake_result() -> TuneResult:
+    """Table 1's analysis standing in for a design (no search; cheap)."""
+    from twddr_gen.params import DEFAULT
+
+    targets = Targets()
+    analyses, checks = analyse_gains(TABLE1, targets=targets)
+    by_loop = {}
+    for a in analyses:
+        mine = tuple(c for c in checks if c.loop == a.loop.name)
+        by_loop[a.loop.name] = LoopDesign(a.loop.name, a.gains, a, mine, 0, 0.0)
+    design = Design(TABLE1, by_loop["pitch"], by_loop["velocity"], by_loop["yaw_rate"])
+    return TuneResult(DEFAULT, "Table 1 (defaults)", (), targets, "Table 1", TABLE1, analyses, checks, design)
+
+
+def test_report_accepts_extra_sections():
+    text = render_report(_fake_result(), {}, extra_sections=[Section("Experiment 7.1 (nonlinear)", "body *md*")])
+    assert "## Experiment 7.1 (nonlinear)\n\nbody *md*" in text
+    assert text.index("Experiment 7.1") < text.index("## Conventions and method")
+
+
+def test_failed_write_leaves_old_output_intact(tmp_path, monkeypatch):
+    import twddr_gen.tune as tune
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "marker").write_text("old")
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(tune, "loop_figures", boom)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        write_outputs(_fake_result(), out)
+    assert (out / "marker").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
+    import twddr_gen.tune as tune
+
+    monkeypatch.setattr(tune, "run_tune", lambda *a, **k: _fake_result())
+    rc, so, se = _run(["--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert rc == EXIT_TARGETS_NOT_MET
+    assert "target not met: velocity: stable" in se and "pitch settling" in se
+    assert (tmp_path / "out" / "report.md").exists() and (tmp_path / "out" / "gains.toml").exists()
