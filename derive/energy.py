@@ -15,6 +15,19 @@ I_BODY = sp.diag(I_x, I_y, I_z)
 I_WHEEL = sp.diag(K, J, K)
 
 
+def kinetic_energy_of(v_body, v_wheels, w_body, w_wheels):
+    """``(1/2) sum m v.v + (1/2) sum omega.I omega`` of body and wheels, eq. (18)-(19).
+
+    Angular velocities in each body's own frame (where the inertias are diagonal).
+    :mod:`derive.loads` reuses this with heave and roll freed.
+    """
+    half = sp.Rational(1, 2)
+    T = m * v_body.dot(v_body) + w_body.dot(I_BODY * w_body)
+    for vw, ww in zip(v_wheels, w_wheels):
+        T += M * vw.dot(vw) + ww.dot(I_WHEEL * ww)
+    return half * T
+
+
 def translational_energy():
     """``T_trans``, paper eq. (18): ``(1/2) m v_b.v_b + (1/2) M (v_L.v_L + v_R.v_R)``.
 
@@ -33,7 +46,9 @@ def rotational_energy():
 
 def kinetic_energy():
     """``T = T_trans + T_rot`` (eq. 28-29), in the canonical trigonometric form of :mod:`derive.trig`."""
-    return kin.simp(translational_energy() + rotational_energy())
+    vb, vL, vR = kin.velocities()
+    wb, wL, wR = kin.angular_velocities()
+    return kin.simp(kinetic_energy_of(vb, (vL, vR), wb, (wL, wR)))
 
 
 def potential_energy():

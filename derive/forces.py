@@ -20,29 +20,40 @@ from . import kinematics as kin
 from .symbols import F_d, c, qd, tau_L, tau_R, tau_d
 
 
-def _terms():
-    """Relative wheel rates ``gamma' - alpha'`` and the power of the inputs and disturbances."""
-    w_body = kin.angular_velocity_G(kin.R_GB)
-    rel = [kin.simp((kin.angular_velocity_G(R) - w_body).dot(kin.y_C)) for R in (kin.R_GWL, kin.R_GWR)]
+def generalized_forces_of(R_body, R_wheels, axle, heading, v_body, qd_all, simp):
+    """``Q`` over the coordinates whose rates are ``qd_all``, for any geometry.
+
+    Parameters
+    ----------
+    R_body, R_wheels : rotation matrices (to G) of the body and of the two wheels
+    axle : 3x1, the wheels' spin axis in G (y_C)
+    heading : 3x1, the direction of ``F_d`` in G (x_C)
+    v_body : 3x1, velocity of the body's centre of mass in G
+    qd_all : the coordinate rates
+    simp : the canonical simplifier of that geometry's angles
+
+    Inputs and disturbances: ``Q_i = dP/dq_i'`` with ``P`` their power. Friction is a
+    torque ``-c w`` with ``w = gamma' - alpha'``: its generalized force is
+    ``-c w dw/dq_i'``. :mod:`derive.loads` reuses this with heave and roll freed.
+    """
+    w_body = kin.angular_velocity_G(R_body, simp)
+    rel = [simp((kin.angular_velocity_G(R, simp) - w_body).dot(axle)) for R in R_wheels]
+    p_inputs = (tau_L * rel[0] + tau_R * rel[1] + F_d * heading.dot(v_body) + tau_d * w_body[2])
+    Q = sp.Matrix([sp.diff(p_inputs, qdi) + sum(-c * wj * sp.diff(wj, qdi) for wj in rel) for qdi in qd_all])
+    return simp(Q), rel, p_inputs
+
+
+def _planar():
     v_body, _, _ = kin.velocities()
-    p_inputs = (tau_L * rel[0] + tau_R * rel[1] + F_d * kin.x_C.dot(v_body)
-                + tau_d * w_body[2])
-    return rel, p_inputs
+    return generalized_forces_of(kin.R_GB, (kin.R_GWL, kin.R_GWR), kin.y_C, kin.x_C, v_body, qd, kin.simp)
 
 
 def power():
     """Power of the inputs, friction and disturbances, as a function of ``q, q'``."""
-    rel, p_inputs = _terms()
+    _, rel, p_inputs = _planar()
     return sp.expand(p_inputs - c * rel[0]**2 - c * rel[1]**2)
 
 
 def generalized_forces():
-    """``Q`` (6 x 1) over ``q = (x, y, theta, alpha, gamma_L, gamma_R)``, eq. (34)-(39).
-
-    Inputs and disturbances: ``Q_i = dP/dq_i'``. Friction is a torque ``-c w`` with
-    ``w = gamma' - alpha'``: its generalized force is ``-c w dw/dq_i'``.
-    """
-    rel, p_inputs = _terms()
-    Q = sp.Matrix([sp.diff(p_inputs, qdi) for qdi in qd])
-    Q += sp.Matrix([sum(-c * wj * sp.diff(wj, qdi) for wj in rel) for qdi in qd])
-    return kin.simp(Q)
+    """``Q`` (6 x 1) over ``q = (x, y, theta, alpha, gamma_L, gamma_R)``, eq. (34)-(39)."""
+    return _planar()[0]

@@ -78,9 +78,13 @@ def velocities():
     return P_b.diff(t), P_L.diff(t), P_R.diff(t)
 
 
-def angular_velocity_G(R):
-    """Angular velocity in G of a frame with rotation ``R`` (to G): ``vee(R' R^T)``."""
-    return vee(simp(R.diff(t) * R.T))
+def angular_velocity_G(R, simplify=None):
+    """Angular velocity in G of a frame with rotation ``R`` (to G): ``vee(R' R^T)``.
+
+    ``simplify`` is the canonical simplifier of the angles in ``R`` (default: this
+    module's coordinates).
+    """
+    return vee((simplify or simp)(R.diff(t) * R.T))
 
 
 def angular_velocity_in(R):

@@ -22,9 +22,11 @@ from functools import lru_cache
 import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
-from .kinematics import rot_y, rot_z, vee
-from .symbols import (ACCEL, F_d, I_x, I_y, I_z, J, K, M, STATE, alpha, c, d, g, gamma_L,
-                      gamma_R, L, m, r, s, t, tau_L, tau_R, tau_d, theta, to_plain, v, w, a, x, y)
+from .energy import kinetic_energy_of
+from .forces import generalized_forces_of
+from .kinematics import angular_velocity_G, rot_y, rot_z
+from .symbols import (ACCEL, M, STATE, alpha, d, g, gamma_L, gamma_R, L, m, r, s, t, theta,
+                      to_plain, v, w, a, x, y)
 from .trig import reduce_trig
 
 z, phi = dynamicsymbols("z phi", real=True)
@@ -51,7 +53,7 @@ def _on_ground(expr):
 
 
 def _omega_G(R):
-    return vee(_simp(R.diff(t) * R.T))
+    return angular_velocity_G(R, _simp)
 
 
 @lru_cache(maxsize=None)
@@ -86,22 +88,19 @@ def constraints():
 
 @lru_cache(maxsize=None)
 def _residuals_on_ground():
-    """``E - Q`` of the eight coordinates, on the ground (z = phi = 0 and their rates zero)."""
+    """``E - Q`` of the eight coordinates, on the ground (z = phi = 0 and their rates zero).
+
+    Energies and generalized forces come from the same functions as the planar model
+    (:func:`derive.energy.kinetic_energy_of`, :func:`derive.forces.generalized_forces_of`).
+    """
     G = _geometry()
-    half = sp.Rational(1, 2)
-    vb, vL, vR = G["P_b"].diff(t), G["P_L"].diff(t), G["P_R"].diff(t)
-    wb = G["R_B"].T * _omega_G(G["R_B"])
-    wL = G["R_WL"].T * _omega_G(G["R_WL"])
-    wR = G["R_WR"].T * _omega_G(G["R_WR"])
-    T = half * (m * vb.dot(vb) + M * vL.dot(vL) + M * vR.dot(vR)
-                + wb.dot(sp.diag(I_x, I_y, I_z) * wb) + wL.dot(sp.diag(K, J, K) * wL)
-                + wR.dot(sp.diag(K, J, K) * wR))
+    vb = G["P_b"].diff(t)
+    wheels_v = (G["P_L"].diff(t), G["P_R"].diff(t))
+    in_own = [R.T * _omega_G(R) for R in (G["R_B"], G["R_WL"], G["R_WR"])]
+    T = kinetic_energy_of(vb, wheels_v, in_own[0], in_own[1:])
     V = m * g * G["P_b"][2] + M * g * (G["P_L"][2] + G["P_R"][2])
     Lag = _simp(T) - V
-    w_body = _omega_G(G["R_B"])
-    rel = [_simp((_omega_G(R) - w_body).dot(G["y_C"])) for R in (G["R_WL"], G["R_WR"])]
-    p_inputs = tau_L * rel[0] + tau_R * rel[1] + F_d * G["heading"].dot(vb) + tau_d * w_body[2]
-    Q = sp.Matrix([sp.diff(p_inputs, qd) + sum(-c * wj * sp.diff(wj, qd) for wj in rel) for qd in QD8])
+    Q, _, _ = generalized_forces_of(G["R_B"], (G["R_WL"], G["R_WR"]), G["y_C"], G["heading"], vb, QD8, _simp)
     E = sp.Matrix([sp.diff(sp.diff(Lag, qd), t) - sp.diff(Lag, q_) for q_, qd in zip(Q8, QD8)])
     ground = {QDD8[2]: 0, QDD8[4]: 0, QD8[2]: 0, QD8[4]: 0}
     ground_q = {z: 0, phi: 0}
