@@ -6,6 +6,7 @@
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
 #   make contract         the outside contract check (../shared/tools/check_contract.py)
+#   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
 #   make clean            remove the venv, build files and out/
@@ -16,7 +17,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: venv derive check-generated test contract bench bench-derive demo clean
+.PHONY: venv derive check-generated check-install test contract bench bench-derive demo clean
 
 venv: $(STAMP)
 
@@ -39,6 +40,16 @@ check-generated: $(STAMP)
 	  echo "check-generated: generated/ differs from what derive/ writes (diff above); run: make derive"; \
 	  rm -rf $$tmp; exit 1; \
 	fi
+
+check-install:
+	@tmp=$$(mktemp -d); \
+	$(PYTHON) -m venv $$tmp/venv && \
+	$$tmp/venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt . && \
+	cd / && $$tmp/venv/bin/python -c "import twddr_gen.model as m; \
+	assert m.c_library() is not None, 'compiled C model missing'; \
+	print('check-install: installed package loads the generated model (C fast path built), labels', \
+	      list(m.linear_system().state_labels))"; \
+	rc=$$?; rm -rf $$tmp; exit $$rc
 
 test: $(STAMP)
 	$(PY) -m pytest -q
