@@ -36,9 +36,31 @@ With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque is clipped to
 :math:`u_s = \tau_L^s + \tau_R^s` and :math:`\varphi_s = \tau_R^s - \tau_L^s`; the pitch
 and yaw-rate PIDs are told these (through :meth:`~twddr_gen.pid.PID.track`) so that their
 integrators do not wind up (back-calculation or clamping, as each PID is configured).
-The velocity loop's integrator is not told: its output is a pitch set point, which no
-actuator limits. Cascade anti-windup of the outer loop is left to the profiles work
-(issue 5).
+The velocity loop's output is a pitch set point, which no actuator limits directly, but
+its integrator winds up all the same while the wheels saturate: the inner loop cannot
+follow :math:`\alpha_{ref}`, the speed error persists and
+:math:`\int (v_{ref} - v)\,dt` grows. Two measures against that (both off in the
+paper's settings, where nothing saturates):
+
+* **conditional integration** (``velocity_anti_windup=True``, the default): in a sample
+  in which a wheel torque is clipped, the velocity PID's integrator keeps the value it
+  had before the sample (its increment :math:`K_I T_s e_k` is discarded);
+* **lean set-point limit** ``alpha_ref_max_rad`` = :math:`\alpha_{max}`: the velocity
+  PID's output is saturated to :math:`[-\alpha_{max}, \alpha_{max}]` with that PID's own
+  anti-windup (``anti_windup``), so that the robot is never asked to lean further than
+  it can hold; the steady acceleration this permits is about
+  :math:`g \tan\alpha_{max}`.
+
+Speed set-point rate limit (off by default, as in the paper)
+-------------------------------------------------------------
+With ``v_ref_rate_max_m_s2`` = :math:`a_{ref}` the speed set point that the velocity
+PID sees is slew-limited, :math:`|v^*_{ref,k} - v^*_{ref,k-1}| \le a_{ref} T_s`, starting
+from the measured speed at :meth:`Cascade.reset`. Why: the velocity PID's proportional
+term turns a set-point step :math:`\Delta v` into a lean step :math:`K_P \Delta v`, and
+the pitch PID turns that into a torque step; with r = 0.05 m every 1 N m of sudden wheel
+torque asks the ground for 20 N of traction, more than mu times the 14.7 N each wheel
+carries. A planner whose speed set point jumps from 0 to :math:`v_{far}` at the start
+would make the wheels slip; ramping it at a physical acceleration does not.
 
 References
 ----------
@@ -89,6 +111,20 @@ def as_loop_gains(gains: Any) -> LoopGains:
     return LoopGains(*parts)
 
 
+class _OuterPID(PID):
+    r"""The velocity PID: a :class:`~twddr_gen.pid.PID` whose last integration can be undone.
+
+    :meth:`hold_integral` is the conditional integration of the cascade's outer loop:
+    called right after :meth:`update`, it puts the integrator back to the value that
+    sample started from (``last_terms.i``), so a sample in which the wheels saturate
+    adds nothing to :math:`\int e\,dt`.
+    """
+
+    def hold_integral(self) -> None:
+        """Discard the integrator change of the last :meth:`update`."""
+        self._integral = self._raw[1]
+
+
 class CascadeOutput(NamedTuple):
     """One sample of the cascade, for logging (torques in N m, angles in rad)."""
 
@@ -117,7 +153,18 @@ class Cascade:
     yaw_rate_loop : bool
         Run the yaw-rate PID; if False, :math:`\varphi = 0`.
     anti_windup : {"back-calculation", "clamping", "none"}
-        Anti-windup of the pitch and yaw-rate PIDs against the torque limit.
+        Anti-windup of the pitch and yaw-rate PIDs against the torque limit, and of the
+        velocity PID against ``alpha_ref_max_rad``. ``"none"`` also turns off the
+        velocity loop's conditional integration (a fully wound-up reference case).
+    alpha_ref_max_rad : float or None
+        Lean set-point limit :math:`\alpha_{max} > 0` [rad] on the velocity PID's
+        output; ``None`` (default, as in the paper): no limit.
+    velocity_anti_windup : bool
+        Conditional integration of the velocity PID while a wheel torque is clipped
+        (module docstring); default True. Without a torque limit it never acts.
+    v_ref_rate_max_m_s2 : float or None
+        Slew limit :math:`a_{ref} > 0` [m/s^2] of the speed set point (module
+        docstring); ``None`` (default, as in the paper): the set point is used as given.
 
     Raises
     ------
@@ -133,6 +180,9 @@ class Cascade:
         velocity_loop: bool = True,
         yaw_rate_loop: bool = True,
         anti_windup: AntiWindup = "back-calculation",
+        alpha_ref_max_rad: float | None = None,
+        velocity_anti_windup: bool = True,
+        v_ref_rate_max_m_s2: float | None = None,
     ) -> None:
         self.gains: LoopGains = as_loop_gains(gains)
         if torque_limit_Nm is not None:
@@ -143,12 +193,34 @@ class Cascade:
                 )
             torque_limit_Nm = tl
         self.torque_limit_Nm: float | None = torque_limit_Nm
+        if alpha_ref_max_rad is not None:
+            am = float(alpha_ref_max_rad)
+            if not (math.isfinite(am) and 0.0 < am < 0.5 * math.pi):
+                raise ValueError(
+                    f"alpha_ref_max_rad = {alpha_ref_max_rad!r} rad must be in (0, pi/2); pass e.g. 0.1 or None"
+                )
+            alpha_ref_max_rad = am
+        self.alpha_ref_max_rad: float | None = alpha_ref_max_rad
+        if v_ref_rate_max_m_s2 is not None:
+            ar = float(v_ref_rate_max_m_s2)
+            if not (math.isfinite(ar) and ar > 0.0):
+                raise ValueError(
+                    f"v_ref_rate_max_m_s2 = {v_ref_rate_max_m_s2!r} m/s^2 must be positive; pass e.g. 0.5 or None"
+                )
+            v_ref_rate_max_m_s2 = ar
+        self.v_ref_rate_max_m_s2: float | None = v_ref_rate_max_m_s2
         self.velocity_loop: bool = bool(velocity_loop)
         self.yaw_rate_loop: bool = bool(yaw_rate_loop)
+        self.velocity_anti_windup: bool = bool(velocity_anti_windup) and anti_windup != "none"
         self.pitch_pid = PID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
-        self.velocity_pid = PID(self.gains.velocity, sample_time_s, anti_windup=anti_windup)
+        # alpha_ref = VELOCITY_SIGN * PID_v, VELOCITY_SIGN = +1: the limit is symmetric anyway.
+        vel_limits = None if alpha_ref_max_rad is None else (-alpha_ref_max_rad, alpha_ref_max_rad)
+        self.velocity_pid = _OuterPID(self.gains.velocity, sample_time_s, output_limits=vel_limits,
+                                      anti_windup=anti_windup)
         self.yaw_rate_pid = PID(self.gains.yaw_rate, sample_time_s, anti_windup=anti_windup)
         self.sample_time_s: float = self.pitch_pid.sample_time
+        self._dv_max = None if v_ref_rate_max_m_s2 is None else v_ref_rate_max_m_s2 * self.sample_time_s
+        self.v_ref: float = 0.0  #: speed set point the velocity PID saw last sample [m/s]
         self._pitch = self.pitch_pid.update
         self._velocity = self.velocity_pid.update if self.velocity_loop else None
         self._yaw = self.yaw_rate_pid.update if self.yaw_rate_loop else None
@@ -167,6 +239,7 @@ class Cascade:
         self.pitch_pid.reset(measurement=alpha)
         self.velocity_pid.reset(measurement=v)
         self.yaw_rate_pid.reset(measurement=theta_dot)
+        self.v_ref = float(v)
         self.alpha_ref = 0.0
         self.u = 0.0
         self.phi = 0.0
@@ -194,6 +267,11 @@ class Cascade:
             attributes.
         """
         vel = self._velocity
+        dv = self._dv_max
+        if dv is not None:
+            prev = self.v_ref
+            v_ref = prev + dv if v_ref > prev + dv else (prev - dv if v_ref < prev - dv else v_ref)
+            self.v_ref = v_ref
         alpha_ref = VELOCITY_SIGN * vel(v_ref, v) if vel is not None else 0.0
         u = PITCH_SIGN * self._pitch(alpha_ref, alpha)
         yaw = self._yaw
@@ -211,6 +289,8 @@ class Cascade:
             self.pitch_pid.track(u / PITCH_SIGN)
             if yaw is not None:
                 self.yaw_rate_pid.track(phi / YAW_RATE_SIGN)
+            if vel is not None and self.velocity_anti_windup:
+                self.velocity_pid.hold_integral()
             self.saturated = True
         else:
             self.saturated = False
@@ -229,5 +309,7 @@ class Cascade:
         return (
             f"Cascade({self.gains!r}, sample_time_s={self.sample_time_s!r}, "
             f"torque_limit_Nm={self.torque_limit_Nm!r}, velocity_loop={self.velocity_loop!r}, "
-            f"yaw_rate_loop={self.yaw_rate_loop!r})"
+            f"yaw_rate_loop={self.yaw_rate_loop!r}, alpha_ref_max_rad={self.alpha_ref_max_rad!r}, "
+            f"velocity_anti_windup={self.velocity_anti_windup!r}, "
+            f"v_ref_rate_max_m_s2={self.v_ref_rate_max_m_s2!r})"
         )

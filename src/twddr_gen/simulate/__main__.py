@@ -2,16 +2,19 @@
 
 Usage::
 
-    python -m twddr_gen.simulate [SCENARIO ...|all] [--params F] [--gains F] [--seed N]
-                                 [--out DIR] [--sample-time S]
-                                 [--duration-scale X | --duration S] [--mu MU]
-                                 [--integrator auto|c|python]
+    python -m twddr_gen.simulate [SCENARIO ...|all] [--profile paper|recommended|FILE]
+                                 [--params F] [--gains F] [--seed N] [--out DIR]
+                                 [--sample-time S] [--duration-scale X | --duration S]
+                                 [--mu MU] [--integrator auto|c|python]
 
 SCENARIO is a run id (7.1, 7.2, 7.3a-7.3d, 7.4ccw, 7.4cw, 7.5), 7.3 or 7.4 for the
-group, or ``all`` (the default). Writes ``<id>.png``, ``metrics.json`` and
-``metrics.md`` into DIR (default ``out``). Bad input (an unknown scenario, a malformed
-gains or parameter file, a non-positive sample time or duration) gives one line on
-stderr and exit code 2, and nothing is written.
+group, or ``all`` (the default). The profile (:mod:`twddr_gen.profiles`; default
+``paper``) gives gains, planner, limits, disturbances, run lengths, sample time, mu and
+seed; ``--gains``, ``--seed``, ``--sample-time``, ``--mu`` and the duration options
+override its parts, ``--params`` gives the robot. Writes ``<id>.png``, ``metrics.json``
+and ``metrics.md`` into DIR (default ``out/<profile name>``). Bad input (an unknown
+scenario, a malformed profile, gains or parameter file, a non-positive sample time or
+duration) gives one line on stderr and exit code 2, and nothing is written.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ from typing import NoReturn, Sequence
 
 from ..gains import TABLE1, GainsError, load_gains
 from ..params import DEFAULT, ParamsError, load_params
+from ..profiles import DEFAULT_PROFILE, ProfileError, load_profile
 from .runner import expand_scenarios, run_experiments
-from .settings import RunLengths, SettingsError, SimSettings
+from .settings import SettingsError
 
 PROG = "python -m twddr_gen.simulate"
 
@@ -42,16 +46,20 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Closed-loop experiments of paper Section 7 on the derived model.")
     p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="7.1 7.2 7.3a 7.3b 7.3c 7.3d 7.4ccw 7.4cw 7.5, 7.3, 7.4 or all (default all)")
+    p.add_argument("--profile", default=DEFAULT_PROFILE, metavar="P",
+                   help="paper (default: Table 1, no limits), recommended, or a profile TOML file")
     p.add_argument("--params", metavar="F", help="robot parameter TOML file (default: Table 1, r = 0.05 m)")
-    p.add_argument("--gains", metavar="F", help="gain TOML file as twddr_gen.tune writes it (default: Table 1)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the random disturbances (default 0)")
-    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default out)")
-    p.add_argument("--sample-time", type=float, default=1e-3, metavar="S",
-                   help="controller sample time in s (default 0.001)")
+    p.add_argument("--gains", metavar="F", help="gain TOML file as twddr_gen.tune writes it (default: the profile's)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the random disturbances (default: the profile's)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/<profile name>)")
+    p.add_argument("--sample-time", type=float, default=None, metavar="S",
+                   help="controller sample time in s (default: the profile's, 0.001 in both shipped ones)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--duration-scale", type=float, metavar="X", help="multiply every run length by X")
     g.add_argument("--duration", type=float, metavar="S", help="make every run S seconds long")
-    p.add_argument("--mu", type=float, default=1.0, help="friction coefficient for the slip flag (default 1)")
+    p.add_argument("--mu", type=float, default=None,
+                   help="friction coefficient for the slip flag (default: the profile's, 1)")
     p.add_argument("--integrator", choices=("auto", "c", "python"), default="auto",
                    help="compiled C RK4 step (auto: when built) or the Python fallback")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -77,23 +85,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                         ("--duration-scale", args.duration_scale), ("--mu", args.mu)):
         if value is not None and not (math.isfinite(value) and value > 0.0):
             return _fail(f"{name} {value:g} must be a positive number")
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         return _fail(f"--seed {args.seed} must be an integer >= 0")
     try:
+        profile = load_profile(args.profile)
         params, defaulted = load_params(args.params) if args.params else (DEFAULT, [])
-        gains = load_gains(args.gains) if args.gains else TABLE1
-    except (ParamsError, GainsError) as exc:
+        gains = load_gains(args.gains) if args.gains else profile.settings.gains
+    except (ProfileError, ParamsError, GainsError) as exc:
         return _fail(str(exc))
+    base = profile.settings
     try:
-        lengths = RunLengths()
+        lengths = base.run_lengths
         if args.duration is not None:
             lengths = lengths.uniform(args.duration)
         elif args.duration_scale is not None:
             lengths = lengths.scaled(args.duration_scale)
-        settings = SimSettings(gains=gains, run_lengths=lengths, sample_time_s=args.sample_time,
-                               max_step_s=min(1e-3, args.sample_time), mu=args.mu, seed=args.seed)
+        changes: dict = {"gains": gains, "run_lengths": lengths}
+        if args.sample_time is not None:
+            changes.update(sample_time_s=args.sample_time, max_step_s=min(base.max_step_s, args.sample_time))
+        if args.mu is not None:
+            changes["mu"] = args.mu
+        if args.seed is not None:
+            changes["seed"] = args.seed
+        settings = base.replace(**changes)
     except (SettingsError, ValueError) as exc:
         return _fail(str(exc))
+    out = args.out if args.out is not None else f"out/{profile.name}"
     use_c = {"auto": None, "c": True, "python": False}[args.integrator]
     if use_c:
         from .. import model
@@ -103,19 +120,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if defaulted and args.params:
         print(f"{args.params}: {', '.join(defaulted)} not given, using Table 1's values", file=sys.stderr)
-    if gains == TABLE1:
+    if args.gains:
+        gains_source = f"{args.gains}"
+    elif gains == TABLE1:
         gains_source = "Table 1 (derivative filter 5 ms)"
     else:
-        gains_source = f"{args.gains}"
+        gains_source = f"profile {profile.name}"
     params_source = args.params or "Table 1 (r = 0.05 m)"
 
     def progress(rid: str, t: float, d: float) -> None:
         if not args.quiet:
             print(f"  {rid}: {t:.0f}/{d:.0f} s simulated", file=sys.stderr, flush=True)
 
-    run_experiments(run_ids, args.out, settings, params, gains_source=gains_source,
-                    params_source=params_source, use_c=use_c, progress=progress)
-    print(f"wrote {len(run_ids)} plot(s), metrics.json and metrics.md to {args.out}/")
+    run_experiments(run_ids, out, settings, params, gains_source=gains_source,
+                    params_source=params_source, use_c=use_c, progress=progress, profile_name=profile.name)
+    print(f"wrote {len(run_ids)} plot(s), metrics.json and metrics.md to {out}/")
     return 0
 
 

@@ -21,6 +21,10 @@ Definitions (every key carries its unit):
     Distance from the axle midpoint to the target; arrival is the first time the
     distance is at most the planner's :math:`\rho_x` (where the speed set point drops
     to :math:`v_{near}`).
+``target_held``, ``held_from_s`` (stationary targets)
+    Whether the run ends with the robot within :data:`HOLD_DISTANCE_M` (0.1 m) of the
+    target at a speed of at most :data:`HOLD_SPEED_M_S` (0.05 m/s), and the time from
+    which both hold until the end (``None`` if they do not hold at the end).
 ``mean_distance_m`` (moving target)
     Time average of the distance.
 ``yaw_setpoint_crossings``, ``max_yaw_setpoint_step_rad``, ``yaw_setpoint_continuous``
@@ -56,6 +60,8 @@ __all__ = [
     "BAND_FRACTION",
     "ALPHA_BAND_FLOOR_RAD",
     "YAW_BAND_FLOOR_RAD_S",
+    "HOLD_DISTANCE_M",
+    "HOLD_SPEED_M_S",
     "PAPER_CLAIMS",
     "settling_times",
     "compute_metrics",
@@ -66,6 +72,8 @@ __all__ = [
 BAND_FRACTION = 0.02  #: settling band, fraction of each pulse's peak deviation
 ALPHA_BAND_FLOOR_RAD = 1e-3  #: smallest pitch band [rad]
 YAW_BAND_FLOOR_RAD_S = 1e-3  #: smallest yaw-rate band [rad/s]
+HOLD_DISTANCE_M = 0.1  #: a stationary target is held within this distance [m] ...
+HOLD_SPEED_M_S = 0.05  #: ... at no more than this speed [m/s] (issue 5)
 
 #: What the paper claims per experiment (values in the metric's unit, or words).
 PAPER_CLAIMS: dict[str, dict[str, Any]] = {
@@ -212,6 +220,11 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
             m["arrival_time_s"] = _r(float(ts[hit[0]])) if hit.size else None
             m["arrival_radius_m"] = rho
             m["final_speed_m_s"] = _r(abs(float(states[-1, 4])))
+            ok = (dist <= HOLD_DISTANCE_M) & (np.abs(traj.states[:n, 4]) <= HOLD_SPEED_M_S)
+            held = bool(ok[-1]) and not traj.fell and final <= HOLD_DISTANCE_M
+            m["target_held"] = held
+            bad = np.nonzero(~ok)[0]
+            m["held_from_s"] = (_r(float(ts[bad[-1] + 1])) if bad.size else 0.0) if held else None
         else:
             m["mean_distance_m"] = _r(float(dist.mean()))
             th = traj.theta_des
@@ -276,9 +289,11 @@ def _verdict(kind: str, traj: Trajectory, m: dict[str, Any]) -> str:
         arr = m.get("arrival_time_s")
         if arr is None:
             return f"no: upright but never within {m['arrival_radius_m']:g} m (closest {m['min_distance_m']:.3g} m)"
-        held = m["final_distance_m"] <= m["arrival_radius_m"]
+        held = m["target_held"]
         return (f"{'yes' if held else 'partly'}: within {m['arrival_radius_m']:g} m at t = {arr:.3g} s; "
-                f"final distance {m['final_distance_m']:.3g} m" + ("" if held else " (does not stay)"))
+                f"final distance {m['final_distance_m']:.3g} m, speed {m['final_speed_m_s']:.3g} m/s"
+                + (f" (held from {m['held_from_s']:.3g} s)" if held else
+                   f" (not held: needs <= {HOLD_DISTANCE_M:g} m at <= {HOLD_SPEED_M_S:g} m/s)"))
     if kind in ("moving", "moving_disturbed"):
         cont = m["yaw_setpoint_continuous"]
         cr = m["yaw_setpoint_crossings"]
@@ -310,7 +325,8 @@ def _fmt(v: Any) -> str:
 _MD_KEYS: dict[str, tuple[str, ...]] = {
     "force": ("max_abs_alpha_rad", "settling_time_s", "pulses_settled", "max_abs_force_N"),
     "torque": ("max_abs_yaw_rate_error_rad_s", "recovery_time_s", "pulses_recovered", "max_abs_tau_d_Nm"),
-    "stationary": ("arrival_time_s", "final_distance_m", "min_distance_m", "final_speed_m_s"),
+    "stationary": ("arrival_time_s", "final_distance_m", "min_distance_m", "final_speed_m_s", "target_held",
+                   "held_from_s"),
     "moving": ("mean_distance_m", "final_distance_m", "yaw_setpoint_crossings", "yaw_setpoint_continuous"),
     "moving_disturbed": ("max_abs_alpha_rad", "settling_time_s", "max_abs_yaw_rate_error_rad_s",
                          "recovery_time_s", "mean_distance_m", "yaw_setpoint_continuous"),
@@ -333,6 +349,7 @@ def format_metrics_md(
         keys = _MD_KEYS.get(kinds[rid], ())
         ours = [e["message"].split(" (")[0].split(";")[0]]
         ours += [f"{k} = {_fmt(m.get(k))}" for k in keys if k in m]
+        ours.append(f"max_torque_Nm = {_fmt(m.get('max_torque_Nm'))}")
         ours.append(f"max force/(mu load) = {_fmt(m.get('max_traction_over_load'))}"
                     + (" (slips)" if m.get("wheel_slipped") else "")
                     + (f"; a wheel lifts (min load {_fmt(m.get('min_normal_load_N'))} N)" if m.get("wheel_lifted") else ""))

@@ -50,20 +50,37 @@ def expand_scenarios(names: Sequence[str]) -> list[str]:
     return [r for r in SCENARIO_IDS if r in chosen]
 
 
+def _limits_text(s: SimSettings) -> str:
+    a, p = s.actuator, s.planner
+    parts = [f"motor torque limit {'none' if a.torque_limit_Nm is None else f'{a.torque_limit_Nm:g} N m per wheel'}"]
+    if a.alpha_ref_max_rad is not None:
+        parts.append(f"lean set point <= {a.alpha_ref_max_rad:g} rad")
+    if a.v_ref_rate_max_m_s2 is not None:
+        parts.append(f"speed set-point slew <= {a.v_ref_rate_max_m_s2:g} m/s^2")
+    if p.a_brake_max is not None:
+        parts.append(f"braking v_sp <= sqrt(2 {p.a_brake_max:g} e)")
+    if p.heading_slowdown is not None:
+        parts.append(f"heading slowdown width {float(p.heading_slowdown):.3g} rad")
+    if p.a_lat_max is not None:
+        parts.append(f"|v theta_dot_sp| <= {p.a_lat_max:g} m/s^2")
+    return "; ".join(parts)
+
+
 def _header(settings: SimSettings, params: Params, gains_source: str, params_source: str,
-            path: str) -> list[str]:
+            path: str, profile_name: str | None = None) -> list[str]:
     from .engine import substeps
 
     ns = substeps(settings.sample_time_s, settings.max_step_s)
     return [
+        *([f"- profile: `{profile_name}` (`twddr_gen/data/profiles/` or the file given)"] if profile_name else []),
         f"- gains: {gains_source}; robot parameters: {params_source}",
         f"- controller sample time {settings.sample_time_s * 1e3:g} ms (the paper gives none); plant: "
         f"{ns} RK4 step(s) of {settings.sample_time_s / ns * 1e3:g} ms per sample on the generated model "
         f"(`{'compiled C' if path == 'c' else 'Python fallback'}`), model id `{model.model_id()[:12]}`",
         f"- disturbance seed {settings.seed}; planner: rho_x = {settings.planner.rho_x:g} m, "
         f"v_far = {settings.planner.v_far:g} m/s, yaw-rate ceiling {settings.planner.k_b_theta:.3g} rad/s; "
-        f"moving target: R = {settings.moving_target.radius_m:g} m at {settings.moving_target.speed_m_s:g} m/s; "
-        f"motor torque limit: {settings.actuator.torque_limit_Nm or 'none'}",
+        f"moving target: R = {settings.moving_target.radius_m:g} m at {settings.moving_target.speed_m_s:g} m/s",
+        f"- limits: {_limits_text(settings)}",
     ]
 
 
@@ -78,6 +95,7 @@ def run_experiments(
     use_c: bool | None = None,
     log: TextIO | None = None,
     progress: Callable[[str, float, float], None] | None = None,
+    profile_name: str | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Run the experiments, write ``<id>.png``, ``metrics.json`` and ``metrics.md``.
 
@@ -97,6 +115,8 @@ def run_experiments(
         One line per finished run (default: stdout).
     progress : callable, optional
         ``progress(run_id, t_s, duration_s)`` during long runs.
+    profile_name : str, optional
+        Name of the profile the settings came from, for the reports.
 
     Returns
     -------
@@ -122,8 +142,9 @@ def run_experiments(
             traj = run_scenario(sc, s, p, use_c=use_c, progress=cb)
             path_used = traj.path
             entry = compute_metrics(sc, traj, s)
-            entry["config"] = {"gains": gains_source, "params": params_source, "seed": s.seed,
-                               "sample_time_s": s.sample_time_s}
+            entry["config"] = {"profile": profile_name, "gains": gains_source, "params": params_source,
+                               "seed": s.seed, "sample_time_s": s.sample_time_s,
+                               "torque_limit_Nm": s.actuator.torque_limit_Nm}
             entries[sc.run_id] = entry
             kinds[sc.run_id] = sc.kind
             plot_run(sc, traj, tmp / f"{sc.run_id}.png",
@@ -148,7 +169,7 @@ def run_experiments(
             notes.append("Where a run says a wheel lifts, its derived normal load went below zero: a real "
                          "robot would tip onto one wheel there (the model keeps both on the ground).")
         write_metrics_json(entries, tmp / "metrics.json")
-        md = format_metrics_md(entries, kinds, _header(s, p, gains_source, params_source, path_used), notes)
+        md = format_metrics_md(entries, kinds, _header(s, p, gains_source, params_source, path_used, profile_name), notes)
         (tmp / "metrics.md").write_text(md, encoding="utf-8")
 
         out.mkdir(parents=True, exist_ok=True)

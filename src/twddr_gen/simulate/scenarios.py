@@ -161,6 +161,9 @@ def run_scenario(
         velocity_loop=scenario.velocity_loop,
         yaw_rate_loop=scenario.yaw_rate_loop,
         anti_windup=s.actuator.anti_windup,  # type: ignore[arg-type]
+        alpha_ref_max_rad=s.actuator.alpha_ref_max_rad,
+        velocity_anti_windup=s.actuator.velocity_anti_windup,
+        v_ref_rate_max_m_s2=s.actuator.v_ref_rate_max_m_s2,
     )
     planner = Planner(s.planner) if scenario.uses_planner else None
     return simulate(

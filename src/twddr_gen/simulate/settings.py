@@ -3,7 +3,7 @@ r"""Everything a closed-loop run depends on besides the robot: one frozen settin
 :class:`SimSettings` gathers the controller gains, the planner settings, the actuator
 limits, the disturbances, the moving target and the run lengths. The defaults are the
 paper's: Table 1 gains and planner, no torque limit, the disturbances of Section 7.1 and
-7.2. A later profile file (issue 5) maps one-to-one onto this object; nothing here is a
+7.2. A profile file (:mod:`twddr_gen.profiles`) maps one-to-one onto this object; nothing here is a
 module-level global that a run reads behind the caller's back.
 
 Choices the paper leaves open, and what is used (each says why):
@@ -61,7 +61,7 @@ def _positive(name: str, value: Any, unit: str, allow_zero: bool = False) -> flo
 
 @dataclass(frozen=True)
 class ActuatorLimits:
-    """Motor limits. The paper has none (the default).
+    """Motor torque limit and the limits inside the cascade. The paper has none (the default).
 
     Parameters
     ----------
@@ -70,16 +70,39 @@ class ActuatorLimits:
         integrator anti-windup (:class:`twddr_gen.cascade.Cascade`). ``None``: no limit.
     anti_windup : str
         Anti-windup mode of the PIDs against that limit (see :mod:`twddr_gen.pid`).
+    alpha_ref_max_rad : float or None
+        Lean set-point limit on the velocity PID's output [rad], in (0, pi/2), with
+        that PID's anti-windup. ``None``: no limit (the paper).
+    velocity_anti_windup : bool
+        Conditional integration of the velocity PID while a wheel torque is clipped
+        (:class:`twddr_gen.cascade.Cascade`); acts only when there is a torque limit.
+    v_ref_rate_max_m_s2 : float or None
+        Slew limit of the speed set point the velocity PID sees [m/s^2]
+        (:class:`twddr_gen.cascade.Cascade`). ``None``: none (the paper).
     """
 
     torque_limit_Nm: float | None = None
     anti_windup: str = "back-calculation"
+    alpha_ref_max_rad: float | None = None
+    velocity_anti_windup: bool = True
+    v_ref_rate_max_m_s2: float | None = None
 
     def __post_init__(self) -> None:
         if self.torque_limit_Nm is not None:
             object.__setattr__(
                 self, "torque_limit_Nm", _positive("torque_limit_Nm", self.torque_limit_Nm, "N m")
             )
+        if self.alpha_ref_max_rad is not None:
+            a = _positive("alpha_ref_max_rad", self.alpha_ref_max_rad, "rad")
+            if a >= 0.5 * math.pi:
+                raise SettingsError(f"alpha_ref_max_rad = {a!r} rad must be below pi/2; give e.g. 0.1")
+            object.__setattr__(self, "alpha_ref_max_rad", a)
+        if self.v_ref_rate_max_m_s2 is not None:
+            object.__setattr__(self, "v_ref_rate_max_m_s2",
+                               _positive("v_ref_rate_max_m_s2", self.v_ref_rate_max_m_s2, "m/s^2"))
+        if not isinstance(self.velocity_anti_windup, bool):
+            raise SettingsError(
+                f"velocity_anti_windup = {self.velocity_anti_windup!r} must be true or false")
         if self.anti_windup not in ("back-calculation", "clamping", "none"):
             raise SettingsError(
                 f"anti_windup = {self.anti_windup!r} is unknown; use back-calculation, clamping or none"

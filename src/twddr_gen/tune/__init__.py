@@ -56,7 +56,8 @@ __all__ = [
 def run_tune(params: Params | None = None, targets: Targets | None = None, baseline: LoopGains | None = None,
              baseline_label: str = "Table 1", params_source: str = "Table 1 (defaults)",
              defaulted: Sequence[str] = (),
-             progress: Callable[[str], None] | None = None) -> TuneResult:
+             progress: Callable[[str], None] | None = None,
+             start: LoopGains | None = None) -> TuneResult:
     """Analyse a baseline gain set (Table 1 by default), then design gains; no files written.
 
     Parameters
@@ -72,6 +73,10 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
         For the report: where the parameters came from and which keys were defaulted.
     progress : callable, optional
         Called with one line of text per finished loop analysis and design stage.
+    start : LoopGains, optional
+        Extra starting point of the design search; default ``baseline``. A profile's
+        tuning passes Table 1 here, so that the designed gains depend only on the robot
+        and the targets, not on the gains the profile held before.
 
     Raises
     ------
@@ -100,7 +105,8 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
             text = f"UNSTABLE (closed-loop poles up to Re = {max(a.poles.real):.3g} 1/s)"
         say(f"{a.loop.name}: {baseline_label} gains: {text}")
     t1 = time.perf_counter()
-    design = design_gains(params, targets, baseline, progress=lambda loop, msg: say(f"{loop}: {msg}"))
+    design = design_gains(params, targets, baseline if start is None else start,
+                          progress=lambda loop, msg: say(f"{loop}: {msg}"))
     seconds["design"] = time.perf_counter() - t1
     for dl in design.loops:
         a = dl.analysis
@@ -114,8 +120,11 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
 
 
 def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Sequence[Section] = (),
-                  command: str = "python -m twddr_gen.tune") -> Path:
+                  command: str = "python -m twddr_gen.tune", profile=None) -> Path:
     """Write ``report.md``, the PNGs and ``gains.toml`` into ``out_dir``, all or nothing.
+
+    With ``profile`` (a :class:`twddr_gen.profiles.Profile`, normally the tuned profile
+    with the designed gains) also ``profile.toml``.
 
     Everything is written into a temporary directory beside ``out_dir`` and moved into
     place at the end; an existing ``out_dir`` is replaced only then. On any error the
@@ -148,6 +157,10 @@ def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Seque
                    + ("Every target met." if d.met else
                       "NOT every target met: " + "; ".join(f"{c.loop} {c.text}" for c in d.failures())))
         write_gains(tmp / "gains.toml", d.gains, comment=comment)
+        if profile is not None:
+            from ..profiles import write_profile
+
+            write_profile(tmp / "profile.toml", profile, comment=comment)
         result.seconds["report"] = time.perf_counter() - t0
         text = render_report(result, figures, extra_sections, "gains.toml", command)
         (tmp / "report.md").write_text(text, encoding="utf-8")

@@ -2,14 +2,23 @@
 
 Usage::
 
-    python -m twddr_gen.tune [--params F] [--out DIR] [--pm DEG] [--gm DB] [--ms X]
-                             [--gains F] [--ratio X] [--settling S] [--sample-time S]
-                             [--max-crossover W] [--quiet]
+    python -m twddr_gen.tune [--profile paper|recommended|FILE] [--params F] [--out DIR]
+                             [--pm DEG] [--gm DB] [--ms X] [--gains F] [--ratio X]
+                             [--settling S] [--sample-time S] [--max-crossover W] [--quiet]
 
 Writes ``DIR/report.md`` (default ``out/tune``), root-locus, Bode and step PNGs per
-loop and ``DIR/gains.toml`` (the designed gains, in the format
-``python -m twddr_gen.simulate --gains`` reads). Everything is written into a temporary
-directory and moved into place at the end, so ``DIR`` is never half-written.
+loop, ``DIR/gains.toml`` (the designed gains, in the format
+``python -m twddr_gen.simulate --gains`` reads) and ``DIR/profile.toml`` (the profile
+with its gains replaced by the designed ones; ``twddr_gen/data/profiles/recommended.toml``
+is that file for ``--profile recommended``). The report ends with the nonlinear
+closed-loop check of experiment 7.1 under the profile's settings with both gain sets.
+Everything is written into a temporary directory and moved into place at the end, so
+``DIR`` is never half-written.
+
+With ``--profile`` (default ``paper``): the design targets come from the profile's
+``[tune]`` table and its sample time, the analysed gain set is the profile's gains,
+and the design search starts from Table 1 (so the result depends only on the robot and
+the targets). ``--gains`` and the target options override the profile's values.
 
 Exit codes
 ----------
@@ -71,19 +80,22 @@ def build_parser() -> argparse.ArgumentParser:
         "report.md, PNGs and gains.toml."),
         epilog="Exit codes: 0 every target met; 2 bad input (one line on stderr, nothing written); "
                "3 no gains meet every target (closest written, failures on stderr).")
+    p.add_argument("--profile", metavar="P", default=None,
+                   help="paper (default), recommended or a profile TOML file: design targets, sample time, "
+                        "the gains analysed and the settings of the 7.1 check")
     p.add_argument("--params", metavar="F", help="TOML parameter file (default: paper Table 1)")
     p.add_argument("--out", metavar="DIR", default="out/tune", help="output directory (default: out/tune)")
     p.add_argument("--gains", metavar="F", help="gain file to analyse (and start from) instead of Table 1")
     p.add_argument("--pm", metavar="DEG", type=_number("--pm", 0, 90, "a phase margin in (0, 90) deg"),
-                   default=45.0, help="minimum phase margin [deg] (default 45)")
+                   default=None, help="minimum phase margin [deg] (default 45)")
     p.add_argument("--gm", metavar="DB", type=_number("--gm", 0, 60, "a gain margin in (0, 60) dB"),
-                   default=6.0, help="minimum gain margin, both ways where they exist [dB] (default 6)")
+                   default=None, help="minimum gain margin, both ways where they exist [dB] (default 6)")
     p.add_argument("--ms", metavar="X", type=_number("--ms", 1, 100, "a peak sensitivity in (1, 100)"),
-                   default=2.0, help="maximum peak sensitivity Ms (default 2)")
+                   default=None, help="maximum peak sensitivity Ms (default 2)")
     p.add_argument("--ratio", metavar="X", type=_number("--ratio", 1, 1e3, "a ratio in [1, 1000)", False),
-                   default=5.0, help="minimum pitch/velocity crossover ratio (default 5)")
+                   default=None, help="minimum pitch/velocity crossover ratio (default 5)")
     p.add_argument("--settling", metavar="S", type=_number("--settling", 0, 1e3, "a time > 0 s"),
-                   default=1.0, help="maximum pitch settling time [s] (default 1)")
+                   default=None, help="maximum pitch settling time [s] (default 1)")
     p.add_argument("--sample-time", metavar="S", type=_number("--sample-time", 0, 1, "a time in (0, 1) s"),
                    default=None, help="controller sample time [s] (default 0.001, as twddr_gen.pid)")
     p.add_argument("--max-crossover", metavar="W", type=_number("--max-crossover", 0, 1e9, "a frequency > 0"),
@@ -109,11 +121,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         from . import run_tune, write_outputs
         from .design import Targets
 
+        from ..gains import TABLE1
+        from ..profiles import ProfileError, load_profile
+
         try:
-            targets = Targets(pm_deg=args.pm, gm_db=args.gm, ms=args.ms, crossover_ratio=args.ratio,
-                              pitch_settling_s=args.settling,
-                              sample_time_s=args.sample_time or DEFAULT_SAMPLE_TIME_S,
-                              max_crossover_rad_s=args.max_crossover)
+            profile = load_profile(args.profile or "paper")
+        except ProfileError as exc:
+            raise _BadInput(str(exc)) from None
+        tt = dict(profile.tune)
+        given = {"pm_deg": args.pm, "gm_db": args.gm, "ms": args.ms, "crossover_ratio": args.ratio,
+                 "pitch_settling_s": args.settling, "max_crossover_rad_s": args.max_crossover}
+        tt.update({k: v for k, v in given.items() if v is not None})
+        sample_time = args.sample_time or (profile.settings.sample_time_s if args.profile else DEFAULT_SAMPLE_TIME_S)
+        try:
+            targets = Targets(**tt, sample_time_s=sample_time)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
         try:
@@ -122,7 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 source = str(args.params)
             else:
                 params, defaulted, source = DEFAULT, [], "Table 1 (defaults)"
-            baseline, label = None, "Table 1"
+            if args.profile and profile.settings.gains != TABLE1:
+                baseline, label = profile.settings.gains, f"profile {profile.name}"
+            else:
+                baseline, label = None, "Table 1"
             if args.gains:
                 baseline, label = load_gains(args.gains), f"given ({Path(args.gains).name})"
                 for name, g in baseline:
@@ -143,19 +167,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise _BadInput(f"--out {out}: cannot create {parent} ({exc.strerror})") from None
 
         try:
-            result = run_tune(params, targets, baseline, label, source, defaulted, progress=say)
+            result = run_tune(params, targets, baseline, label, source, defaulted, progress=say,
+                              start=TABLE1 if args.profile else None)
         except LoopPlantError as exc:
             raise _BadInput(str(exc)) from None
         command = " ".join(["python -m twddr_gen.tune"] + [shlex.quote(a) for a in
                                                            (argv if argv is not None else sys.argv[1:])])
+        from .report import closed_loop_71_section
+
+        sim = profile.settings.replace(sample_time_s=targets.sample_time_s,
+                                       max_step_s=min(profile.settings.max_step_s, targets.sample_time_s))
+        section = closed_loop_71_section([(label, result.baseline_gains), ("designed", result.design.gains)],
+                                         params, sim, profile.name)
+        say("7.1 closed-loop check with both gain sets done")
+        designed_profile = profile.replace_settings(gains=result.design.gains)
         try:
-            write_outputs(result, out, command=command)
+            write_outputs(result, out, extra_sections=[section], command=command,
+                          profile=designed_profile)
         except OSError as exc:
             raise _BadInput(f"--out {out}: cannot write ({exc.strerror or exc})") from None
     except _BadInput as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return EXIT_BAD_INPUT
-    say(f"wrote {out / 'report.md'}, {out / 'gains.toml'} and 9 PNGs "
+    say(f"wrote {out / 'report.md'}, {out / 'gains.toml'}, {out / 'profile.toml'} and 9 PNGs "
         f"in {time.perf_counter() - t_start:.1f} s")
     if not result.design.met:
         for c in result.design.failures():

@@ -29,7 +29,7 @@ from ..params import Params
 from .analysis import DISTURBANCE_PULSES, LoopAnalysis, frequency_grid
 from .design import Design, TargetCheck, Targets
 
-__all__ = ["Section", "TuneResult", "loop_figures", "render_report", "fmt_poles"]
+__all__ = ["Section", "TuneResult", "loop_figures", "render_report", "fmt_poles", "closed_loop_71_section"]
 
 _LOOP_TITLES = {
     "pitch": "Pitch loop: alpha_ref -> u -> alpha",
@@ -442,3 +442,41 @@ def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
         lines.append("Run time: " + ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items()) + ".")
         lines.append("")
     return "\n".join(lines)
+
+
+def closed_loop_71_section(gain_sets: Sequence[tuple[str, LoopGains]], params: Params,
+                           settings=None, profile_name: str = "paper") -> Section:
+    """The issue-4 check: experiment 7.1 on the nonlinear model with each gain set.
+
+    Runs :func:`twddr_gen.simulate.run_scenario` for run 7.1 (force impulses, velocity and
+    yaw loops off) under ``settings`` (a :class:`~twddr_gen.simulate.SimSettings`, e.g. a
+    profile's, with its torque limit, seed and run length) with each ``(label, gains)``
+    and tabulates its metrics beside the paper's claim (max |alpha| 0.47 rad, settling
+    0.85 s).
+    """
+    from ..simulate import SimSettings, build_scenario, compute_metrics, run_scenario
+
+    base = SimSettings() if settings is None else settings
+    rows = ["| gains | result | max \\|alpha\\| [rad] | settling [s] | pulses settled | max \\|tau\\| [N m] "
+            "| max force/(mu load) | wheel slipped | wheel lifted |",
+            "|---|---|---|---|---|---|---|---|---|",
+            "| paper's claim (Fig. 10) | upright | 0.47 | 0.85 | - | - | - | - | - |"]
+    for label, gains in gain_sets:
+        s = base.replace(gains=gains)
+        sc = build_scenario("7.1", s)
+        traj = run_scenario(sc, s, params)
+        m = compute_metrics(sc, traj, s)["metrics"]
+        rows.append(_table_row([label, traj.message, _f(m["max_abs_alpha_rad"]), _f(m.get("settling_time_s")),
+                                str(m.get("pulses_settled", "-")), _f(m["max_torque_Nm"]),
+                                _f(m.get("max_traction_over_load")), "yes" if m["wheel_slipped"] else "no",
+                                "yes" if m["wheel_lifted"] else "no"]))
+    lim = base.actuator.torque_limit_Nm
+    body = "\n".join([
+        f"Experiment 7.1 (force impulses of up to {base.disturbances.force_max_N:g} N, period "
+        f"{base.disturbances.period_s:g} s, width {base.disturbances.width_fraction:.0%}; forward and yaw "
+        f"velocity uncontrolled, so only the pitch loop runs) on the nonlinear derived model, "
+        f"{base.run_lengths.force_s:g} s, seed {base.seed}, profile `{profile_name}` (motor torque limit "
+        f"{'none' if lim is None else f'{lim:g} N m per wheel'}). Settling: the longest over the pulses of "
+        "the time until |alpha - alpha(pulse start)| stays within 2 % of the pulse's peak (at least 1 mrad) "
+        "until the next pulse (`twddr_gen.simulate.metrics`).", "", *rows, ""])
+    return Section("Nonlinear closed-loop check: experiment 7.1 with both gain sets", body)

@@ -1,0 +1,191 @@
+r"""``python -m twddr_gen.report``: the paper's claims beside both shipped profiles.
+
+Usage::
+
+    python -m twddr_gen.report [--out DIR] [--reuse] [--params F] [--quiet]
+
+Runs every experiment of Section 7 with the ``paper`` profile into ``DIR/paper/`` and
+with the ``recommended`` profile into ``DIR/recommended/`` (each: ``metrics.json``,
+``metrics.md``, one PNG per run; :func:`twddr_gen.simulate.run_experiments`), then
+writes ``DIR/metrics.md``: per run, the paper's claim, the ``paper`` profile's result
+and the ``recommended`` profile's result side by side, and a short summary in plain
+words of which claims hold on the correctly derived model and why. ``--reuse`` reads
+existing ``DIR/<profile>/metrics.json`` files instead of running again (a missing one
+is still run). Bad input: one line on stderr, exit code 2, nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, NoReturn, Sequence
+
+from .params import DEFAULT, ParamsError, Params, load_params
+from .profiles import Profile, ProfileError, load_profile
+
+__all__ = ["PROFILES", "run_profiles", "format_side_by_side", "main"]
+
+PROG = "python -m twddr_gen.report"
+PROFILES: tuple[str, ...] = ("paper", "recommended")
+
+
+def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool = False,
+                 quiet: bool = False) -> dict[str, tuple[Profile, dict[str, dict[str, Any]]]]:
+    """Run (or read) both profiles; ``{name: (profile, metrics.json content)}``."""
+    from .simulate import SCENARIO_IDS, run_experiments
+
+    out = Path(out_dir)
+    results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]] = {}
+    for name in PROFILES:
+        prof = load_profile(name)
+        mj = out / name / "metrics.json"
+        if reuse and mj.is_file():
+            entries = json.loads(mj.read_text(encoding="utf-8"))
+        else:
+            log = open(os.devnull, "w") if quiet else sys.stdout
+            try:
+                if not quiet:
+                    print(f"profile {name}:", flush=True)
+                entries = run_experiments(list(SCENARIO_IDS), out / name, prof.settings, params,
+                                          gains_source=f"profile {name}", log=log, profile_name=name)
+            finally:
+                if quiet:
+                    log.close()
+        results[name] = (prof, entries)
+    return results
+
+
+def _cell(e: dict[str, Any] | None) -> str:
+    if e is None:
+        return "not run"
+    m = e["metrics"]
+    parts = [e["message"].split(" (")[0]]
+    keys = ("max_abs_alpha_rad", "settling_time_s", "max_abs_yaw_rate_error_rad_s", "recovery_time_s",
+            "arrival_time_s", "final_distance_m", "final_speed_m_s", "mean_distance_m",
+            "yaw_setpoint_crossings", "yaw_setpoint_continuous", "max_torque_Nm", "min_normal_load_N")
+    for k in keys:
+        if k in m and m[k] is not None:
+            v = m[k]
+            parts.append(f"{k} {('yes' if v else 'no') if isinstance(v, bool) else f'{v:.4g}'}")
+    flags = [w for w, k in (("a wheel slips", "wheel_slipped"), ("a wheel lifts", "wheel_lifted")) if m.get(k)]
+    parts.append("; ".join(flags) if flags else "no wheel slips or lifts")
+    return "; ".join(parts).replace("|", "\\|")
+
+
+def _holds(e: dict[str, Any]) -> bool:
+    return e["verdict"].startswith("yes") and not e["fell"]
+
+
+def _summary(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]]) -> list[str]:
+    paper = results["paper"][1]
+    rec_prof, rec = results["recommended"]
+    lines: list[str] = []
+    fell = [r for r, e in paper.items() if e["fell"]]
+    upright = [r for r, e in paper.items() if not e["fell"]]
+    lines.append(
+        f"- **With the paper's own settings** (Table 1 gains, 12 m/s, no limits) "
+        f"{len(upright)} of {len(paper)} runs stay upright ({', '.join(upright) or 'none'})"
+        + (f"; {', '.join(fell)} fall or diverge" if fell else "") + ". "
+        "On the correctly derived model Table 1's velocity-loop gains do not stabilize the cascade "
+        "(closed-loop pole in the right half plane, `python -m twddr_gen.tune`), and its yaw-rate gains "
+        "are unstable when sampled at 1 ms, so every run that closes those loops fails; only the "
+        "pitch loop of Table 1 works, which is why 7.1 (pitch loop alone) survives.")
+    lines.append(
+        "- **The paper's planner settings are not physical** for this robot whatever the gains: holding "
+        "12 m/s against c = 1 N m s/rad per wheel takes 2 c v / r = 480 N m of motor torque; stopping from "
+        "12 m/s within rho_x = 0.5 m needs about 144 m/s^2 of braking (leaning 0.1 rad holds about g tan 0.1 = 1 m/s^2); "
+        "12 m/s at pi/3 rad/s of yaw rate is 12.6 m/s^2 sideways, while a wheel lifts at about "
+        "g (d/2)/(r + L) = 1.67 m/s^2. With the tuner's stabilizing gains instead of Table 1's, the 12 m/s "
+        "set-point step asks for a lean far beyond pi/2 and every navigation run falls within 0.1 s.")
+    ok = [r for r, e in rec.items() if not e["fell"]]
+    held = [r for r, e in rec.items() if e["metrics"].get("target_held")]
+    s = rec_prof.settings
+    dist = [r for r, e in rec.items() if e["metrics"].get("wheel_slipped") or e["metrics"].get("wheel_lifted")]
+    lim = s.actuator.torque_limit_Nm
+    lines.append(
+        f"- **With the `recommended` profile** (torque limit {lim:g} N m per wheel, so v_max = "
+        f"tau_max r / c = {lim * 0.05:g} m/s; v_far {s.planner.v_far:g} m/s; braking, heading and "
+        f"lateral-acceleration limits; gains designed by the tuner) {len(ok)} of {len(rec)} runs stay "
+        f"upright; stationary targets held (<= 0.1 m, <= 0.05 m/s at the end): "
+        f"{', '.join(held) or 'none'}; the moving target is pursued with a continuous yaw set point. "
+        "So what Section 7 sets out to show, balance under impulses, reaching and holding targets and "
+        "pursuit through +-pi, does hold on the correct model, ")
+    if dist:
+        lines.append(
+            f"- Under the paper's disturbance magnitudes (50 N, 20 N m) a wheel slips or lifts in "
+            f"{', '.join(dist)} even with the recommended profile: a 20 N m yaw-torque impulse needs "
+            "20 / (d/2) = 267 N of differential traction, about nine times what mu = 1 and the 14.7 N "
+            "load per wheel give. The rigid model keeps rolling; a real robot would skid there.")
+    claims = [r for r, e in paper.items() if _holds(e)]
+    lines.append(f"- Runs whose paper claim the `paper` profile reproduces: {', '.join(claims) or 'none'}; "
+                 f"the `recommended` profile: {', '.join(r for r, e in rec.items() if _holds(e)) or 'none'}.")
+    return lines
+
+
+def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]]) -> str:
+    """The text of ``out/metrics.md`` (module docstring)."""
+    paper = results["paper"][1]
+    rec = results["recommended"][1]
+    lines = ["# Section 7: the paper's claims, the `paper` profile and the `recommended` profile", "",
+             "Each profile's own report, plots and metrics.json: [paper/metrics.md](paper/metrics.md), "
+             "[recommended/metrics.md](recommended/metrics.md). Same derived model, same robot "
+             "(Table 1, r = 0.05 m); the profiles differ in gains, planner, limits and run lengths "
+             "(`twddr_gen/data/profiles/`).", "", "## Summary", ""]
+    lines += _summary(results)
+    lines += ["", "## Per run", "",
+              "| run | paper's figure | paper's claim | `paper` profile | agrees? | `recommended` profile | agrees? |",
+              "|---|---|---|---|---|---|---|"]
+    order = list(dict.fromkeys(list(paper) + list(rec)))
+    for rid in order:
+        e_p, e_r = paper.get(rid), rec.get(rid)
+        e = e_p or e_r
+        lines.append(f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {_cell(e_p)} | "
+                     f"{e_p['verdict'] if e_p else '-'} | {_cell(e_r)} | {e_r['verdict'] if e_r else '-'} |")
+    lines += ["", "Definitions as in `twddr_gen.simulate.metrics`: settling and recovery use a 2 % band of each "
+              "pulse's peak held until the next pulse; a stationary target is held when the run ends within "
+              "0.1 m of it at <= 0.05 m/s; a wheel slips where the horizontal force it needs exceeds mu times "
+              "its derived normal load, and lifts where that load is below zero.", ""]
+    return "\n".join(lines)
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    p = _Parser(prog=PROG, description="Section 7 with the paper and recommended profiles side by side.")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default out)")
+    p.add_argument("--reuse", action="store_true", help="read existing DIR/<profile>/metrics.json")
+    p.add_argument("--params", metavar="F", help="robot parameter TOML file (default: Table 1, r = 0.05 m)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    try:
+        args = p.parse_args(argv)
+        params = load_params(args.params)[0] if args.params else DEFAULT
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise _UsageError(f"--out {out} exists and is not a directory; give a directory")
+    except (_UsageError, ParamsError, ProfileError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet)
+    text = format_side_by_side(results)
+    fd, tmp = tempfile.mkstemp(prefix=".metrics-", suffix=".md", dir=out)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, out / "metrics.md")
+    print(f"wrote {out / 'metrics.md'}, {out / 'paper'}/ and {out / 'recommended'}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""The recommended profile meets issue 5's criteria on the nonlinear model.
+
+The runs are the profile's own (7.3 60 s, 7.4 41 s): at about 200x real time all nine
+take about 3 s of wall time, so nothing is shortened except 7.4, run for 25 s (enough
+for the pursuit to cross +-pi at least twice). Criteria, with their tolerances: upright;
+7.3a-d final distance <= 0.1 m and final speed <= 0.05 m/s; 7.4 yaw set point crosses
++-pi and never steps by pi/2 or more between samples; no wheel lifts or slips in 7.3 and
+7.4 (mu = 1, derived loads); the disturbance runs keep the paper's magnitudes.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from twddr_gen.profiles import load_profile
+from twddr_gen.simulate import SCENARIO_IDS, build_scenario, compute_metrics, run_scenario
+
+PROFILE = load_profile("recommended")
+
+
+@pytest.fixture(scope="module")
+def results():
+    s = PROFILE.settings
+    rl = s.run_lengths
+    s = s.replace(run_lengths=type(rl)(rl.force_s, rl.torque_s, rl.stationary_s, 25.0, 25.0))
+    out = {}
+    for rid in SCENARIO_IDS:
+        sc = build_scenario(rid, s)
+        out[rid] = compute_metrics(sc, run_scenario(sc, s), s)
+    return out
+
+
+def test_profile_states_its_limits():
+    s = PROFILE.settings
+    assert s.actuator.torque_limit_Nm is not None
+    assert s.run_lengths.stationary_s <= 60.0
+    assert s.moving_target.speed_m_s > s.planner.v_far  # faster than the robot's top set point
+    assert s.planner.v_far < s.actuator.torque_limit_Nm * 0.05 / 1.0  # below v_max = tau r / c
+    assert s.disturbances.force_max_N == 50.0 and s.disturbances.torque_max_Nm == 20.0
+    assert s.mu == 1.0
+
+
+@pytest.mark.parametrize("rid", SCENARIO_IDS)
+def test_every_run_stays_upright(results, rid):
+    assert not results[rid]["fell"], results[rid]["message"]
+
+
+@pytest.mark.parametrize("rid", ["7.3a", "7.3b", "7.3c", "7.3d"])
+def test_stationary_target_reached_and_held(results, rid):
+    m = results[rid]["metrics"]
+    assert m["final_distance_m"] <= 0.1
+    assert m["final_speed_m_s"] <= 0.05
+    assert m["target_held"] is True
+
+
+@pytest.mark.parametrize("rid", ["7.4ccw", "7.4cw"])
+def test_pursuit_through_pi_with_continuous_yaw_set_point(results, rid):
+    m = results[rid]["metrics"]
+    assert m["yaw_setpoint_crossings"] >= 1
+    assert m["yaw_setpoint_continuous"] is True
+    assert m["max_yaw_setpoint_step_rad"] < 0.5
+
+
+@pytest.mark.parametrize("rid", ["7.3a", "7.3b", "7.3c", "7.3d", "7.4ccw", "7.4cw"])
+def test_no_wheel_lifts_or_slips_in_navigation(results, rid):
+    m = results[rid]["metrics"]
+    assert m["wheel_lifted"] is False and m["wheel_slipped"] is False
+    assert m["min_normal_load_N"] > 0.0
+    assert m["max_traction_over_load"] < 1.0
+
+
+@pytest.mark.parametrize("rid", SCENARIO_IDS)
+def test_metrics_carry_the_issue_5_keys(results, rid):
+    m = results[rid]["metrics"]
+    for key in ("max_torque_Nm", "wheel_lifted", "wheel_slipped", "min_normal_load_N"):
+        assert key in m
+    assert m["max_torque_Nm"] <= PROFILE.settings.actuator.torque_limit_Nm + 1e-9
+    if rid.startswith("7.3"):
+        assert "final_speed_m_s" in m
+    if rid.startswith("7.4"):
+        assert isinstance(m["yaw_setpoint_continuous"], bool)
