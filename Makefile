@@ -1,7 +1,7 @@
 # twddr-gen: the Makefile is the index. Every target that needs Python creates the
 # virtual environment itself (.venv, exact versions from constraints.txt).
 #
-#   make demo             the main job: closed-loop experiments and tuning report into out/
+#   make demo             the main job: both profiles' Section 7 runs, tuning reports, limits map -> out/
 #   make test             the test suite (the README's test command)
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
@@ -63,9 +63,13 @@ bench: $(STAMP)
 bench-derive: $(STAMP)
 	$(PY) -m derive.bench
 
+# Both profiles side by side (out/paper, out/recommended, out/metrics.md), the tuning
+# reports (Table 1 vs designed; the recommended profile's design) and the limits map.
 demo: $(STAMP)
-	$(PY) -m twddr_gen.simulate all --out out
+	$(PY) -m twddr_gen.report --out out
 	$(PY) -m twddr_gen.tune --out out/tune
+	$(PY) -m twddr_gen.tune --profile recommended --out out/tune-recommended
+	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache

@@ -220,6 +220,7 @@ def test_parse_limits() -> None:
         (["--recovery", "-1"], "--recovery"),
         (["--tol", "2"], "--tol"),
         (["--bogus"], "unrecognized arguments"),
+        (["--profile", "nonesuch"], "nonesuch"),
     ],
 )
 def test_cli_bad_input(tmp_path: Path, capsys, argv: list[str], needle: str) -> None:
@@ -258,3 +259,13 @@ def test_cli_writes_the_three_files(tmp_path: Path, capsys) -> None:
     v = d["rows"][0]["force_N"]["upright"]["magnitude_N"]
     assert math.isfinite(v) and v > 0
     assert str(gains) in d["notes"]["gains"]
+
+
+def test_cli_uses_a_profile(tmp_path: Path, capsys) -> None:
+    """``--profile recommended``: the profile's gains drive the map (no design run)."""
+    out = tmp_path / "out"
+    code = main(["--profile", "recommended", "--limits", "10", "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    d = json.loads((out / "limits_map.json").read_text())
+    assert "recommended" in d["notes"]["gains"] and "recommended" in d["notes"]["profile"]
+    assert d["rows"][0]["force_N"]["upright"]["magnitude_N"] > 0

@@ -979,8 +979,12 @@ def parse_limits(text: str) -> tuple[float | None, ...]:
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Largest survivable force and yaw-torque impulse per motor torque limit.")
     p.add_argument("--params", metavar="F", help="robot parameter TOML file (default: Table 1, r = 0.05 m)")
+    p.add_argument("--profile", metavar="NAME|F",
+                   help="closed-loop profile (paper, recommended or a file): its gains and settings; "
+                        "the torque limit is what the map varies")
     p.add_argument("--gains", metavar="F",
-                   help="gain TOML file (default: designed for the robot by twddr_gen.tune's design_gains)")
+                   help="gain TOML file, overrides the profile's (default without a profile: designed for "
+                        "the robot by twddr_gen.tune's design_gains)")
     p.add_argument("--out", default="out/limits", metavar="DIR", help="output folder (default out/limits)")
     p.add_argument("--limits", default=",".join(_limit_text(x) for x in DEFAULT_TORQUE_LIMITS_NM),
                    metavar="L1,L2,...", help="torque limits per wheel in N m, 'none' = no limit")
@@ -1001,6 +1005,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 and one line on stderr for bad input)."""
     from ..gains import GainsError, load_gains
     from ..params import ParamsError, load_params
+    from ..profiles import ProfileError, load_profile
 
     try:
         args = _parser().parse_args(argv)
@@ -1016,8 +1021,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"--tol {args.tol:g} must be a relative tolerance in (0, 1)")
     try:
         params, defaulted = load_params(args.params) if args.params else (DEFAULT, [])
-        gains = load_gains(args.gains) if args.gains else None
-    except (ParamsError, GainsError) as exc:
+        profile = load_profile(args.profile) if args.profile else None
+        gains = load_gains(args.gains) if args.gains else (profile.settings.gains if profile else None)
+    except (ParamsError, GainsError, ProfileError) as exc:
         return _fail(str(exc))
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     if defaulted:
@@ -1032,14 +1038,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         gains_source = (f"designed by design_gains(params, Targets()) in {time.perf_counter() - t0:.0f} s"
                         f" ({'every target met' if design.met else 'NOT every target met'})")
     else:
-        gains_source = str(args.gains)
+        gains_source = str(args.gains) if args.gains else f"profile {profile.name!r}"
     g = gains
     gains_text = (f"{gains_source}: pitch ({g.pitch.kp:.4g}, {g.pitch.ki:.4g}, {g.pitch.kd:.4g}), "
                   f"velocity ({g.velocity.kp:.4g}, {g.velocity.ki:.4g}, {g.velocity.kd:.4g}), "
                   f"yaw rate ({g.yaw_rate.kp:.4g}, {g.yaw_rate.ki:.4g}, {g.yaw_rate.kd:.4g})")
-    settings = SimSettings(gains=gains)
-    result = limits_map(limits, settings, params, say, recovery_s=args.recovery, rel_tol=args.tol,
-                        notes={"gains": gains_text, "robot parameters": args.params or "Table 1 (r = 0.05 m)"})
+    settings = profile.settings.replace(gains=gains) if profile else SimSettings(gains=gains)
+    notes = {"gains": gains_text, "robot parameters": args.params or "Table 1 (r = 0.05 m)"}
+    if profile is not None:
+        notes["profile"] = f"{profile.name} (its other settings; the torque limit is varied)"
+    result = limits_map(limits, settings, params, say, recovery_s=args.recovery, rel_tol=args.tol, notes=notes)
     write_limits_map(result, args.out)
     print(f"wrote limits_map.png, limits_map.json and limits_map.md to {args.out}/ "
           f"({result.runs} runs, {result.wall_s:.1f} s)")
