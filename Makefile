@@ -9,6 +9,7 @@
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
+#   make figures          make demo, then copy the README's figures to docs/figures/
 #   make clean            remove the venv, build files and out/
 
 PYTHON ?= python3
@@ -17,7 +18,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: venv derive check-generated check-install test contract bench bench-derive demo clean
+.PHONY: venv derive check-generated check-install test contract bench bench-derive demo figures clean
 
 venv: $(STAMP)
 
@@ -70,6 +71,15 @@ demo: $(STAMP)
 	$(PY) -m twddr_gen.tune --out out/tune
 	$(PY) -m twddr_gen.tune --profile recommended --out out/tune-recommended
 	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
+
+# The README's figures: a copy of a few of demo's plots (committed, docs/figures/).
+FIGURES := paper/7.1.png paper/7.2.png recommended/7.1.png recommended/7.2.png recommended/7.3b.png \
+           recommended/7.4ccw.png recommended/7.5.png limits/limits_map.png tune/pitch_root_locus.png \
+           tune/velocity_bode.png
+figures: demo
+	@mkdir -p docs/figures
+	@for f in $(FIGURES); do cp out/$$f docs/figures/$$(echo $$f | tr / _); done
+	@echo "copied $(words $(FIGURES)) figures to docs/figures/"
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache
