@@ -24,7 +24,6 @@ from twddr_gen.planner import Planner, PlannerSettings, StationaryTarget
 from twddr_gen.simulate import (
     EXAMPLE_GAINS,
     ImpulseTrain,
-    ScalarPlanner,
     SimSettings,
     build_scenario,
     compute_metrics,
@@ -59,14 +58,14 @@ def test_example_gains_stabilize_every_linear_loop():
 # ------------------------------------------------------------------ fast == slow
 @needs_c
 def test_fast_path_equals_python_fallback_to_1e9():
-    """7.5 (planner, both impulse trains) for 1.5 s: C RK4 + float planner against
-    Python RK4 + Planner.update; every state, input and set point to 1e-9 (absolute)."""
+    """7.5 (planner, both impulse trains) for 1.5 s: C RK4 against the Python RK4
+    fallback; every state, input and set point to 1e-9 (absolute)."""
     s = SimSettings(gains=EXAMPLE_GAINS)
     sc = build_scenario("7.5", s)
     fast = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
-                    torque=sc.torque, use_c=True, planner_impl="scalar")
+                    torque=sc.torque, use_c=True)
     slow = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
-                    torque=sc.torque, use_c=False, planner_impl="reference")
+                    torque=sc.torque, use_c=False)
     assert fast.path == "c" and slow.path == "python"
     assert not fast.fell and np.abs(fast.inputs[:, 2]).max() > 1.0  # a force pulse happened
     np.testing.assert_allclose(fast.states, slow.states, rtol=0, atol=1e-9)
@@ -81,13 +80,16 @@ def test_fast_path_equals_python_fallback_to_1e9():
      dict(heading_slowdown=math.pi / 3, a_brake_max=2.0, a_lat_max=3.0),
      dict(speed_field="soft_landing", heading_slowdown=True, a_brake_max=0.5, a_lat_max=1.0, v_near=0.3)],
 )
-def test_scalar_planner_equals_planner_update(options):
+def test_planner_step_equals_the_field_functions(options):
     """Random poses and targets, 2000 sequential samples (the wind-up carries over): the
-    float planner gives Planner.update's set points and theta_des to 1e-12."""
+    float Planner.step gives the set points built from the array functions of
+    twddr_gen.planner (field, wind_up, angular_field, then the limits as documented in
+    PlannerSettings), to 1e-12."""
+    from twddr_gen.planner import angular_field, wind_up
     settings = PlannerSettings(**options)
-    ref, fast = Planner(settings), ScalarPlanner(Planner(settings))
-    ref.reset(0.3)
-    fast.reset(0.3)
+    pl = Planner(settings)
+    pl.reset(0.3)
+    theta_des = 0.3
     rng = np.random.default_rng(11)
     for k in range(2000):
         x, y = rng.normal(0, 3, 2)
@@ -95,11 +97,28 @@ def test_scalar_planner_equals_planner_update(options):
         if k % 89 == 0:
             tx, ty = x + 0.3 * rng.normal(), y  # inside rho
         theta, v = rng.normal(0, 4), rng.normal(0, 3)
-        out = ref.update(0.0, x, y, theta, v, (tx, ty))
-        v_sp, w_sp = fast.step(tx, ty, x, y, theta, v)
-        assert v_sp == pytest.approx(out.v_sp, abs=1e-12)
-        assert w_sp == pytest.approx(out.theta_dot_sp, abs=1e-12)
-        assert fast.theta_des == pytest.approx(out.theta_des, abs=1e-12)
+        e = np.array([tx - x, ty - y])
+        f = pl.field(e)
+        v_ref = float(np.hypot(*f))
+        if v_ref > 0:
+            theta_des = wind_up(math.atan2(f[1], f[0]), theta_des)
+        e_th = theta_des - theta
+        w_ref = float(angular_field(e_th, settings.k_a_theta, settings.rho_theta))
+        if settings.heading_slowdown is not None:
+            wid = math.pi / 2 if settings.heading_slowdown is True else float(settings.heading_slowdown)
+            wr = abs(math.remainder(e_th, 2 * math.pi))
+            v_ref *= math.cos(0.5 * math.pi * wr / wid) if wr < wid else 0.0
+        if settings.a_brake_max is not None:
+            v_ref = min(v_ref, math.sqrt(2 * settings.a_brake_max * float(np.hypot(*e))))
+        if settings.a_lat_max is not None:
+            cap = settings.a_lat_max / max(abs(v), settings.lateral_speed_floor)
+            w_ref = min(max(w_ref, -cap), cap)
+        v_sp, w_sp = pl.step(tx, ty, x, y, theta, v)
+        assert v_sp == pytest.approx(v_ref, abs=1e-12)
+        assert w_sp == pytest.approx(w_ref, abs=1e-12)
+        assert pl.theta_des == pytest.approx(theta_des, abs=1e-12)
+        # update() is step() behind the array-and-Target interface (same inputs: same output)
+        assert pl.update(0.0, x, y, theta, v, (tx, ty)).v_sp == pytest.approx(v_sp, abs=1e-12)
 
 
 # ----------------------------------------------------------- RK4 vs solve_ivp

@@ -38,7 +38,7 @@ from . import model
 from .cascade import Cascade
 from .gains import GainsError, load_gains
 from .planner import Planner
-from .simulate.engine import ScalarPlanner, simulate
+from .simulate.engine import simulate
 from .simulate.example_gains import EXAMPLE_GAINS
 from .simulate.scenarios import build_scenario
 from .simulate.settings import SimSettings
@@ -46,11 +46,11 @@ from .simulate.settings import SimSettings
 RUN_ID = "7.4ccw"
 
 
-def _run(gains: Any, settings: SimSettings, use_c: bool | None, planner_impl: str = "auto"):
+def _run(gains: Any, settings: SimSettings, use_c: bool | None):
     sc = build_scenario(RUN_ID, settings)
     return simulate(
         Cascade(gains, settings.sample_time_s), sc.duration_s, planner=Planner(settings.planner),
-        target=sc.target, max_step_s=settings.max_step_s, use_c=use_c, planner_impl=planner_impl,
+        target=sc.target, max_step_s=settings.max_step_s, use_c=use_c,
     )
 
 
@@ -83,13 +83,9 @@ def _parts(gains: Any) -> list[str]:
     c.reset()
     t = timeit.timeit(lambda: c.update(1.0, 0.1, 0.01, 0.5, 0.05), number=n) / n
     out.append(f"  Cascade.update (3 PIDs)                       {t * 1e6:6.2f} us")
-    sp = ScalarPlanner(Planner())
-    t = timeit.timeit(lambda: sp.step(10.0, 5.0, 1.0, 2.0, 0.3, 1.0), number=n) / n
-    out.append(f"  ScalarPlanner.step                            {t * 1e6:6.2f} us")
     pl = Planner()
-    m = n // 20
-    t = timeit.timeit(lambda: pl.update(0.0, 1.0, 2.0, 0.3, 1.0, (10.0, 5.0)), number=m) / m
-    out.append(f"  Planner.update (NumPy, reference)             {t * 1e6:6.2f} us")
+    t = timeit.timeit(lambda: pl.step(10.0, 5.0, 1.0, 2.0, 0.3, 1.0), number=n) / n
+    out.append(f"  Planner.step (floats)                         {t * 1e6:6.2f} us")
     return out
 
 
@@ -120,8 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             tr = _run(gains, settings, use_c=True)
             walls.append(tr.wall_s)
         print(_line("fast path: C RK4 step + float planner", walls, tr.simulated_s, tr.message))
-        tr = _run(gains, settings, use_c=True, planner_impl="reference")
-        print(_line("C RK4 step + NumPy Planner.update", [tr.wall_s], tr.simulated_s, tr.message))
     if not args.no_fallback or lib is None:
         tr = _run(gains, settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))

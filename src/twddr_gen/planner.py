@@ -516,8 +516,22 @@ class Planner:
     """
 
     def __init__(self, settings: PlannerSettings | None = None) -> None:
-        self.settings: PlannerSettings = PlannerSettings() if settings is None else settings
+        s = PlannerSettings() if settings is None else settings
+        self.settings: PlannerSettings = s
         self.theta_des: float = 0.0
+        # Constants of step(), on plain floats (the simulation calls it every sample).
+        self._soft = s.speed_field == "soft_landing"
+        self._rho = float(s.rho_x)
+        self._v_far = float(s.v_far)
+        self._v_near = float(s.v_near)
+        self._k_a = float(s.v_far / s.rho_x)  # the soft-landing field's k_a (k_b = rho k_a)
+        self._k_b = self._rho * self._k_a
+        self._k_a_theta = float(s.k_a_theta)
+        self._k_b_theta = abs(float(s.rho_theta) * self._k_a_theta)
+        self._heading = None if s.heading_slowdown is None else float(s.heading_slowdown)
+        self._a_brake = None if s.a_brake_max is None else float(s.a_brake_max)
+        self._a_lat = None if s.a_lat_max is None else float(s.a_lat_max)
+        self._v_floor = float(s.lateral_speed_floor)
         self.reset()
 
     def reset(self, theta0: float = 0.0) -> None:
@@ -560,29 +574,49 @@ class Planner:
         PlannerOutput
             ``(v_sp [m/s], theta_dot_sp [rad/s], theta_des [rad])``.
         """
-        s = self.settings
         if isinstance(target_xy, Target):
             target = np.asarray(target_xy.position(t), dtype=float)
         else:
             target = np.asarray(target_xy, dtype=float)
-        e = target - np.array([x, y], dtype=float)
-        dist = float(np.hypot(e[0], e[1]))
-        f = self.field(e)
-        v_sp = float(np.hypot(f[0], f[1]))
-
-        if v_sp > 0.0:
-            self.theta_des = wind_up(math.atan2(f[1], f[0]), self.theta_des)
-        e_theta = self.theta_des - float(theta)
-        theta_dot_sp = float(angular_field(e_theta, s.k_a_theta, s.rho_theta))
-
-        if s.heading_slowdown is not None:
-            w = float(s.heading_slowdown)
-            wrapped = math.remainder(e_theta, _TWO_PI)
-            v_sp *= math.cos(0.5 * math.pi * abs(wrapped) / w) if abs(wrapped) < w else 0.0
-        if s.a_brake_max is not None:
-            v_sp = min(v_sp, math.sqrt(2.0 * s.a_brake_max * dist))
-        if s.a_lat_max is not None:
-            cap = s.a_lat_max / max(abs(float(v)), s.lateral_speed_floor)
-            theta_dot_sp = min(max(theta_dot_sp, -cap), cap)
-
+        v_sp, theta_dot_sp = self.step(float(target[0]), float(target[1]), float(x), float(y),
+                                       float(theta), float(v))
         return PlannerOutput(v_sp, theta_dot_sp, self.theta_des)
+
+    def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
+        """One planner step on plain floats: target ``(tx, ty)`` [m], pose, speed [m/s] ->
+        ``(v_sp [m/s], theta_dot_sp [rad/s])``; :attr:`theta_des` is updated.
+
+        The computation of :meth:`update` (the steps of the class docstring), without
+        arrays, so that the simulation loop can call it every sample (about 0.5 us);
+        ``tests/test_sim_engine.py`` checks it against the array functions
+        :func:`truncated_cone_field`, :func:`attractive_field` and :func:`angular_field`.
+        """
+        ex = tx - x
+        ey = ty - y
+        n = math.sqrt(ex * ex + ey * ey)
+        if self._soft:  # eq. (62)
+            if n <= self._rho:
+                fx, fy = self._k_a * ex, self._k_a * ey
+            else:
+                sn = n if n > 0.0 else 1.0
+                fx, fy = self._k_b * ex / sn, self._k_b * ey / sn
+        else:  # the truncated cone of Fig. 7
+            q = self._v_far / n if n > self._rho else (self._v_near / n if n > 0.0 else 0.0)
+            fx, fy = ex * q, ey * q
+        v_sp = math.hypot(fx, fy)  # eq. (64)
+        if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
+            self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
+        e_theta = self.theta_des - theta
+        w = self._k_a_theta * e_theta
+        kb = self._k_b_theta
+        w_sp = kb if w > kb else (-kb if w < -kb else w)
+        if self._heading is not None:
+            wid = self._heading
+            wrapped = math.remainder(e_theta, _TWO_PI)
+            v_sp *= math.cos(0.5 * math.pi * abs(wrapped) / wid) if abs(wrapped) < wid else 0.0
+        if self._a_brake is not None:
+            v_sp = min(v_sp, math.sqrt(2.0 * self._a_brake * n))
+        if self._a_lat is not None:
+            cap = self._a_lat / max(abs(v), self._v_floor)
+            w_sp = min(max(w_sp, -cap), cap)
+        return v_sp, w_sp

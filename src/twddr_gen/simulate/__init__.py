@@ -23,7 +23,7 @@ Example
 """
 
 from .disturbances import ImpulseTrain, rng_for
-from .engine import (ScalarPlanner, Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
+from .engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
                      wheel_slip_ratio)
 from .example_gains import EXAMPLE_GAINS
 from .metrics import PAPER_CLAIMS, compute_metrics
@@ -48,7 +48,6 @@ __all__ = [
     "RunLengths",
     "SCENARIO_IDS",
     "STATIONARY_TARGETS",
-    "ScalarPlanner",
     "Scenario",
     "SettingsError",
     "SimSettings",

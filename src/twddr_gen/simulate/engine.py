@@ -19,12 +19,8 @@ NumPy on scalars in the loop). Fallback: :func:`twddr_gen.model.rk4_step` with
 ``use_c=False`` (the same RK4 over the generated pure-Python right-hand side). Both run
 the same loop body; ``tests/test_sim_engine.py`` shows they agree to 1e-9.
 
-The planner's :meth:`~twddr_gen.planner.Planner.update` works on NumPy arrays (20-40 us a
-call), more than the whole rest of a step. The engine therefore runs
-:class:`ScalarPlanner`, the same computation on floats (about 1.5 us), and checks it
-against :class:`~twddr_gen.planner.Planner` sample by sample in the tests (agreement to
-1e-12 on random inputs, every option on). ``planner_impl="reference"`` runs the
-planner's own method instead.
+The planner runs through :meth:`~twddr_gen.planner.Planner.step`, its computation on
+plain floats (about 0.5 us a sample).
 
 A run ends early, without raising, when the robot falls (:math:`|\alpha| > \pi/2`) or
 the state stops being finite; :attr:`Trajectory.message` says when ("fell at t =
@@ -52,21 +48,19 @@ from numpy.typing import NDArray
 from .. import model
 from ..cascade import Cascade
 from ..params import DEFAULT, Params
-from ..planner import Planner, PlannerSettings, Target, wind_up
+from ..planner import Planner, Target
 
 __all__ = [
     "WheelLoads",
     "derived_wheel_loads",
     "static_wheel_loads",
     "wheel_slip_ratio",
-    "ScalarPlanner",
     "Trajectory",
     "simulate",
     "substeps",
 ]
 
 HALF_PI = 0.5 * math.pi
-_TWO_PI = 2.0 * math.pi
 
 #: ``wheel_loads(states (n,7), inputs (n,4), params) -> (n, 2)`` normal loads [N].
 WheelLoads = Callable[[NDArray[np.float64], NDArray[np.float64], Params], NDArray[np.float64]]
@@ -125,104 +119,6 @@ def substeps(sample_time_s: float, max_step_s: float) -> int:
 
 
 # ------------------------------------------------------------------------- planner
-class ScalarPlanner:
-    r"""The computation of :meth:`twddr_gen.planner.Planner.update` on Python floats.
-
-    Same steps in the same order, same floating-point operations (so the results agree
-    to rounding; the tests require 1e-12): position error, field (truncated cone or
-    eq. 62), :math:`v_{sp} = \|F\|`, wound-up :math:`\theta_{des}` held where
-    :math:`F = 0`, the angular field, then the optional limits. It wraps a
-    :class:`~twddr_gen.planner.Planner` and keeps that planner's ``theta_des`` up to
-    date after each :meth:`step`. The planner module stays the definition; this is a
-    speed path for the simulation loop.
-
-    Parameters
-    ----------
-    planner : Planner
-    """
-
-    def __init__(self, planner: Planner) -> None:
-        self.planner = planner
-        s: PlannerSettings = planner.settings
-        self.soft = s.speed_field == "soft_landing"
-        self.rho = float(s.rho_x)
-        self.v_far = float(s.v_far)
-        self.v_near = float(s.v_near)
-        k_a = float(s.v_far / s.rho_x)  # attractive_field(e, v_far / rho_x, rho_x)
-        self.k_a = k_a
-        self.k_b = self.rho * k_a
-        self.k_a_theta = float(s.k_a_theta)
-        self.k_b_theta = abs(float(s.rho_theta) * self.k_a_theta)
-        self.heading = None if s.heading_slowdown is None else float(s.heading_slowdown)
-        self.a_brake = None if s.a_brake_max is None else float(s.a_brake_max)
-        self.a_lat = None if s.a_lat_max is None else float(s.a_lat_max)
-        self.v_floor = float(s.lateral_speed_floor)
-        self.theta_des = float(planner.theta_des)
-
-    def reset(self, theta0: float = 0.0) -> None:
-        """As :meth:`Planner.reset`: the wind-up starts at ``theta0`` [rad]."""
-        self.planner.reset(theta0)
-        self.theta_des = float(self.planner.theta_des)
-
-    def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
-        """One planner sample; target at ``(tx, ty)`` [m] -> ``(v_sp [m/s], theta_dot_sp [rad/s])``."""
-        ex = tx - x
-        ey = ty - y
-        n = math.sqrt(ex * ex + ey * ey)
-        if self.soft:
-            if n <= self.rho:
-                fx = self.k_a * ex
-                fy = self.k_a * ey
-            else:
-                sn = n if n > 0.0 else 1.0
-                fx = self.k_b * ex / sn
-                fy = self.k_b * ey / sn
-        else:
-            if n > self.rho:
-                q = self.v_far / n
-            elif n > 0.0:
-                q = self.v_near / n
-            else:
-                q = 0.0
-            fx = ex * q
-            fy = ey * q
-        v_sp = math.hypot(fx, fy)
-        if v_sp > 0.0:
-            self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
-        e_theta = self.theta_des - theta
-        w = self.k_a_theta * e_theta
-        kb = self.k_b_theta
-        w_sp = kb if w > kb else (-kb if w < -kb else w)
-        if self.heading is not None:
-            wid = self.heading
-            wrapped = math.remainder(e_theta, _TWO_PI)
-            v_sp *= math.cos(0.5 * math.pi * abs(wrapped) / wid) if abs(wrapped) < wid else 0.0
-        if self.a_brake is not None:
-            v_sp = min(v_sp, math.sqrt(2.0 * self.a_brake * math.hypot(ex, ey)))
-        if self.a_lat is not None:
-            cap = self.a_lat / max(abs(v), self.v_floor)
-            w_sp = min(max(w_sp, -cap), cap)
-        self.planner.theta_des = self.theta_des
-        return v_sp, w_sp
-
-
-class _ReferencePlanner:
-    """:class:`Planner` behind the :class:`ScalarPlanner` interface (for tests and subclasses)."""
-
-    def __init__(self, planner: Planner) -> None:
-        self.planner = planner
-        self.theta_des = float(planner.theta_des)
-
-    def reset(self, theta0: float = 0.0) -> None:
-        self.planner.reset(theta0)
-        self.theta_des = float(self.planner.theta_des)
-
-    def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
-        out = self.planner.update(0.0, x, y, theta, v, (tx, ty))
-        self.theta_des = out.theta_des
-        return out.v_sp, out.theta_dot_sp
-
-
 # ---------------------------------------------------------------------- trajectory
 @dataclass
 class Trajectory:
@@ -373,7 +269,6 @@ def simulate(
     max_step_s: float = 1e-3,
     mu: float = 1.0,
     use_c: bool | None = None,
-    planner_impl: str = "auto",
     wheel_loads: WheelLoads = derived_wheel_loads,
     progress: Callable[[float, float], None] | None = None,
     progress_every_s: float = 5.0,
@@ -407,9 +302,6 @@ def simulate(
     use_c : bool or None
         ``None``: compiled C when available, else Python; ``True`` demands C
         (RuntimeError if absent); ``False`` forces the Python fallback.
-    planner_impl : {"auto", "scalar", "reference"}
-        ``"auto"``: :class:`ScalarPlanner` for a plain :class:`Planner`, the planner's
-        own ``update`` for a subclass. ``"reference"`` always uses ``update``.
     wheel_loads : callable
         Normal loads per wheel for the lift and slip checks; :func:`derived_wheel_loads`
         (the derived model) by default.
@@ -487,13 +379,9 @@ def simulate(
 
         path = "python"
 
-    plan = None
+    plan = planner
     if planner is not None:
-        if planner_impl not in ("auto", "scalar", "reference"):
-            raise ValueError(f"planner_impl = {planner_impl!r}; pass 'auto', 'scalar' or 'reference'")
-        use_scalar = planner_impl == "scalar" or (planner_impl == "auto" and type(planner) is Planner)
-        plan = ScalarPlanner(planner) if use_scalar else _ReferencePlanner(planner)
-        plan.reset(z0[2])
+        planner.reset(z0[2])
         TX = target_xy[:, 0].tolist()
         TY = target_xy[:, 1].tolist()
 
