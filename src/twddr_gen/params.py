@@ -219,18 +219,16 @@ def main(argv: list[str] | None = None) -> int:
     Prints every parameter with its value and unit, marking those that took Table 1's
     default. Exit code 0 when valid, 2 with a one-line message on stderr when not.
     """
-    import argparse
-    import sys
+    from ._cli import Parser, UsageError, fail
 
-    ap = argparse.ArgumentParser(prog="python -m twddr_gen.params",
-                                 description="Check a robot parameter file (TOML) against Table 1's keys.")
+    prog = "python -m twddr_gen.params"
+    ap = Parser(prog=prog, description="Check a robot parameter file (TOML) against Table 1's keys.")
     ap.add_argument("file", nargs="?", help="TOML file of parameters (omit to print Table 1)")
-    args = ap.parse_args(argv)
     try:
+        args = ap.parse_args(argv)
         p, defaulted = load_params(args.file) if args.file else (DEFAULT, list(PARAM_NAMES))
-    except ParamsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (UsageError, ParamsError) as exc:
+        return fail(prog, str(exc))
     for name in PARAM_NAMES:
         mark = "  (Table 1 default)" if name in defaulted and args.file else ""
         print(f"{name:4s} = {getattr(p, name):<10g} {PARAM_DOCS[name]}{mark}")

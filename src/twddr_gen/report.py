@@ -16,14 +16,14 @@ is still run). Bad input: one line on stderr, exit code 2, nothing written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, NoReturn, Sequence
+from typing import Any, Sequence
 
+from ._cli import Parser, UsageError, fail
 from .params import DEFAULT, ParamsError, Params, load_params
 from .profiles import Profile, ProfileError, load_profile
 
@@ -152,18 +152,9 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
     return "\n".join(lines)
 
 
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
-    p = _Parser(prog=PROG, description="Section 7 with the paper and recommended profiles side by side.")
+    p = Parser(prog=PROG, description="Section 7 with the paper and recommended profiles side by side.")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default out)")
     p.add_argument("--reuse", action="store_true", help="read existing DIR/<profile>/metrics.json")
     p.add_argument("--params", metavar="F", help="robot parameter TOML file (default: Table 1, r = 0.05 m)")
@@ -173,10 +164,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         params = load_params(args.params)[0] if args.params else DEFAULT
         out = Path(args.out)
         if out.exists() and not out.is_dir():
-            raise _UsageError(f"--out {out} exists and is not a directory; give a directory")
-    except (_UsageError, ParamsError, ProfileError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+            raise UsageError(f"--out {out} exists and is not a directory; give a directory")
+    except (UsageError, ParamsError, ProfileError) as exc:
+        return fail(PROG, str(exc))
     results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet)
     text = format_side_by_side(results)
     fd, tmp = tempfile.mkstemp(prefix=".metrics-", suffix=".md", dir=out)

@@ -22,8 +22,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import NoReturn, Sequence
+from typing import Sequence
 
+from .._cli import Parser, UsageError, fail
 from ..gains import TABLE1, GainsError, load_gains
 from ..params import DEFAULT, ParamsError, load_params
 from ..profiles import DEFAULT_PROFILE, ProfileError, load_profile
@@ -33,17 +34,8 @@ from .settings import SettingsError
 PROG = "python -m twddr_gen.simulate"
 
 
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Closed-loop experiments of paper Section 7 on the derived model.")
+    p = Parser(prog=PROG, description="Closed-loop experiments of paper Section 7 on the derived model.")
     p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="7.1 7.2 7.3a 7.3b 7.3c 7.3d 7.4ccw 7.4cw 7.5, 7.3, 7.4 or all (default all)")
     p.add_argument("--profile", default=DEFAULT_PROFILE, metavar="P",
@@ -66,33 +58,28 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return 2
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     try:
         args = _parser().parse_args(argv)
-    except _UsageError as exc:
-        return _fail(str(exc))
+    except UsageError as exc:
+        return fail(PROG, str(exc))
     try:
         run_ids = expand_scenarios(args.scenarios)
     except KeyError as exc:
-        return _fail(exc.args[0])
+        return fail(PROG, exc.args[0])
     for name, value in (("--sample-time", args.sample_time), ("--duration", args.duration),
                         ("--duration-scale", args.duration_scale), ("--mu", args.mu)):
         if value is not None and not (math.isfinite(value) and value > 0.0):
-            return _fail(f"{name} {value:g} must be a positive number")
+            return fail(PROG, f"{name} {value:g} must be a positive number")
     if args.seed is not None and args.seed < 0:
-        return _fail(f"--seed {args.seed} must be an integer >= 0")
+        return fail(PROG, f"--seed {args.seed} must be an integer >= 0")
     try:
         profile = load_profile(args.profile)
         params, defaulted = load_params(args.params) if args.params else (DEFAULT, [])
         gains = load_gains(args.gains) if args.gains else profile.settings.gains
     except (ProfileError, ParamsError, GainsError) as exc:
-        return _fail(str(exc))
+        return fail(PROG, str(exc))
     base = profile.settings
     try:
         lengths = base.run_lengths
@@ -109,14 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             changes["seed"] = args.seed
         settings = base.replace(**changes)
     except (SettingsError, ValueError) as exc:
-        return _fail(str(exc))
+        return fail(PROG, str(exc))
     out = args.out if args.out is not None else f"out/{profile.name}"
     use_c = {"auto": None, "c": True, "python": False}[args.integrator]
     if use_c:
         from .. import model
 
         if model.c_library() is None:
-            return _fail("--integrator c: the compiled C model is not built; reinstall with a C compiler")
+            return fail(PROG, "--integrator c: the compiled C model is not built; reinstall with a C compiler")
 
     if defaulted and args.params:
         print(f"{args.params}: {', '.join(defaulted)} not given, using Table 1's values", file=sys.stderr)

@@ -129,8 +129,9 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Sequence
+from typing import Any, Callable, Sequence
 
+from .._cli import Parser, UsageError, fail
 from ..params import DEFAULT, Params
 from .disturbances import ImpulseTrain
 from .engine import Trajectory
@@ -947,15 +948,6 @@ def write_limits_map(result: LimitsMap, out_dir: str | Path) -> list[Path]:
 PROG = "python -m twddr_gen.simulate.limits_map"
 
 
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2 (not argparse's usage block)
-        raise _UsageError(message)
-
-
 def parse_limits(text: str) -> tuple[float | None, ...]:
     """``"2,5,10,none"`` -> ``(2.0, 5.0, 10.0, None)``; ValueError with a one-line message."""
     items = [t.strip() for t in text.split(",")]
@@ -977,7 +969,7 @@ def parse_limits(text: str) -> tuple[float | None, ...]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Largest survivable force and yaw-torque impulse per motor torque limit.")
+    p = Parser(prog=PROG, description="Largest survivable force and yaw-torque impulse per motor torque limit.")
     p.add_argument("--params", metavar="F", help="robot parameter TOML file (default: Table 1, r = 0.05 m)")
     p.add_argument("--profile", metavar="NAME|F",
                    help="closed-loop profile (paper, recommended or a file): its gains and settings; "
@@ -996,11 +988,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: str) -> int:
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    return 2
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 and one line on stderr for bad input)."""
     from ..gains import GainsError, load_gains
@@ -1009,22 +996,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         args = _parser().parse_args(argv)
-    except _UsageError as exc:
-        return _fail(str(exc))
+    except UsageError as exc:
+        return fail(PROG, str(exc))
     try:
         limits = parse_limits(args.limits)
     except ValueError as exc:
-        return _fail(str(exc))
+        return fail(PROG, str(exc))
     if not (math.isfinite(args.recovery) and args.recovery > 0.0):
-        return _fail(f"--recovery {args.recovery:g} must be a positive number of seconds")
+        return fail(PROG, f"--recovery {args.recovery:g} must be a positive number of seconds")
     if not (math.isfinite(args.tol) and 0.0 < args.tol < 1.0):
-        return _fail(f"--tol {args.tol:g} must be a relative tolerance in (0, 1)")
+        return fail(PROG, f"--tol {args.tol:g} must be a relative tolerance in (0, 1)")
     try:
         params, defaulted = load_params(args.params) if args.params else (DEFAULT, [])
         profile = load_profile(args.profile) if args.profile else None
         gains = load_gains(args.gains) if args.gains else (profile.settings.gains if profile else None)
     except (ParamsError, GainsError, ProfileError) as exc:
-        return _fail(str(exc))
+        return fail(PROG, str(exc))
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     if defaulted:
         say(f"{args.params}: {', '.join(defaulted)} not given, using Table 1's values")
