@@ -9,8 +9,8 @@ The printed side is quoted from the paper; the derived side restates what
 dynamics are pinned by ``tests/test_derivation.py`` (yaw authority, inertias, wheel rates,
 friction, the centripetal terms).
 
-Equations not listed ((1)-(5), (7)-(9), (11), (12), (17), (19), (21), (23)-(27), (30),
-(33), (40)-(42), (53)-(54)) agree with the derivation.
+Equations not listed ((1)-(5), (7)-(9), (11), (12), (17), (19), (21), (23)-(24),
+(26)-(27), (30), (33), (40)-(42), (53)-(54)) agree with the derivation.
 """
 
 #: (equations, printed, derived, kind)
@@ -33,6 +33,9 @@ ERRATA = (
     ("(22)", r"$\dot x_b = \dot x_c - \dot\alpha L\cos\alpha\cos\theta - \dots$",
      r"$\dot x_b = \dot x_c + \dot\alpha L\cos\alpha\cos\theta - \dot\theta L\sin\alpha\sin\theta$ "
      r"(derivative of (3))", "dynamics"),
+    ("(25)", r"${}^B_C R(\alpha) \times \vec\omega_c$",
+     r"${}^B_C R(\alpha)\,\vec\omega_c$: a matrix-vector product, not a cross product; the "
+     r"result printed is right", "typo"),
     ("(28)", r"$\tfrac{m}{2}\dot\theta L^2\sin^2\alpha$ and $m\dot x_c\dot\alpha L\cos\alpha\sin\theta$",
      r"$\tfrac{m}{2}\dot\theta^2 L^2\sin^2\alpha$ and $m\dot x_c\dot\alpha L\cos\alpha\cos\theta$", "dynamics"),
     ("(29)", r"$0.5 I_{\hat z}\dot\alpha^2$; $\dot\gamma_r$",
