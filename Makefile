@@ -5,6 +5,7 @@
 #   make test             the test suite (the README's test command)
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
+#   make lint             pyflakes over derive/, src/ and tests/ (generated/ is excluded)
 #   make contract         the outside contract check (../shared/tools/check_contract.py)
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
@@ -18,7 +19,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: venv derive check-generated check-install test contract bench bench-derive demo figures clean
+.PHONY: venv derive check-generated check-install test lint contract bench bench-derive demo figures clean
 
 venv: $(STAMP)
 
@@ -54,6 +55,9 @@ check-install:
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m pyflakes derive src tests
 
 contract: $(STAMP)
 	$(PY) ../shared/tools/check_contract.py
