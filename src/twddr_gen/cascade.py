@@ -111,20 +111,6 @@ def as_loop_gains(gains: Any) -> LoopGains:
     return LoopGains(*parts)
 
 
-class _OuterPID(PID):
-    r"""The velocity PID: a :class:`~twddr_gen.pid.PID` whose last integration can be undone.
-
-    :meth:`hold_integral` is the conditional integration of the cascade's outer loop:
-    called right after :meth:`update`, it puts the integrator back to the value that
-    sample started from (``last_terms.i``), so a sample in which the wheels saturate
-    adds nothing to :math:`\int e\,dt`.
-    """
-
-    def hold_integral(self) -> None:
-        """Discard the integrator change of the last :meth:`update`."""
-        self._integral = self._raw[1]
-
-
 class CascadeOutput(NamedTuple):
     """One sample of the cascade, for logging (torques in N m, angles in rad)."""
 
@@ -215,7 +201,7 @@ class Cascade:
         self.pitch_pid = PID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
         # alpha_ref = VELOCITY_SIGN * PID_v, VELOCITY_SIGN = +1: the limit is symmetric anyway.
         vel_limits = None if alpha_ref_max_rad is None else (-alpha_ref_max_rad, alpha_ref_max_rad)
-        self.velocity_pid = _OuterPID(self.gains.velocity, sample_time_s, output_limits=vel_limits,
+        self.velocity_pid = PID(self.gains.velocity, sample_time_s, output_limits=vel_limits,
                                       anti_windup=anti_windup)
         self.yaw_rate_pid = PID(self.gains.yaw_rate, sample_time_s, anti_windup=anti_windup)
         self.sample_time_s: float = self.pitch_pid.sample_time

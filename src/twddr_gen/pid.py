@@ -504,6 +504,17 @@ class PID:
         self._raw = (p, i, d, v, u)
         return u
 
+    def hold_integral(self) -> None:
+        r"""Discard the integrator change of the last :meth:`update` (conditional integration).
+
+        For a loop whose output no actuator limits directly but which cannot be followed
+        while something downstream saturates (the cascade's velocity loop while the
+        wheels saturate): called right after :meth:`update`, it puts the integrator back
+        to the value that sample started from, so that sample adds nothing to
+        :math:`\int e\,dt`.
+        """
+        self._integral = self._raw[1]
+
     def track(self, applied: float) -> None:
         r"""Tell the PID that ``applied``, not its own output, acted in the last sample.
 
