@@ -79,3 +79,20 @@ def test_metrics_carry_the_issue_5_keys(results, rid):
         assert "final_speed_m_s" in m
     if rid.startswith("7.4"):
         assert isinstance(m["yaw_setpoint_continuous"], bool)
+
+
+def test_committed_gains_are_the_tuners_design(tmp_path):
+    """The profile's gains are what `python -m twddr_gen.tune --profile recommended`
+    designs, and that design meets every one of the profile's tuner targets (exit code 0).
+    Tolerance 1e-3 relative: the optimizer is deterministic on one machine (the file keeps
+    17 digits), but another CPU's BLAS may move the optimizer's path by rounding."""
+    from twddr_gen.gains import load_gains
+    from twddr_gen.tune.__main__ import main
+
+    assert main(["--profile", "recommended", "--out", str(tmp_path / "t"), "--quiet"]) == 0
+    designed = load_gains(tmp_path / "t" / "gains.toml")
+    committed = PROFILE.settings.gains
+    for loop in ("pitch", "velocity", "yaw_rate"):
+        d, c = getattr(designed, loop), getattr(committed, loop)
+        for k in ("kp", "ki", "kd", "derivative_filter_s"):
+            assert getattr(d, k) == pytest.approx(getattr(c, k), rel=1e-3, abs=1e-9), (loop, k)
