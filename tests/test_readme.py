@@ -33,3 +33,15 @@ def test_readme_c_example(tmp_path):
     assert nums[0] == pytest.approx(model.rhs(x, u)[6], abs=1e-4)
     assert nums[1] == pytest.approx(model.wheel_loads(x, u)[0], abs=1e-3)
     assert nums[2] == pytest.approx(model.rk4_step(x, u, h=1e-3, n_steps=10, use_c=False)[3], abs=1e-5)
+
+
+def test_readme_python_example(tmp_path, monkeypatch, capsys):
+    """The README's Python example runs as printed, on a parameter file with two keys."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Using the model from Python", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    (tmp_path / "my_robot.toml").write_text("m = 3.0\nL = 0.35\n")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "alpha_dot" in out and "nan" not in out
