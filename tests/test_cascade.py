@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, as_loop_gains
-from twddr_gen.gains import TABLE1, LoopGains
-from twddr_gen.pid import PID, PIDGains
+from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, as_loop_gains
+from twddr_gen.config.gains import TABLE1, LoopGains
+from twddr_gen.controllers.pid import PID, PIDGains
 
 GAINS = PIDGains(3.0, 20.0, 0.4, 0.01)
 MODES = ("back-calculation", "clamping", "none")
@@ -90,19 +90,19 @@ def test_cascade_signs_and_mixing():
     speed error > 0 -> alpha_ref > 0 (lean forward to speed up).
     """
     assert (PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN) == (-1.0, 1.0, 1.0)
-    c = Cascade(velocity_loop=False, yaw_rate_loop=False)
+    c = Cascade(TABLE1, velocity_loop=False, yaw_rate_loop=False)
     c.reset(alpha=0.1)
     tl, tr = c.update(0.0, 0.0, 0.1, 0.0, 0.0)
     assert tl == tr == pytest.approx(0.5 * 250.0 * 0.1, rel=1e-12)
     assert c.u == pytest.approx(25.0, rel=1e-12) and c.phi == 0.0
 
-    c = Cascade(velocity_loop=False)
+    c = Cascade(TABLE1, velocity_loop=False)
     c.reset()
     tl, tr = c.update(0.0, 0.2, 0.0, 0.0, 0.0)
     assert c.phi == pytest.approx(5.0 * 0.2, rel=1e-12)
     assert tr - tl == pytest.approx(c.phi, rel=1e-12) and tl + tr == pytest.approx(c.u, abs=1e-12)
 
-    c = Cascade(yaw_rate_loop=False)
+    c = Cascade(TABLE1, yaw_rate_loop=False)
     c.reset()
     c.update(1.0, 0.0, 0.0, 0.0, 0.0)
     assert c.alpha_ref == pytest.approx(10.0 * 1.0, rel=1e-12)
@@ -111,7 +111,7 @@ def test_cascade_signs_and_mixing():
 
 def test_loops_off_hold_their_outputs_at_zero():
     """velocity_loop=False: alpha_ref = 0 whatever v_ref; yaw_rate_loop=False: phi = 0."""
-    c = Cascade(velocity_loop=False, yaw_rate_loop=False)
+    c = Cascade(TABLE1, velocity_loop=False, yaw_rate_loop=False)
     c.reset()
     rng = np.random.default_rng(0)
     for _ in range(200):
@@ -120,12 +120,12 @@ def test_loops_off_hold_their_outputs_at_zero():
 
 
 def test_torque_limit_clips_each_wheel_and_reports():
-    c = Cascade(torque_limit_Nm=2.0)
+    c = Cascade(TABLE1, torque_limit_Nm=2.0)
     c.reset()
     tl, tr = c.update(0.0, 3.0, 0.2, 0.0, 0.0)  # u = 50 N m, phi = 15 N m unclipped
     assert (tl, tr) == (2.0, 2.0)
     assert c.saturated and c.u == 4.0 and c.phi == 0.0
-    tl, tr = Cascade(torque_limit_Nm=100.0).update(0.0, 0.0, 0.01, 0.0, 0.0)
+    tl, tr = Cascade(TABLE1, torque_limit_Nm=100.0).update(0.0, 0.0, 0.01, 0.0, 0.0)
     assert abs(tl) < 100.0
 
 
@@ -134,7 +134,7 @@ def test_anti_windup_keeps_the_integrator_bounded_under_a_torque_limit():
     integrator stays within a few times the limit; with "none" it winds up to K_I e t."""
     results = {}
     for mode in ("back-calculation", "none"):
-        c = Cascade(torque_limit_Nm=1.0, velocity_loop=False, yaw_rate_loop=False, anti_windup=mode)
+        c = Cascade(TABLE1, torque_limit_Nm=1.0, velocity_loop=False, yaw_rate_loop=False, anti_windup=mode)
         c.reset(alpha=0.1)
         for _ in range(2000):
             c.update(0.0, 0.0, 0.1, 0.0, 0.0)
@@ -143,19 +143,18 @@ def test_anti_windup_keeps_the_integrator_bounded_under_a_torque_limit():
     assert results["back-calculation"] < 30.0
 
 
-def test_default_gains_are_table1_and_arguments_are_checked():
-    c = Cascade()
+def test_gains_and_arguments_are_checked():
+    c = Cascade(TABLE1)
     assert c.gains == TABLE1 and c.sample_time_s == 1e-3 and c.torque_limit_Nm is None
-    assert as_loop_gains(None) is TABLE1
     duck = type("G", (), {"pitch": TABLE1.pitch, "velocity": TABLE1.velocity, "yaw_rate": TABLE1.yaw_rate})()
     assert as_loop_gains(duck) == TABLE1
     with pytest.raises(TypeError):
         as_loop_gains(object())
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="torque_limit_Nm"):
-            Cascade(torque_limit_Nm=bad)
+            Cascade(TABLE1, torque_limit_Nm=bad)
     with pytest.raises(ValueError, match="sample_time"):
-        Cascade(sample_time_s=-1e-3)
+        Cascade(TABLE1, sample_time_s=-1e-3)
     assert isinstance(TABLE1, LoopGains)
 
 

@@ -7,8 +7,8 @@ from importlib import resources
 
 import pytest
 
-from twddr_gen import gains as G
-from twddr_gen.pid import DEFAULT_DERIVATIVE_FILTER_S, PITCH_GAINS, VELOCITY_GAINS, YAW_RATE_GAINS, PIDGains
+from twddr_gen.config import gains as G
+from twddr_gen.controllers.pid import DEFAULT_DERIVATIVE_FILTER_S, PIDGains
 
 
 def test_table1_resource_is_table1():
@@ -19,7 +19,9 @@ def test_table1_resource_is_table1():
     assert (t.pitch.kp, t.pitch.ki, t.pitch.kd) == (250.0, 2000.0, 31.7)
     assert (t.velocity.kp, t.velocity.ki, t.velocity.kd) == (10.0, 250.0, 25.0)
     assert (t.yaw_rate.kp, t.yaw_rate.ki, t.yaw_rate.kd) == (5.0, 1.0, 1.0)
-    assert t.pitch == PITCH_GAINS and t.velocity == VELOCITY_GAINS and t.yaw_rate == YAW_RATE_GAINS
+    assert t.pitch == PIDGains(250.0, 2000.0, 31.7, 0.005)
+    assert t.velocity == PIDGains(10.0, 250.0, 25.0, 0.005)
+    assert t.yaw_rate == PIDGains(5.0, 1.0, 1.0, 0.005)
     assert all(g.derivative_filter_s == DEFAULT_DERIVATIVE_FILTER_S == 0.005 for _, g in t)
 
 
@@ -37,7 +39,7 @@ def test_round_trip_is_exact(tmp_path):
 
 def test_round_trip_into_the_cascade(tmp_path):
     # what `python -m twddr_gen.simulate --gains F` does with the file: load_gains, then the cascade
-    cascade = pytest.importorskip("twddr_gen.cascade")
+    cascade = pytest.importorskip("twddr_gen.controllers.cascade")
     designed = G.LoopGains(PIDGains(209.2, 1065.0, 0.0), PIDGains(0.102, 0.128, 6.7e-05), PIDGains(3.16, 1115.0, 0.0))
     path = G.write_gains(tmp_path / "gains.toml", designed)
     c = cascade.Cascade(G.load_gains(path))

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.cascade import Cascade
-from twddr_gen.profiles import load_profile
+from twddr_gen.controllers.cascade import Cascade
+from twddr_gen.config.profiles import load_profile
 from twddr_gen.simulate import build_scenario, run_scenario, simulate
 
 GAINS = load_profile("recommended").settings.gains

@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twddr_gen.gains import write_gains
-from twddr_gen.simulate import EXAMPLE_GAINS, SimSettings
+from twddr_gen.config.gains import write_gains
+from example_gains import EXAMPLE_GAINS
+from twddr_gen.config.settings import SimSettings
 from twddr_gen.simulate.limits_map import (
     LimitsMap,
     bisect_threshold,

@@ -6,9 +6,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from twddr_gen import loops, model
-from twddr_gen.gains import TABLE1
-from twddr_gen.pid import PIDGains, pid_2dof_transfer_functions, pid_transfer_function
+from twddr_gen import model
+from twddr_gen.linear import loops
+from twddr_gen.config.gains import TABLE1
+from twddr_gen.controllers.pid import PIDGains
+from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_transfer_function
 
 
 def _cl_poles(loop: loops.Loop, gains: PIDGains, sign: float) -> np.ndarray:

@@ -14,17 +14,16 @@ import control
 import numpy as np
 import pytest
 
-from twddr_gen.pid import (
+from twddr_gen.controllers.pid import (
     DEFAULT_DERIVATIVE_FILTER_S,
     PID,
-    PITCH_GAINS,
-    VELOCITY_GAINS,
-    YAW_RATE_GAINS,
     PIDGains,
     default_tracking_time,
-    pid_2dof_transfer_functions,
-    pid_transfer_function,
 )
+from twddr_gen.config.gains import TABLE1
+from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_transfer_function
+
+PITCH_GAINS, VELOCITY_GAINS, YAW_RATE_GAINS = TABLE1.pitch, TABLE1.velocity, TABLE1.yaw_rate
 
 # A stable, well-damped test plant P(s) = 1 / ((s + 1)(0.5 s + 1)) and a PID that gives
 # it a brisk closed loop; the filter is slow enough (50 ms) to matter in the response.
@@ -81,7 +80,6 @@ def test_transfer_function_matches_formula():
         c_r, c_y = pid_2dof_transfer_functions(g)
         np.testing.assert_allclose(c_y(s), expected, rtol=1e-12)
         np.testing.assert_allclose(c_r(s), g.kp + g.ki / s, rtol=1e-12)
-        assert PID(g).continuous_tf()(s[3]) == pytest.approx(expected[3], rel=1e-12)
     # No integrator: no pole at the origin is left in the transfer function.
     assert np.all(np.abs(pid_transfer_function(PIDGains(3.0, 0.0, 0.2, 0.01)).poles()) > 1.0)
 
@@ -225,7 +223,6 @@ def test_reset_is_bumpless():
     pid = PID(GAINS, output_limits=(-10.0, 10.0))
     pid.reset(measurement=0.2, output=4.0, setpoint=1.0)
     assert pid.update(1.0, 0.2) == pytest.approx(4.0, abs=1e-12)
-    assert pid.step is not None and PID.step is PID.update
 
 
 # ------------------------------------------------------------------ validation

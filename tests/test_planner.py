@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.planner import (
+from twddr_gen.controllers.planner import (
     CircularTarget,
     Planner,
     PlannerSettings,

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from twddr_gen.gains import TABLE1, write_gains
-from twddr_gen.profiles import Profile, ProfileError, format_profile, load_profile, write_profile
+from twddr_gen.config.gains import TABLE1, write_gains
+from twddr_gen.config.profiles import Profile, ProfileError, format_profile, load_profile, write_profile
 from twddr_gen.simulate import SimSettings
 from twddr_gen.simulate.__main__ import main as simulate_main
 from twddr_gen.tune.__main__ import main as tune_main

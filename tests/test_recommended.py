@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import pytest
 
-from twddr_gen.profiles import load_profile
+from twddr_gen.config.profiles import load_profile
 from twddr_gen.simulate import SCENARIO_IDS, build_scenario, compute_metrics, run_scenario
 
 PROFILE = load_profile("recommended")
@@ -86,7 +86,7 @@ def test_committed_gains_are_the_tuners_design(tmp_path):
     designs, and that design meets every one of the profile's tuner targets (exit code 0).
     Tolerance 1e-3 relative: the optimizer is deterministic on one machine (the file keeps
     17 digits), but another CPU's BLAS may move the optimizer's path by rounding."""
-    from twddr_gen.gains import load_gains
+    from twddr_gen.config.gains import load_gains
     from twddr_gen.tune.__main__ import main
 
     assert main(["--profile", "recommended", "--out", str(tmp_path / "t"), "--quiet"]) == 0

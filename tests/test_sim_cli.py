@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from twddr_gen.gains import write_gains
-from twddr_gen.simulate import EXAMPLE_GAINS
+from twddr_gen.config.gains import write_gains
+from example_gains import EXAMPLE_GAINS
 from twddr_gen.simulate.__main__ import main
 
 

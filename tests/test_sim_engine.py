@@ -16,13 +16,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twddr_gen import loops, model
-from twddr_gen.cascade import Cascade
-from twddr_gen.gains import TABLE1
+from example_gains import EXAMPLE_GAINS
+from twddr_gen import model
+from twddr_gen.linear import loops
+from twddr_gen.controllers.cascade import Cascade
+from twddr_gen.config.gains import TABLE1
 from twddr_gen.params import DEFAULT
-from twddr_gen.planner import Planner, PlannerSettings, StationaryTarget
+from twddr_gen.controllers.planner import Planner, PlannerSettings, StationaryTarget
 from twddr_gen.simulate import (
-    EXAMPLE_GAINS,
     ImpulseTrain,
     SimSettings,
     build_scenario,
@@ -35,7 +36,7 @@ from twddr_gen.simulate import (
     wheel_slip_ratio,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.simulate.engine import substeps
+from twddr_gen.sim.engine import substeps
 
 needs_c = pytest.mark.skipif(model.c_library() is None, reason="compiled C model not built")
 
@@ -85,7 +86,7 @@ def test_planner_step_equals_the_field_functions(options):
     float Planner.step gives the set points built from the array functions of
     twddr_gen.planner (field, wind_up, angular_field, then the limits as documented in
     PlannerSettings), to 1e-12."""
-    from twddr_gen.planner import angular_field, wind_up
+    from twddr_gen.controllers.planner import angular_field, wind_up
     settings = PlannerSettings(**options)
     pl = Planner(settings)
     pl.reset(0.3)

@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.gains import TABLE1
-from twddr_gen.planner import PlannerSettings
+from example_gains import EXAMPLE_GAINS
+from twddr_gen.config.gains import TABLE1
+from twddr_gen.controllers.planner import PlannerSettings
 from twddr_gen.simulate import (
-    EXAMPLE_GAINS,
     SCENARIO_IDS,
     STATIONARY_TARGETS,
     RunLengths,
@@ -28,7 +28,7 @@ from twddr_gen.simulate import (
     run_scenario,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.simulate.metrics import settling_times
+from twddr_gen.sim.metrics import settling_times
 
 STABLE = SimSettings(gains=EXAMPLE_GAINS)
 

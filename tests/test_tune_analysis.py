@@ -1,4 +1,4 @@
-"""Loop analysis (twddr_gen.tune.analysis) against python-control and textbook answers."""
+"""Loop analysis (twddr_gen.linear.analysis) against python-control and textbook answers."""
 
 from __future__ import annotations
 
@@ -8,10 +8,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from twddr_gen import loops
-from twddr_gen.gains import TABLE1
-from twddr_gen.pid import PID, PIDGains, pid_transfer_function
-from twddr_gen.tune.analysis import (
+from twddr_gen.linear import loops
+from twddr_gen.config.gains import TABLE1
+from twddr_gen.controllers.pid import PID, PIDGains
+from twddr_gen.linear.pid import pid_transfer_function
+from twddr_gen.linear.analysis import (
     StepMetrics,
     Zpk,
     analyse_loop,

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from twddr_gen.gains import TABLE1, load_gains
+from twddr_gen.config.gains import TABLE1, load_gains
 from twddr_gen.tune import Section, TuneResult, write_outputs
-from twddr_gen.tune.__main__ import EXIT_BAD_INPUT, EXIT_OK, EXIT_TARGETS_NOT_MET, main
-from twddr_gen.tune.design import Design, LoopDesign, Targets, analyse_gains
+from twddr_gen._cli import EXIT_BAD_INPUT
+from twddr_gen.tune.__main__ import EXIT_OK, EXIT_TARGETS_NOT_MET, main
+from twddr_gen.linear.design import Design, LoopDesign, Targets, analyse_gains
 from twddr_gen.tune.report import render_report
 
 LOOPS = ("pitch", "velocity", "yaw_rate")
@@ -151,9 +152,9 @@ def test_failed_write_leaves_old_output_intact(tmp_path, monkeypatch):
 
 
 def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
-    import twddr_gen.tune as tune
+    import twddr_gen.tune.__main__ as cli
 
-    monkeypatch.setattr(tune, "run_tune", lambda *a, **k: _fake_result())
+    monkeypatch.setattr(cli, "run_tune", lambda *a, **k: _fake_result())
     rc, so, se = _run(["--out", str(tmp_path / "out"), "--quiet"], capsys)
     assert rc == EXIT_TARGETS_NOT_MET
     assert "target not met: velocity: stable" in se and "pitch settling" in se

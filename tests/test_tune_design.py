@@ -1,4 +1,4 @@
-"""Design (twddr_gen.tune.design): targets, Table 1's verdict, a perturbed robot."""
+"""Design (twddr_gen.linear.design): targets, Table 1's verdict, a perturbed robot."""
 
 from __future__ import annotations
 
@@ -6,9 +6,10 @@ import math
 
 import pytest
 
-from twddr_gen.gains import TABLE1
+from twddr_gen.config.gains import TABLE1
 from twddr_gen.params import DEFAULT, load_params
-from twddr_gen.tune.design import Targets, analyse_gains, design_gains
+from twddr_gen.config.targets import Targets
+from twddr_gen.linear.design import analyse_gains, design_gains
 
 
 def test_targets_validation_and_defaults():

@@ -13,13 +13,13 @@ The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw
    fast-path run.
 
 Table 1's gains cannot be timed on this run: their velocity loop makes the robot fall
-within milliseconds. The benchmark uses
-:data:`twddr_gen.simulate.example_gains.EXAMPLE_GAINS` (stable on every loop), or a
-gain file given with ``--gains``.
+within milliseconds. The benchmark runs the ``recommended`` profile (its gains, limits
+and moving target), or another profile given with ``--profile``, with the gains of a
+file given with ``--gains`` if one is.
 
 Usage::
 
-    python -m twddr_gen.bench [--gains F] [--repeat N] [--no-fallback] [--no-profile]
+    python -m twddr_gen.bench [--profile P] [--gains F] [--repeat N] [--no-fallback] [--no-profile]
 """
 
 from __future__ import annotations
@@ -35,23 +35,20 @@ import timeit
 from typing import Any, Sequence
 
 from . import model
-from .cascade import Cascade
-from .gains import GainsError, load_gains
-from .planner import Planner
-from .simulate.engine import simulate
-from .simulate.example_gains import EXAMPLE_GAINS
-from .simulate.scenarios import build_scenario
-from .simulate.settings import SimSettings
+from .config.gains import GainsError, load_gains
+from .config.profiles import ProfileError, load_profile
+from .config.settings import SimSettings
+from .controllers.cascade import Cascade
+from .controllers.planner import Planner
+from .sim.engine import Trajectory
+from .sim.scenarios import build_scenario, run_scenario
 
 RUN_ID = "7.4ccw"
 
 
-def _run(gains: Any, settings: SimSettings, use_c: bool | None):
-    sc = build_scenario(RUN_ID, settings)
-    return simulate(
-        Cascade(gains, settings.sample_time_s), sc.duration_s, planner=Planner(settings.planner),
-        target=sc.target, max_step_s=settings.max_step_s, use_c=use_c,
-    )
+def _run(settings: SimSettings, use_c: bool | None) -> Trajectory:
+    """One run of :data:`RUN_ID` under ``settings`` (the profile's cascade, limits and planner)."""
+    return run_scenario(build_scenario(RUN_ID, settings), settings, use_c=use_c)
 
 
 def _line(label: str, walls: list[float], sim_s: float, message: str) -> str:
@@ -92,32 +89,35 @@ def _parts(gains: Any) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     ap = argparse.ArgumentParser(prog="python -m twddr_gen.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--gains", metavar="F", help="gain file (default: the example stable gains)")
+    ap.add_argument("--profile", metavar="P", default="recommended",
+                    help="profile to time (default: recommended)")
+    ap.add_argument("--gains", metavar="F", help="gain file (default: the profile's gains)")
     ap.add_argument("--repeat", type=int, default=5, help="repetitions of the fast path (default 5)")
     ap.add_argument("--no-fallback", action="store_true", help="skip the slow Python path")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
     args = ap.parse_args(argv)
     try:
-        gains = load_gains(args.gains) if args.gains else EXAMPLE_GAINS
-    except GainsError as exc:
+        profile = load_profile(args.profile)
+        gains = load_gains(args.gains) if args.gains else profile.settings.gains
+    except (GainsError, ProfileError) as exc:
         print(f"python -m twddr_gen.bench: error: {exc}", file=sys.stderr)
         return 2
-    settings = SimSettings(gains=gains)
+    settings = profile.settings.replace(gains=gains)
     sc = build_scenario(RUN_ID, settings)
     lib = model.c_library()
     print(f"benchmark: {RUN_ID}, {sc.title}; {sc.duration_s:g} s at "
           f"{1 / settings.sample_time_s:g} Hz control = {round(sc.duration_s / settings.sample_time_s)} steps; "
-          f"gains: {args.gains or 'EXAMPLE_GAINS (Table 1 falls at once)'}")
+          f"profile {profile.name}, gains: {args.gains or 'the profile' + chr(39) + 's'}")
     print(f"compiled C model: {'loaded' if lib is not None else 'NOT available (fallback only)'}")
     print("wall time of the simulation itself (loop and ground forces; no start-up, no plotting):")
     if lib is not None:
         walls, tr = [], None
         for _ in range(max(1, args.repeat)):
-            tr = _run(gains, settings, use_c=True)
+            tr = _run(settings, use_c=True)
             walls.append(tr.wall_s)
         print(_line("fast path: C RK4 step + float planner", walls, tr.simulated_s, tr.message))
     if not args.no_fallback or lib is None:
-        tr = _run(gains, settings, use_c=False)
+        tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
     print("cost of the parts of one control step:")
     for line in _parts(gains):
@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_profile:
         prof = cProfile.Profile()
         prof.enable()
-        _run(gains, settings, use_c=True if lib is not None else False)
+        _run(settings, use_c=True if lib is not None else False)
         prof.disable()
         buf = io.StringIO()
         pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(10)

@@ -35,6 +35,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ._cli import Parser, UsageError, fail
+
 __all__ = [
     "PARAM_NAMES",
     "PARAM_DOCS",
@@ -219,7 +221,6 @@ def main(argv: list[str] | None = None) -> int:
     Prints every parameter with its value and unit, marking those that took Table 1's
     default. Exit code 0 when valid, 2 with a one-line message on stderr when not.
     """
-    from ._cli import Parser, UsageError, fail
 
     prog = "python -m twddr_gen.params"
     ap = Parser(prog=prog, description="Check a robot parameter file (TOML) against Table 1's keys.")

@@ -25,7 +25,9 @@ from typing import Any, Sequence
 
 from ._cli import Parser, UsageError, fail
 from .params import DEFAULT, ParamsError, Params, load_params
-from .profiles import Profile, ProfileError, load_profile
+from .config.profiles import Profile, ProfileError, load_profile
+from .sim.scenarios import SCENARIO_IDS
+from .simulate.runner import run_experiments
 
 __all__ = ["PROFILES", "run_profiles", "format_side_by_side", "main"]
 
@@ -36,7 +38,6 @@ PROFILES: tuple[str, ...] = ("paper", "recommended")
 def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool = False,
                  quiet: bool = False) -> dict[str, tuple[Profile, dict[str, dict[str, Any]]]]:
     """Run (or read) both profiles; ``{name: (profile, metrics.json content)}``."""
-    from .simulate import SCENARIO_IDS, run_experiments
 
     out = Path(out_dir)
     results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]] = {}

@@ -1,18 +1,15 @@
-"""Closed-loop simulation of paper Section 7 on the generated nonlinear model.
+"""``python -m twddr_gen.simulate``: the command, its output folder and its plots.
 
-Layout (one module per topic; nothing here imports the CLI in ``__main__``):
+Layer ``commands`` (tests/test_layers.py): nothing below imports this package. The
+closed loop itself is :mod:`twddr_gen.sim`; the settings are :mod:`twddr_gen.config`.
 
-- :mod:`.settings`     :class:`SimSettings`: gains, planner, actuator limits, disturbances,
-                       moving target, run lengths, sample time, mu, seed
-- :mod:`.disturbances` the random impulse trains of 7.1/7.2, seeded per stream
-- :mod:`.engine`       :func:`simulate`: sampled cascade, zero-order hold, RK4 through
-                       :mod:`twddr_gen.model` (compiled C fast path, Python fallback)
-- :mod:`.scenarios`    the runs 7.1 ... 7.5 (:data:`SCENARIO_IDS`, :func:`build_scenario`)
-- :mod:`.metrics`      metrics with units in their names, the paper's claims, reports
-- :mod:`.plots`        figures in the manner of the paper's Fig. 10-14
-- :mod:`.diagnostics`  loop checks: why a gain set falls
+- :mod:`.__main__`     the CLI
 - :mod:`.runner`       :func:`run_experiments`: runs, plots, metrics.json/.md, atomically
-- :mod:`.example_gains` a stabilizing gain set for tests and the benchmark
+- :mod:`.plots`        figures in the manner of the paper's Fig. 10-14
+- :mod:`.diagnostics`  loop checks: why a gain set falls (linear analysis beside short runs)
+- :mod:`.limits_map`   the limits map (largest survivable impulse per torque limit)
+
+The names most users want are re-exported here.
 
 Example
 -------
@@ -22,14 +19,13 @@ Example
 'upright for the whole 10 s'
 """
 
-from .disturbances import ImpulseTrain, rng_for
-from .engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
-                     wheel_slip_ratio)
-from .example_gains import EXAMPLE_GAINS
-from .metrics import PAPER_CLAIMS, compute_metrics
+from ..sim.disturbances import ImpulseTrain, rng_for
+from ..sim.engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
+                          wheel_slip_ratio)
+from ..sim.metrics import PAPER_CLAIMS, compute_metrics
+from ..sim.scenarios import SCENARIO_IDS, STATIONARY_TARGETS, Scenario, build_scenario, run_scenario
 from .runner import expand_scenarios, run_experiments
-from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, Scenario, build_scenario, run_scenario
-from .settings import (
+from ..config.settings import (
     ActuatorLimits,
     DisturbanceSettings,
     MovingTargetSettings,
@@ -41,7 +37,6 @@ from .settings import (
 __all__ = [
     "ActuatorLimits",
     "DisturbanceSettings",
-    "EXAMPLE_GAINS",
     "ImpulseTrain",
     "MovingTargetSettings",
     "PAPER_CLAIMS",

@@ -24,12 +24,13 @@ import math
 import sys
 from typing import Sequence
 
+from .. import model
 from .._cli import Parser, UsageError, fail
-from ..gains import TABLE1, GainsError, load_gains
+from ..config.gains import TABLE1, GainsError, load_gains
+from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile
+from ..config.settings import SettingsError
 from ..params import DEFAULT, ParamsError, load_params
-from ..profiles import DEFAULT_PROFILE, ProfileError, load_profile
 from .runner import expand_scenarios, run_experiments
-from .settings import SettingsError
 
 PROG = "python -m twddr_gen.simulate"
 
@@ -100,7 +101,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = args.out if args.out is not None else f"out/{profile.name}"
     use_c = {"auto": None, "c": True, "python": False}[args.integrator]
     if use_c:
-        from .. import model
 
         if model.c_library() is None:
             return fail(PROG, "--integrator c: the compiled C model is not built; reinstall with a C compiler")

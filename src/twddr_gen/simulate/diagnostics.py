@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import loops
-from ..cascade import Cascade
+from ..controllers.cascade import Cascade
+from ..linear import loops
 from ..params import Params
-from .engine import simulate
+from ..sim.engine import simulate
 
 __all__ = ["CHECK_SECONDS", "loop_checks", "describe_loop_checks"]
 

@@ -132,11 +132,15 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .._cli import Parser, UsageError, fail
-from ..params import DEFAULT, Params
-from .disturbances import ImpulseTrain
-from .engine import Trajectory
-from .scenarios import build_scenario, run_scenario
-from .settings import SimSettings
+from ..config.gains import GainsError, load_gains
+from ..config.profiles import ProfileError, load_profile
+from ..config.settings import SimSettings
+from ..config.targets import Targets
+from ..linear.design import design_gains
+from ..params import DEFAULT, Params, ParamsError, load_params
+from ..sim.disturbances import ImpulseTrain
+from ..sim.engine import Trajectory
+from ..sim.scenarios import build_scenario, run_scenario
 
 __all__ = [
     "KINDS",
@@ -990,9 +994,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 and one line on stderr for bad input)."""
-    from ..gains import GainsError, load_gains
-    from ..params import ParamsError, load_params
-    from ..profiles import ProfileError, load_profile
 
     try:
         args = _parser().parse_args(argv)
@@ -1016,7 +1017,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if defaulted:
         say(f"{args.params}: {', '.join(defaulted)} not given, using Table 1's values")
     if gains is None:
-        from ..tune.design import Targets, design_gains
 
         say("designing gains for the robot (twddr_gen.tune.design.design_gains, default targets) ...")
         t0 = time.perf_counter()

@@ -22,8 +22,8 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .engine import Trajectory
-from .scenarios import Scenario
+from ..sim.engine import Trajectory
+from ..sim.scenarios import Scenario
 
 __all__ = ["plot_run"]
 

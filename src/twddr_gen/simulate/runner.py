@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Any, Callable, Sequence, TextIO
 
 from .. import model
-from ..gains import TABLE1
+from ..config.gains import TABLE1
+from ..config.settings import SimSettings
 from ..params import DEFAULT, Params
+from ..sim.engine import substeps
+from ..sim.metrics import compute_metrics, format_metrics_md, write_metrics_json
+from ..sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from .diagnostics import describe_loop_checks, loop_checks
-from .metrics import compute_metrics, format_metrics_md, write_metrics_json
 from .plots import plot_run
-from .scenarios import SCENARIO_IDS, build_scenario, run_scenario
-from .settings import SimSettings
 
 __all__ = ["expand_scenarios", "run_experiments"]
 
@@ -68,7 +69,6 @@ def _limits_text(s: SimSettings) -> str:
 
 def _header(settings: SimSettings, params: Params, gains_source: str, params_source: str,
             path: str, profile_name: str | None = None) -> list[str]:
-    from .engine import substeps
 
     ns = substeps(settings.sample_time_s, settings.max_step_s)
     return [

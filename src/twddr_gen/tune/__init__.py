@@ -29,10 +29,14 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ..gains import TABLE1, LoopGains, write_gains
+from ..config.gains import TABLE1, write_gains
+from ..config.profiles import write_profile
+from ..controllers.cascade import LoopGains
+from ..linear.analysis import LoopAnalysis, Margins, StepMetrics, analyse_loop
+from ..config.targets import Targets
+from ..linear.design import Design, TargetCheck, analyse_gains, check_targets, design_gains
+from ..model import model_id
 from ..params import DEFAULT, Params
-from .analysis import LoopAnalysis, Margins, StepMetrics, analyse_loop
-from .design import Design, TargetCheck, Targets, analyse_gains, check_targets, design_gains
 from .report import Section, TuneResult, loop_figures, render_report
 
 __all__ = [
@@ -83,7 +87,6 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
     twddr_gen.loops.LoopPlantError
         A loop plant is uncontrollable (or a PID improper).
     """
-    from ..model import model_id
 
     params = params or DEFAULT
     targets = targets or Targets()
@@ -158,7 +161,6 @@ def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Seque
                       "NOT every target met: " + "; ".join(f"{c.loop} {c.text}" for c in d.failures())))
         write_gains(tmp / "gains.toml", d.gains, comment=comment)
         if profile is not None:
-            from ..profiles import write_profile
 
             write_profile(tmp / "profile.toml", profile, comment=comment)
         result.seconds["report"] = time.perf_counter() - t0

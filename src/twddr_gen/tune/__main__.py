@@ -41,10 +41,19 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import Sequence
+
+from .._cli import Parser, UsageError, fail
+from ..config.gains import TABLE1, GainsError, load_gains
+from ..config.profiles import ProfileError, load_profile
+from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
+from ..config.targets import Targets
+from ..linear.loops import LoopPlantError
+from ..params import DEFAULT, ParamsError, load_params
+from . import run_tune, write_outputs
+from .report import closed_loop_71_section
 
 EXIT_OK = 0
-EXIT_BAD_INPUT = 2
 EXIT_TARGETS_NOT_MET = 3
 
 PROG = "python -m twddr_gen.tune"
@@ -52,12 +61,6 @@ PROG = "python -m twddr_gen.tune"
 
 class _BadInput(Exception):
     pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
-        sys.stderr.write(f"{PROG}: error: {message}; see --help\n")
-        raise SystemExit(EXIT_BAD_INPUT)
 
 
 def _number(name: str, lo: float, hi: float, what: str, lo_open: bool = True):
@@ -74,7 +77,7 @@ def _number(name: str, lo: float, hi: float, what: str, lo_open: bool = True):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=(
+    p = Parser(prog=PROG, description=(
         "Analyse the three PID loops of the two-wheeled robot (pitch, forward velocity, yaw rate) "
         "with Table 1's gains on the linear model, design gains that meet the targets, and write "
         "report.md, PNGs and gains.toml."),
@@ -97,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settling", metavar="S", type=_number("--settling", 0, 1e3, "a time > 0 s"),
                    default=None, help="maximum pitch settling time [s] (default 1)")
     p.add_argument("--sample-time", metavar="S", type=_number("--sample-time", 0, 1, "a time in (0, 1) s"),
-                   default=None, help="controller sample time [s] (default 0.001, as twddr_gen.pid)")
+                   default=None, help="controller sample time [s] (default 0.001, as twddr_gen.controllers.pid)")
     p.add_argument("--max-crossover", metavar="W", type=_number("--max-crossover", 0, 1e9, "a frequency > 0"),
                    default=None, help="highest allowed crossover [rad/s] (default pi/(10 T_s))")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -106,7 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        return fail(PROG, f"{exc}; see --help")
     t_start = time.perf_counter()
 
     def say(line: str) -> None:
@@ -114,16 +120,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"[{time.perf_counter() - t_start:5.1f} s] {line}", flush=True)
 
     try:
-        from ..gains import GainsError, load_gains
-        from ..loops import LoopPlantError
-        from ..params import DEFAULT, ParamsError, load_params
-        from ..pid import DEFAULT_SAMPLE_TIME_S
-        from . import run_tune, write_outputs
-        from .design import Targets
-
-        from ..gains import TABLE1
-        from ..profiles import ProfileError, load_profile
-
         try:
             profile = load_profile(args.profile or "paper")
         except ProfileError as exc:
@@ -173,8 +169,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise _BadInput(str(exc)) from None
         command = " ".join(["python -m twddr_gen.tune"] + [shlex.quote(a) for a in
                                                            (argv if argv is not None else sys.argv[1:])])
-        from .report import closed_loop_71_section
-
         sim = profile.settings.replace(sample_time_s=targets.sample_time_s,
                                        max_step_s=min(profile.settings.max_step_s, targets.sample_time_s))
         section = closed_loop_71_section([(label, result.baseline_gains), ("designed", result.design.gains)],
@@ -187,8 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             raise _BadInput(f"--out {out}: cannot write ({exc.strerror or exc})") from None
     except _BadInput as exc:
-        sys.stderr.write(f"{PROG}: error: {exc}\n")
-        return EXIT_BAD_INPUT
+        return fail(PROG, str(exc))
     say(f"wrote {out / 'report.md'}, {out / 'gains.toml'}, {out / 'profile.toml'} and 9 PNGs "
         f"in {time.perf_counter() - t_start:.1f} s")
     if not result.design.met:

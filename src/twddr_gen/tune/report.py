@@ -23,11 +23,13 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..gains import LoopGains
-from ..loops import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
+from ..config.settings import SimSettings
+from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
+from ..linear.analysis import DISTURBANCE_PULSES, LoopAnalysis, frequency_grid
+from ..linear.design import Design, TargetCheck, Targets
 from ..params import Params
-from .analysis import DISTURBANCE_PULSES, LoopAnalysis, frequency_grid
-from .design import Design, TargetCheck, Targets
+from ..sim.metrics import compute_metrics
+from ..sim.scenarios import build_scenario, run_scenario
 
 __all__ = ["Section", "TuneResult", "loop_figures", "render_report", "fmt_poles", "closed_loop_71_section"]
 
@@ -454,7 +456,6 @@ def closed_loop_71_section(gain_sets: Sequence[tuple[str, LoopGains]], params: P
     and tabulates its metrics beside the paper's claim (max |alpha| 0.47 rad, settling
     0.85 s).
     """
-    from ..simulate import SimSettings, build_scenario, compute_metrics, run_scenario
 
     base = SimSettings() if settings is None else settings
     rows = ["| gains | result | max \\|alpha\\| [rad] | settling [s] | pulses settled | max \\|tau\\| [N m] "

@@ -24,8 +24,8 @@ Controller form
 * The derivative acts on the **measurement** ``y``, not on the error: for a constant set
   point the two are equal (:math:`\dot e = -\dot y`), but a set-point step gives no
   derivative kick. The loop transfer function (stability margins) is that of eq. (68)
-  with the filter, :func:`pid_transfer_function`; only the set-point path differs
-  (:func:`pid_2dof_transfer_functions`).
+  with the filter, :func:`twddr_gen.linear.pid.pid_transfer_function`; only the set-point path differs
+  (:func:`twddr_gen.linear.pid.pid_2dof_transfer_functions`).
 * :math:`T_f` (``derivative_filter_s``) is a first-order low-pass on the derivative so
   that the high-frequency gain is :math:`K_D/T_f` instead of infinite.
 * The :math:`(u - v)/T_t` term is back-calculation anti-windup, active only while the
@@ -84,8 +84,6 @@ import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
-import control
-
 __all__ = [
     "DEFAULT_DERIVATIVE_FILTER_S",
     "DEFAULT_SAMPLE_TIME_S",
@@ -93,12 +91,7 @@ __all__ = [
     "PIDGains",
     "PIDTerms",
     "PID",
-    "PITCH_GAINS",
-    "VELOCITY_GAINS",
-    "YAW_RATE_GAINS",
     "default_tracking_time",
-    "pid_transfer_function",
-    "pid_2dof_transfer_functions",
 ]
 
 #: Time constant T_f of the derivative filter for Table 1 gains [s]. The paper gives
@@ -177,14 +170,6 @@ class PIDGains:
         return math.inf if self.kp == 0.0 else self.kd / self.kp
 
 
-#: Pitch loop gains of Table 1: (K_P, K_I, K_D) = (250, 2000, 31.7), alpha [rad] -> u [N m].
-PITCH_GAINS = PIDGains(250.0, 2000.0, 31.7)
-#: Forward-velocity loop gains of Table 1: (10, 250, 25), v [m/s] -> pitch set point.
-VELOCITY_GAINS = PIDGains(10.0, 250.0, 25.0)
-#: Yaw-rate loop gains of Table 1: (5, 1, 1), theta_dot [rad/s] -> phi [N m].
-YAW_RATE_GAINS = PIDGains(5.0, 1.0, 1.0)
-
-
 def default_tracking_time(gains: PIDGains, sample_time: float = DEFAULT_SAMPLE_TIME_S) -> float:
     r"""Default back-calculation tracking time constant :math:`T_t` [s].
 
@@ -217,79 +202,6 @@ def default_tracking_time(gains: PIDGains, sample_time: float = DEFAULT_SAMPLE_T
     else:
         tt = sample_time
     return max(tt, sample_time)
-
-
-def pid_transfer_function(gains: PIDGains) -> control.TransferFunction:
-    r"""Continuous error-driven PID of eq. (68) with the derivative filter, :math:`C(s)`.
-
-    .. math::
-
-        C(s) = K_P + \frac{K_I}{s} + \frac{K_D s}{T_f s + 1}
-             = \frac{(K_P T_f + K_D) s^2 + (K_P + K_I T_f) s + K_I}{T_f s^2 + s}.
-
-    This is the controller in the loop transfer function :math:`L = C P` seen by the
-    measurement (the derivative on the measurement changes only the set-point path), so
-    it is what the tuner uses for margins. Without integral action (:math:`K_I = 0`) the
-    pole at the origin is left out. With :math:`T_f = 0` the result is improper
-    (:math:`K_D s` unfiltered); python-control stores it but cannot simulate it.
-
-    Parameters
-    ----------
-    gains : PIDGains
-
-    Returns
-    -------
-    control.TransferFunction
-        SISO, input ``e`` (error ``r - y``), output ``u``.
-    """
-    kp, ki, kd, tf_ = gains.kp, gains.ki, gains.kd, gains.derivative_filter_s
-    if ki != 0.0:
-        num = [kp * tf_ + kd, kp + ki * tf_, ki]
-        den = [tf_, 1.0, 0.0]
-    else:
-        num = [kp * tf_ + kd, kp]
-        den = [tf_, 1.0]
-    return control.tf(_trim(num), _trim(den), inputs="e", outputs="u", name="pid")
-
-
-def pid_2dof_transfer_functions(
-    gains: PIDGains,
-) -> tuple[control.TransferFunction, control.TransferFunction]:
-    r"""Set-point and measurement paths of the implemented PID, :math:`u = C_r r - C_y y`.
-
-    .. math::
-
-        C_r(s) = K_P + \frac{K_I}{s}, \qquad
-        C_y(s) = K_P + \frac{K_I}{s} + \frac{K_D s}{T_f s + 1} = C(s).
-
-    The closed loop with plant :math:`P` is :math:`Y/R = P C_r / (1 + P C_y)`.
-
-    Parameters
-    ----------
-    gains : PIDGains
-
-    Returns
-    -------
-    c_r, c_y : control.TransferFunction
-        ``c_r``: input ``r``, output ``u``; ``c_y``: input ``y``, output ``u``, sign as
-        written above (``u = c_r r - c_y y``).
-    """
-    kp, ki = gains.kp, gains.ki
-    if ki != 0.0:
-        c_r = control.tf(_trim([kp, ki]), [1.0, 0.0], inputs="r", outputs="u", name="pid_r")
-    else:
-        c_r = control.tf([kp], [1.0], inputs="r", outputs="u", name="pid_r")
-    c = pid_transfer_function(gains)
-    c_y = control.tf(c.num[0][0], c.den[0][0], inputs="y", outputs="u", name="pid_y")
-    return c_r, c_y
-
-
-def _trim(coeffs: list[float]) -> list[float]:
-    """Drop leading zero coefficients (keep at least one)."""
-    i = 0
-    while i < len(coeffs) - 1 and coeffs[i] == 0.0:
-        i += 1
-    return coeffs[i:]
 
 
 class PIDTerms(NamedTuple):
@@ -536,13 +448,6 @@ class PID:
             if di * (v - applied) > 0.0:
                 self._integral = i
         self._raw = (p, i, d, v, applied)
-
-    step = update
-    """Alias of :meth:`update`."""
-
-    def continuous_tf(self) -> control.TransferFunction:
-        """The continuous error-driven controller, :func:`pid_transfer_function` of the gains."""
-        return pid_transfer_function(self.gains)
 
     def __repr__(self) -> str:
         return (

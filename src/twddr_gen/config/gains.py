@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
-from .pid import PIDGains
+from ..controllers.cascade import LOOP_NAMES, LoopGains
+from ..controllers.pid import PIDGains
 
 __all__ = [
     "LOOP_NAMES",
@@ -53,9 +53,6 @@ __all__ = [
     "format_gains",
     "write_gains",
 ]
-
-#: The three tables of a gain file, in file order (paper Fig. 9).
-LOOP_NAMES: tuple[str, ...] = ("pitch", "velocity", "yaw_rate")
 
 #: The four keys of each table, in file order.
 GAIN_KEYS: tuple[str, ...] = ("kp", "ki", "kd", "derivative_filter_s")
@@ -75,41 +72,6 @@ class GainsError(ValueError):
     """A gain file is invalid; the one-line message names ``table.key``, the value and the fix."""
 
 
-@dataclass(frozen=True)
-class LoopGains:
-    """The gains of the three loops of paper Fig. 9.
-
-    Parameters
-    ----------
-    pitch : PIDGains
-        ``alpha`` [rad] -> ``u`` [N m].
-    velocity : PIDGains
-        ``v`` [m/s] -> ``alpha_ref`` [rad].
-    yaw_rate : PIDGains
-        ``theta_dot`` [rad/s] -> ``phi`` [N m].
-
-    Any object with these three attributes is accepted by ``twddr_gen.cascade``.
-    """
-
-    pitch: PIDGains
-    velocity: PIDGains
-    yaw_rate: PIDGains
-
-    def __iter__(self) -> Iterator[tuple[str, PIDGains]]:
-        """``(loop name, gains)`` pairs in :data:`LOOP_NAMES` order."""
-        return iter((name, getattr(self, name)) for name in LOOP_NAMES)
-
-    def __getitem__(self, name: str) -> PIDGains:
-        if name not in LOOP_NAMES:
-            raise KeyError(f"{name!r} is not a loop; loops are {', '.join(LOOP_NAMES)}")
-        return getattr(self, name)
-
-    def replace(self, **changes: PIDGains) -> "LoopGains":
-        """A copy with some loops' gains replaced."""
-        return LoopGains(**{**{n: getattr(self, n) for n in LOOP_NAMES}, **changes})
-
-
-assert tuple(f.name for f in fields(LoopGains)) == LOOP_NAMES
 
 
 def _fmt(value: Any) -> str:

@@ -20,14 +20,15 @@ It is *not* the project's recommended design: that comes from the tuner
 
 from __future__ import annotations
 
-from ..gains import LoopGains
-from ..pid import PITCH_GAINS, PIDGains
+from twddr_gen.config.gains import TABLE1
+from twddr_gen.controllers.cascade import LoopGains
+from twddr_gen.controllers.pid import PIDGains
 
 __all__ = ["EXAMPLE_GAINS"]
 
 #: Table 1 pitch, small PI velocity and yaw-rate loops (module docstring).
 EXAMPLE_GAINS = LoopGains(
-    pitch=PITCH_GAINS,
+    pitch=TABLE1.pitch,
     velocity=PIDGains(0.05, 0.01, 0.0),
     yaw_rate=PIDGains(1.0, 50.0, 0.0),
 )

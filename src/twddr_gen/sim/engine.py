@@ -46,9 +46,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import model
-from ..cascade import Cascade
+from ..controllers.cascade import Cascade
+from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Params
-from ..planner import Planner, Target
 
 __all__ = [
     "WheelLoads",

@@ -57,8 +57,10 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from ..loops import Loop, LoopPlantError, closed_loop_matrices
-from ..pid import DEFAULT_SAMPLE_TIME_S, PIDGains, pid_transfer_function
+from ..controllers.cascade import PITCH_SIGN
+from ..controllers.pid import DEFAULT_SAMPLE_TIME_S, PIDGains
+from .loops import Loop, LoopPlantError, closed_loop_matrices
+from .pid import pid_transfer_function
 
 __all__ = [
     "ORIGIN_RTOL",
@@ -633,7 +635,6 @@ def sampled_setup(loop: Loop, sample_time_s: float):
     plant_a, plant_b, measurements, chain, zoh
         ``chain(gains)`` gives the PID chain (outer to inner) for the loop's gains.
     """
-    from ..loops import PITCH_SIGN
 
     if loop.inner_plant is not None and loop.inner_gains is not None:
         bp = loop.inner_plant

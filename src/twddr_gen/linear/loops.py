@@ -59,15 +59,15 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from . import model
-from .params import Params
-from .pid import PIDGains
+from .. import model
+from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
+from ..controllers.pid import PIDGains
+from ..params import Params
 
 __all__ = [
     "PITCH_SIGN",
     "VELOCITY_SIGN",
     "YAW_RATE_SIGN",
-    "LOOP_NAMES",
     "LoopPlantError",
     "Loop",
     "command_matrices",
@@ -86,24 +86,6 @@ __all__ = [
     "closed_loop",
     "closed_loop_matrices",
 ]
-
-#: Pitch loop sign: ``u = -PID_alpha(alpha_ref - alpha)``. Positive ``u`` (wheel torque
-#: forward) pitches the body *backwards* (``B[alpha_dot, u] < 0`` on the model: the
-#: reaction torque on the body), so a forward lean (alpha > alpha_ref, e < 0) must give
-#: u > 0: drive the wheels forward, back under the centre of mass.
-PITCH_SIGN: float = -1.0
-
-#: Velocity loop sign: ``alpha_ref = +PID_v(v_ref - v)``. Leaning forward is what speeds
-#: the robot up: with the pitch loop closed, ``v/alpha_ref`` integrates with a positive
-#: low-frequency gain (``lim s v/alpha_ref > 0``).
-VELOCITY_SIGN: float = 1.0
-
-#: Yaw-rate loop sign: ``phi = +PID_yaw(theta_dot_ref - theta_dot)``. ``phi = tau_R - tau_L
-#: > 0`` turns counter-clockwise, i.e. raises ``theta_dot`` (``B[theta_dot, phi] > 0``).
-YAW_RATE_SIGN: float = 1.0
-
-#: The loops, in design order (pitch first; velocity needs the pitch gains).
-LOOP_NAMES: tuple[str, ...] = ("pitch", "velocity", "yaw_rate")
 
 _BALANCE_STATES = ("alpha", "v", "alpha_dot")
 

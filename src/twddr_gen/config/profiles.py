@@ -49,9 +49,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from .gains import LOOP_DOCS, LOOP_NAMES, GainsError, gains_from_mapping
-from .planner import PlannerSettings
-from .simulate.settings import (ActuatorLimits, DisturbanceSettings, MovingTargetSettings, RunLengths,
+from ..controllers.cascade import LOOP_NAMES
+from ..controllers.planner import PlannerSettings
+from .gains import LOOP_DOCS, GainsError, gains_from_mapping
+from .targets import Targets
+from .settings import (ActuatorLimits, DisturbanceSettings, MovingTargetSettings, RunLengths,
                                 SettingsError, SimSettings)
 
 __all__ = [
@@ -251,8 +253,6 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
     _check_keys(src, "tune", tune, TUNE_KEYS)
     tvals = {k: _value(src, "tune", k, v, "num", "(see twddr_gen.tune.Targets)") for k, v in tune.items()}
     if tvals:
-        from .tune.design import Targets
-
         try:
             Targets(**tvals, sample_time_s=settings.sample_time_s)
         except ValueError as exc:

@@ -52,9 +52,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..config.settings import SimSettings
 from .engine import Trajectory
 from .scenarios import Scenario
-from .settings import SimSettings
 
 __all__ = [
     "BAND_FRACTION",

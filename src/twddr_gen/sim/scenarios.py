@@ -31,12 +31,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from ..cascade import Cascade
+from ..config.settings import SimSettings
+from ..controllers.cascade import Cascade
+from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Target
 from ..params import Params
-from ..planner import CircularTarget, Planner, StationaryTarget, Target
 from .disturbances import FORCE_STREAM, TORQUE_STREAM, ImpulseTrain, rng_for
 from .engine import Trajectory, simulate
-from .settings import SimSettings
 
 __all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "run_scenario"]
 

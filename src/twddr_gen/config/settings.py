@@ -29,9 +29,10 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ..gains import TABLE1, LoopGains
-from ..pid import DEFAULT_SAMPLE_TIME_S
-from ..planner import PlannerSettings
+from ..controllers.cascade import LoopGains
+from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
+from ..controllers.planner import PlannerSettings
+from .gains import TABLE1
 
 __all__ = [
     "ActuatorLimits",

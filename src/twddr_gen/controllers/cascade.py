@@ -1,6 +1,6 @@
 r"""The cascaded PID controller of paper Fig. 9: pitch, forward velocity and yaw rate.
 
-Three discrete PIDs (:class:`twddr_gen.pid.PID`, paper eq. 68) run at one sample time
+Three discrete PIDs (:class:`twddr_gen.controllers.pid.PID`, paper eq. 68) run at one sample time
 :math:`T_s` (default 1 ms; the paper gives none)::
 
     v_ref ──► PID_v ──► alpha_ref ──► PID_alpha ──► u   ┐
@@ -8,7 +8,7 @@ Three discrete PIDs (:class:`twddr_gen.pid.PID`, paper eq. 68) run at one sample
                                                             tau_R = (u + phi)/2
                                                             [per-wheel limit, optional]
 
-Sign convention (fixed by the project; :mod:`twddr_gen.loops` holds the constants).
+Sign convention (fixed by the project; the constants below).
 Every loop forms :math:`e = r - y` and uses the positive gains of Table 1:
 
 .. math::
@@ -34,7 +34,7 @@ Motor torque limit (off by default, as in the paper)
 With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque is clipped to
 :math:`[-\tau_{max}, \tau_{max}]`. The torques actually applied define the applied
 :math:`u_s = \tau_L^s + \tau_R^s` and :math:`\varphi_s = \tau_R^s - \tau_L^s`; the pitch
-and yaw-rate PIDs are told these (through :meth:`~twddr_gen.pid.PID.track`) so that their
+and yaw-rate PIDs are told these (through :meth:`~twddr_gen.controllers.pid.PID.track`) so that their
 integrators do not wind up (back-calculation or clamping, as each PID is configured).
 The velocity loop's output is a pitch set point, which no actuator limits directly, but
 its integrator winds up all the same while the wheels saturate: the inner loop cannot
@@ -71,32 +71,87 @@ Drive Robot", Section 6, eq. (68), Fig. 9, Table 1.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from dataclasses import dataclass, fields
+from typing import Any, Iterator
 
-from .gains import TABLE1, LoopGains
-from .loops import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
 from .pid import DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
 
 __all__ = [
+    "LOOP_NAMES",
     "PITCH_SIGN",
     "VELOCITY_SIGN",
     "YAW_RATE_SIGN",
-    "TABLE1",
-    "CascadeOutput",
+    "LoopGains",
     "Cascade",
     "as_loop_gains",
 ]
+
+#: The three loops of Fig. 9, in file and design order (pitch first; velocity needs its gains).
+LOOP_NAMES: tuple[str, ...] = ("pitch", "velocity", "yaw_rate")
+
+#: Pitch loop sign: ``u = -PID_alpha(alpha_ref - alpha)``. Positive ``u`` (wheel torque
+#: forward) pitches the body *backwards* (``B[alpha_dot, u] < 0`` on the model: the
+#: reaction torque on the body), so a forward lean (alpha > alpha_ref, e < 0) must give
+#: u > 0: drive the wheels forward, back under the centre of mass.
+PITCH_SIGN: float = -1.0
+
+#: Velocity loop sign: ``alpha_ref = +PID_v(v_ref - v)``. Leaning forward is what speeds
+#: the robot up: with the pitch loop closed, ``v/alpha_ref`` integrates with a positive
+#: low-frequency gain (``lim s v/alpha_ref > 0``).
+VELOCITY_SIGN: float = 1.0
+
+#: Yaw-rate loop sign: ``phi = +PID_yaw(theta_dot_ref - theta_dot)``. ``phi = tau_R - tau_L
+#: > 0`` turns counter-clockwise, i.e. raises ``theta_dot`` (``B[theta_dot, phi] > 0``).
+YAW_RATE_SIGN: float = 1.0
+
+
+@dataclass(frozen=True)
+class LoopGains:
+    """The gains of the three loops of paper Fig. 9.
+
+    Parameters
+    ----------
+    pitch : PIDGains
+        ``alpha`` [rad] -> ``u`` [N m].
+    velocity : PIDGains
+        ``v`` [m/s] -> ``alpha_ref`` [rad].
+    yaw_rate : PIDGains
+        ``theta_dot`` [rad/s] -> ``phi`` [N m].
+
+    Any object with these three attributes is accepted by ``twddr_gen.cascade``.
+    """
+
+    pitch: PIDGains
+    velocity: PIDGains
+    yaw_rate: PIDGains
+
+    def __iter__(self) -> Iterator[tuple[str, PIDGains]]:
+        """``(loop name, gains)`` pairs in :data:`LOOP_NAMES` order."""
+        return iter((name, getattr(self, name)) for name in LOOP_NAMES)
+
+    def __getitem__(self, name: str) -> PIDGains:
+        if name not in LOOP_NAMES:
+            raise KeyError(f"{name!r} is not a loop; loops are {', '.join(LOOP_NAMES)}")
+        return getattr(self, name)
+
+    def replace(self, **changes: PIDGains) -> "LoopGains":
+        """A copy with some loops' gains replaced."""
+        return LoopGains(**{**{n: getattr(self, n) for n in LOOP_NAMES}, **changes})
+
+
+assert tuple(f.name for f in fields(LoopGains)) == LOOP_NAMES
+
+
 
 
 def as_loop_gains(gains: Any) -> LoopGains:
     """The three loops' gains as a :class:`~twddr_gen.gains.LoopGains`.
 
-    Accepts ``None`` (Table 1, :data:`twddr_gen.gains.TABLE1`), a ``LoopGains`` (what
-    :func:`twddr_gen.gains.load_gains` returns) or any object with ``pitch``,
-    ``velocity`` and ``yaw_rate`` attributes holding :class:`~twddr_gen.pid.PIDGains`.
+    Accepts a ``LoopGains`` (what :func:`twddr_gen.config.gains.load_gains` returns;
+    Table 1's are :data:`twddr_gen.config.gains.TABLE1`) or any object with ``pitch``,
+    ``velocity`` and ``yaw_rate`` attributes holding
+    :class:`~twddr_gen.controllers.pid.PIDGains`.
     """
-    if gains is None:
-        return TABLE1
     if isinstance(gains, LoopGains):
         return gains
     try:
@@ -111,24 +166,13 @@ def as_loop_gains(gains: Any) -> LoopGains:
     return LoopGains(*parts)
 
 
-class CascadeOutput(NamedTuple):
-    """One sample of the cascade, for logging (torques in N m, angles in rad)."""
-
-    tau_L: float  #: applied left wheel torque [N m]
-    tau_R: float  #: applied right wheel torque [N m]
-    u: float  #: applied tau_L + tau_R [N m]
-    phi: float  #: applied tau_R - tau_L [N m]
-    alpha_ref: float  #: pitch set point from the velocity loop [rad]
-    saturated: bool  #: a wheel torque was clipped this sample
-
-
 class Cascade:
     r"""The controller of paper Fig. 9 (see the module docstring for the loop signs).
 
     Parameters
     ----------
-    gains : LoopGains, optional
-        The three loops' gains (:mod:`twddr_gen.gains`); Table 1 by default.
+    gains : LoopGains
+        The three loops' gains (Table 1's: :data:`twddr_gen.config.gains.TABLE1`).
     sample_time_s : float
         Controller sample time :math:`T_s` [s]; default 1 ms (the paper gives none).
     torque_limit_Nm : float or None
@@ -160,7 +204,7 @@ class Cascade:
 
     def __init__(
         self,
-        gains: LoopGains | None = None,
+        gains: LoopGains,
         sample_time_s: float = DEFAULT_SAMPLE_TIME_S,
         torque_limit_Nm: float | None = None,
         velocity_loop: bool = True,
@@ -283,13 +327,6 @@ class Cascade:
         self.u = u
         self.phi = phi
         return tau_l, tau_r
-
-    def output(self) -> CascadeOutput:
-        """The last sample as a :class:`CascadeOutput`."""
-        return CascadeOutput(
-            0.5 * (self.u - self.phi), 0.5 * (self.u + self.phi), self.u, self.phi,
-            self.alpha_ref, self.saturated,
-        )
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,11 @@
+"""Layer ``sim``: the closed loop of paper Section 7 on the generated nonlinear model.
+
+- :mod:`.disturbances`  the random impulse trains of 7.1/7.2, seeded per stream
+- :mod:`.engine`        :func:`.engine.simulate`: sampled cascade, zero-order hold, RK4
+                        through :mod:`twddr_gen.model` (compiled C fast path, Python fallback)
+- :mod:`.scenarios`     the runs 7.1 ... 7.5 (:data:`.scenarios.SCENARIO_IDS`)
+- :mod:`.metrics`       metrics with units in their names, the paper's claims
+
+Imports ``config``, ``controllers``, ``model`` and ``params``; never ``linear``, plotting
+or a command.
+"""
