@@ -42,7 +42,7 @@ ERRATA = (
      r"$0.5 I_{\hat y}\dot\alpha^2$ (pitch inertia, not yaw); $\dot\gamma_R$", "dynamics"),
     ("(31)", "inherits (28)-(29)", r"$\mathcal L = T - V$ with the corrected (28)-(29)", "dynamics"),
     ("(32)", r"$q = (x_c, y_c, \alpha, \theta, \dot\gamma_L, \dot\gamma_R)$",
-     r"$q = (x_c, y_c, \theta, \alpha, \gamma_L, \gamma_R)$: coordinates are the wheel angles, not rates",
+     r"$q = (x_c, y_c, \alpha, \theta, \gamma_L, \gamma_R)$: coordinates are the wheel angles, not rates",
      "typo"),
     ("(34)-(35), (37)", r"$Q_1 = Q_2 = Q_4 = 0$",
      r"$Q_{x} = F_d\cos\theta$, $Q_{y} = F_d\sin\theta$, $Q_\theta = \tau_d$: the disturbances of "

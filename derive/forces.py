@@ -55,5 +55,8 @@ def power():
 
 
 def generalized_forces():
-    """``Q`` (6 x 1) over ``q = (x, y, theta, alpha, gamma_L, gamma_R)``, eq. (34)-(39)."""
+    """``Q`` (6 x 1) over ``q = (x, y, alpha, theta, gamma_L, gamma_R)``, eq. (34)-(39).
+
+    In the paper's order: ``Q_3`` (eq. 36) is the pitch force, ``Q_4`` (eq. 37) the yaw one.
+    """
     return _planar()[0]

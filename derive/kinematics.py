@@ -143,7 +143,7 @@ def rolling_constraints():
 
 @lru_cache(maxsize=None)
 def constraint_matrix():
-    """``a_{j,i} = d(constraint_j)/d(q_i')``, paper eq. (41)-(43) (3 x 6)."""
+    """``a_{j,i} = d(constraint_j)/d(q_i')``, paper eq. (41)-(43) (3 x 6, columns in the order of ``q``)."""
     cons = rolling_constraints()
     return sp.Matrix([[sp.diff(cj, qdi) for qdi in qd] for cj in cons])
 
@@ -175,8 +175,8 @@ def speed_basis():
     cvals = sp.symbols("c_1:4")
     eqs = [cj - cv for cj, cv in zip(rolling_constraints(), cvals)] + [
         forward_speed() - v,
-        qd[2] - w,
-        qd[3] - a,
+        theta.diff(t) - w,
+        alpha.diff(t) - a,
     ]
     sol = sp.solve(eqs, qd, dict=True)
     assert len(sol) == 1, "the speeds and constraint values should determine q' uniquely"

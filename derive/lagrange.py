@@ -1,6 +1,6 @@
 """Euler-Lagrange equations with Lagrange multipliers, paper eq. (33) and (40)-(52).
 
-The six coordinates ``q = (x, y, theta, alpha, gamma_L, gamma_R)`` obey
+The six coordinates ``q = (x, y, alpha, theta, gamma_L, gamma_R)`` (the paper's order, eq. 32) obey
 
 .. math:: \\frac{d}{dt}\\frac{\\partial L}{\\partial \\dot q} - \\frac{\\partial L}{\\partial q}
           = Q + A(q)^T \\lambda, \\qquad A(q) \\dot q = 0,
@@ -28,7 +28,7 @@ import sympy as sp
 
 from . import energy, forces
 from . import kinematics as kin
-from .symbols import ACCEL, STATE, q, qd, qdd, s, sd, t, theta, to_plain
+from .symbols import ACCEL, STATE, alpha, q, qd, qdd, s, sd, t, theta, to_plain, x, y
 
 #: The Lagrange multipliers (plain symbols), eq. (40).
 LAMBDA = sp.symbols("lambda_1 lambda_2 lambda_3", real=True)
@@ -38,7 +38,8 @@ LAMBDA = sp.symbols("lambda_1 lambda_2 lambda_3", real=True)
 def euler_lagrange_residuals():
     """``E_i = d/dt dL/dq_i' - dL/dq_i - Q_i`` for the six coordinates, eq. (33) and (44)-(49).
 
-    The equations of motion are ``E = A^T lambda``.
+    Rows in the order of ``q``, as the paper numbers them: (44) x, (45) y, (46) alpha,
+    (47) theta, (48) gamma_L, (49) gamma_R. The equations of motion are ``E = A^T lambda``.
     """
     Lag = energy.lagrangian()
     Q = forces.generalized_forces()
@@ -51,7 +52,7 @@ def _on_speeds():
     """``E`` with ``q' = S s`` and ``q'' = S s' + S' s`` substituted (functions of t)."""
     S = kin.speed_map()
     qd_s = S * sp.Matrix(s)
-    qdd_s = qd_s.diff(t).xreplace({qd[2]: s[1]})  # theta' = theta_dot inside S'
+    qdd_s = qd_s.diff(t).xreplace({theta.diff(t): s[1]})  # theta' = theta_dot inside S'
     sub = {**dict(zip(qdd, qdd_s)), **dict(zip(qd, qd_s))}
     return kin.simp(euler_lagrange_residuals().xreplace(sub)), S
 
@@ -121,9 +122,11 @@ def rhs():
     """The 7 state derivatives ``(x', y', theta', alpha', v', theta_dot', alpha_dot')``.
 
     ``x' = v cos(theta)``, ``y' = v sin(theta)`` from ``q' = S s``; the speeds' rates from
-    :func:`accelerations`.
+    :func:`accelerations`. The state (:data:`STATE`) orders yaw before pitch, ``q`` the
+    other way round: the rates are picked by coordinate, not by position.
     """
-    kinematic = to_plain(kin.speed_map() * sp.Matrix(s))[:4, :]
+    qd_s = dict(zip(q, kin.speed_map() * sp.Matrix(s)))
+    kinematic = to_plain(sp.Matrix([qd_s[coord] for coord in (x, y, theta, alpha)]))
     return kinematic.col_join(accelerations())
 
 

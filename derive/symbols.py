@@ -2,8 +2,11 @@
 
 NOTATION (see the README):
 
-- ``q = (x, y, theta, alpha, gamma_L, gamma_R)``: generalized coordinates (paper eq. 32,
-  which prints the wheel *rates* by mistake), functions of time ``t``.
+- ``q = (x, y, alpha, theta, gamma_L, gamma_R)``: generalized coordinates in the order of
+  the paper's eq. (32) (which prints the wheel *rates* by mistake), functions of time
+  ``t``. So ``Q``, the Euler-Lagrange equations and the columns of ``a_{j,i}`` are
+  numbered as the paper numbers them: (36)/(46) pitch, (37)/(47) yaw. The runtime state
+  vector :data:`STATE` keeps its own order, yaw before pitch (CONVENTIONS.md).
 - ``qd``: their time derivatives; ``qdd``: second derivatives.
 - ``s = (v, theta_dot, alpha_dot)``: the independent speeds (forward speed along the
   heading, yaw rate, pitch rate). SymPy's mechanics calls them ``u``; here ``u`` is
@@ -23,9 +26,9 @@ from twddr_gen.params import PARAM_NAMES
 
 t = dynamicsymbols._t  # the time symbol dynamicsymbols depend on
 
-# Generalized coordinates and their rates (functions of t).
+# Generalized coordinates and their rates (functions of t), in the paper's order (eq. 32).
 x, y, theta, alpha, gamma_L, gamma_R = dynamicsymbols("x y theta alpha gamma_L gamma_R", real=True)
-q = (x, y, theta, alpha, gamma_L, gamma_R)
+q = (x, y, alpha, theta, gamma_L, gamma_R)
 qd = tuple(qi.diff(t) for qi in q)
 qdd = tuple(qi.diff(t, 2) for qi in q)
 

@@ -38,7 +38,7 @@ def random_states(rng, n, scale=1.0):
 def test_body_angular_velocity_is_eq_25():
     """Body angular velocity in B is (-theta' sin(alpha), alpha', theta' cos(alpha)), eq. (25)."""
     wb, _, _ = kinematics.angular_velocities()
-    th, al = kinematics.q[2], kinematics.q[3]
+    from derive.symbols import alpha as al, theta as th  # by name: q is in the paper's order (eq. 32)
     expected = sp.Matrix([-th.diff() * sp.sin(al), al.diff(), th.diff() * sp.cos(al)])
     assert kinematics.simp(wb - expected) == sp.zeros(3, 1)
 

@@ -93,7 +93,7 @@ def render():
         "",
         "## Generalized forces and constraints",
         "",
-        "Over $q = (x_c, y_c, \\theta, \\alpha, \\gamma_L, \\gamma_R)$ (eq. 32):",
+        "Over $q = (x_c, y_c, \\alpha, \\theta, \\gamma_L, \\gamma_R)$ (eq. 32):",
         "",
         _eq("Q", Q, "34-39"),
         _eq("a_{j,i}", Amat, "41-43"),
@@ -105,6 +105,7 @@ def render():
         "",
     ]
     rhs_lam = Amat.T * lam
+    # Rows follow q (derive.symbols), the paper's order: x_c, y_c, alpha, theta, gamma_L, gamma_R.
     for i, num in enumerate(("44", "45", "46", "47", "48", "49")):
         out.append(f"$$ {_tex(E[i])} = {_tex(rhs_lam[i])} \\tag{{{num}}} $$")
     out += [
