@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, as_loop_gains
+from twddr_gen.controllers.cascade import ActuatorLimits, PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, Cascade, as_loop_gains
 from twddr_gen.config.gains import TABLE1, LoopGains
 from twddr_gen.controllers.pid import PID, PIDGains
 
@@ -120,12 +120,12 @@ def test_loops_off_hold_their_outputs_at_zero():
 
 
 def test_torque_limit_clips_each_wheel_and_reports():
-    c = Cascade(TABLE1, torque_limit_Nm=2.0)
+    c = Cascade(TABLE1, ActuatorLimits(torque_limit_Nm=2.0))
     c.reset()
     tl, tr = c.update(0.0, 3.0, 0.2, 0.0, 0.0)  # u = 50 N m, phi = 15 N m unclipped
     assert (tl, tr) == (2.0, 2.0)
     assert c.saturated and c.u == 4.0 and c.phi == 0.0
-    tl, tr = Cascade(TABLE1, torque_limit_Nm=100.0).update(0.0, 0.0, 0.01, 0.0, 0.0)
+    tl, tr = Cascade(TABLE1, ActuatorLimits(torque_limit_Nm=100.0)).update(0.0, 0.0, 0.01, 0.0, 0.0)
     assert abs(tl) < 100.0
 
 
@@ -134,7 +134,7 @@ def test_anti_windup_keeps_the_integrator_bounded_under_a_torque_limit():
     integrator stays within a few times the limit; with "none" it winds up to K_I e t."""
     results = {}
     for mode in ("back-calculation", "none"):
-        c = Cascade(TABLE1, torque_limit_Nm=1.0, velocity_loop=False, yaw_rate_loop=False, anti_windup=mode)
+        c = Cascade(TABLE1, ActuatorLimits(torque_limit_Nm=1.0, anti_windup=mode), velocity_loop=False, yaw_rate_loop=False)
         c.reset(alpha=0.1)
         for _ in range(2000):
             c.update(0.0, 0.0, 0.1, 0.0, 0.0)
@@ -152,7 +152,7 @@ def test_gains_and_arguments_are_checked():
         as_loop_gains(object())
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="torque_limit_Nm"):
-            Cascade(TABLE1, torque_limit_Nm=bad)
+            Cascade(TABLE1, ActuatorLimits(torque_limit_Nm=bad))
     with pytest.raises(ValueError, match="sample_time"):
         Cascade(TABLE1, sample_time_s=-1e-3)
     assert isinstance(TABLE1, LoopGains)
@@ -160,6 +160,6 @@ def test_gains_and_arguments_are_checked():
 
 def test_all_modes_construct():
     for mode, vl, yl in itertools.product(MODES, (True, False), (True, False)):
-        c = Cascade(TABLE1, 2e-3, 5.0, vl, yl, mode)
+        c = Cascade(TABLE1, ActuatorLimits(5.0, mode), 2e-3, vl, yl)
         c.reset()
         assert all(math.isfinite(x) for x in c.update(0.1, 0.1, 0.01, 0.0, 0.0))

@@ -51,17 +51,17 @@ _GOOD = G.format_gains(G.TABLE1)
 
 
 @pytest.mark.parametrize("edit, expect", [
-    (lambda t: t + "\n[roll]\nkp = 1.0\n", "unknown table [roll]"),
-    (lambda t: t.replace("kd = 31.7", "kdd = 31.7"), "pitch.kdd is not a gain key"),
+    (lambda t: t + "\n[roll]\nkp = 1.0\n", "[roll] is an unknown table"),
+    (lambda t: t.replace("kd = 31.7", "kdd = 31.7"), "pitch.kdd is not a pitch key"),
     (lambda t: t.replace("kd = 31.7", ""), "pitch.kd is missing"),
-    (lambda t: t.replace("kp = 250.0", "kp = -250.0"), "pitch.kp = -250 is negative"),
+    (lambda t: t.replace("kp = 250.0", "kp = -250.0"), "pitch.kp = -250 must be >= 0"),
     (lambda t: t.replace("kp = 10.0", "kp = nan"), "velocity.kp = nan is not finite"),
     (lambda t: t.replace("ki = 1.0", "ki = inf"), "yaw_rate.ki = inf is not finite"),
     (lambda t: t.replace("kp = 5.0", 'kp = "5"'), "yaw_rate.kp = '5' is not a number"),
     (lambda t: t.replace("derivative_filter_s = 0.005", "derivative_filter_s = -0.005", 1),
-     "pitch.derivative_filter_s = -0.005 is negative"),
-    (lambda t: t[: t.index("[yaw_rate]")], "table [yaw_rate] is missing"),
-    (lambda t: "scale = 2\n" + t, "top-level key scale = 2"),
+     "pitch.derivative_filter_s = -0.005 s must be >= 0"),
+    (lambda t: t[: t.index("[yaw_rate]")], "yaw_rate is missing: add the table [yaw_rate]"),
+    (lambda t: "scale = 2\n" + t, "scale = 2 is not in a table"),
     (lambda t: t + "\n[pitch\n", "not valid TOML"),
 ])
 def test_bad_gain_files_give_one_line(tmp_path, edit, expect):

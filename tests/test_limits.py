@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from twddr_gen.controllers.cascade import Cascade
+from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.simulate import build_scenario, run_scenario, simulate
 
@@ -25,7 +25,7 @@ def _pulse(force_N: float, t0: float = 0.2, width: float = 0.05):
 
 
 def _push(anti_windup: str):
-    c = Cascade(GAINS, torque_limit_Nm=20.0, anti_windup=anti_windup, yaw_rate_loop=False)
+    c = Cascade(GAINS, ActuatorLimits(torque_limit_Nm=20.0, anti_windup=anti_windup), yaw_rate_loop=False)
     return simulate(c, 6.0, force=_pulse(40.0))
 
 
@@ -45,20 +45,20 @@ def test_saturation_with_anti_windup_recovers_without_the_wound_up_overshoot():
 
 
 def test_velocity_integrator_is_held_while_the_wheels_saturate():
-    c = Cascade(GAINS, torque_limit_Nm=1.0)
+    c = Cascade(GAINS, ActuatorLimits(torque_limit_Nm=1.0))
     c.reset()
     i0 = c.velocity_pid.integral
     c.update(1.0, 0.0, 0.2, 0.0, 0.0)  # large pitch error: the wheels saturate
     assert c.saturated
     assert c.velocity_pid.integral == i0
-    free = Cascade(GAINS, torque_limit_Nm=1.0, velocity_anti_windup=False)
+    free = Cascade(GAINS, ActuatorLimits(torque_limit_Nm=1.0, velocity_anti_windup=False))
     free.reset()
     free.update(1.0, 0.0, 0.2, 0.0, 0.0)
     assert free.velocity_pid.integral > i0  # it would have integrated the 1 m/s error
 
 
 def test_lean_set_point_limit_and_speed_slew():
-    c = Cascade(GAINS, alpha_ref_max_rad=0.05, v_ref_rate_max_m_s2=0.5)
+    c = Cascade(GAINS, ActuatorLimits(alpha_ref_max_rad=0.05, v_ref_rate_max_m_s2=0.5))
     c.reset()
     refs = []
     for _ in range(4000):  # 4 s of a 10 m/s step while standing still
@@ -69,7 +69,7 @@ def test_lean_set_point_limit_and_speed_slew():
     assert np.max(np.diff(v_ref)) <= 0.5 * 1e-3 + 1e-12
     assert v_ref[-1] == pytest.approx(2.0, abs=1e-9)  # 0.5 m/s^2 for 4 s
     with pytest.raises(ValueError, match="alpha_ref_max_rad"):
-        Cascade(GAINS, alpha_ref_max_rad=2.0)
+        Cascade(GAINS, ActuatorLimits(alpha_ref_max_rad=2.0))
 
 
 @pytest.fixture(scope="module")

@@ -34,15 +34,15 @@ def test_params_table_accepted(tmp_path):
 
 
 @pytest.mark.parametrize("text, pattern", [
-    ("mass = 3.0\n", r"unknown key 'mass'"),
+    ("mass = 3.0\n", r"mass is not a parameter key"),
     ("m = nan\n", r"m = nan is not finite"),
     ("L = inf\n", r"L = inf is not finite"),
-    ("M = 0.0\n", r"M = 0 must be positive \(a mass\)"),
-    ("r = -0.05\n", r"r = -0.05 must be positive \(a length\)"),
-    ("J = 0\n", r"J = 0 must be positive \(an inertia\)"),
-    ("c = -1.0\n", r"c = -1 must not be negative"),
+    ("M = 0.0\n", r"M = 0 kg must be positive"),
+    ("r = -0.05\n", r"r = -0.05 m must be positive"),
+    ("J = 0\n", r"J = 0 kg m\^2 must be positive"),
+    ("c = -1.0\n", r"c = -1 N m s/rad must be >= 0"),
     ("m = 'heavy'\n", r"m = 'heavy' is not a number"),
-    ("I_x = 0.01\nI_y = 0.01\nI_z = 0.05\n", r"I_z = 0.05 exceeds the sum .*triangle inequality"),
+    ("I_x = 0.01\nI_y = 0.01\nI_z = 0.05\n", r"I_z = 0.05 kg m\^2 exceeds the sum .*triangle inequality"),
     ("m = [1\n", r"not valid TOML"),
 ])
 def test_bad_files_give_one_line_messages(tmp_path, text, pattern):

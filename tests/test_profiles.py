@@ -55,14 +55,14 @@ def test_missing_tables_take_the_paper_values(tmp_path):
 
 
 BAD = {
-    "unknown-table": ("[plannr]\nrho_x = 1\n", "unknown table [plannr]"),
+    "unknown-table": ("[plannr]\nrho_x = 1\n", "[plannr] is an unknown table"),
     "unknown-key": ("[planner]\nv_fat = 1.0\n", "planner.v_fat is not a planner key"),
     "not-a-number": ('[actuator]\ntorque_limit_Nm = "lots"\n', "actuator.torque_limit_Nm = 'lots' is not a number"),
-    "negative": ("[planner]\nv_far = -1.0\n", "v_far = -1.0 m/s must be >= 0"),
+    "negative": ("[planner]\nv_far = -1.0\n", "planner.v_far = -1 m/s must be >= 0"),
     "gain-missing": ("[gains.pitch]\nkp = 1.0\nki = 1.0\nkd = 0.0\n", "gains.pitch.derivative_filter_s is missing"),
     "seed": ("[simulation]\nseed = -3\n", "simulation.seed = -3 must be an integer >= 0"),
     "toml": ("[planner\n", "not valid TOML"),
-    "tune": ("[tune]\npm_deg = 120.0\n", "target pm_deg = 120.0 is invalid"),
+    "tune": ("[tune]\npm_deg = 120.0\n", "tune.pm_deg = 120 deg must be in (0, 90)"),
 }
 
 

@@ -21,7 +21,7 @@ def test_targets_validation_and_defaults():
     for bad in (dict(pm_deg=-1.0), dict(ms=0.5), dict(gm_db=float("nan")), dict(sample_time_s=0.0)):
         with pytest.raises(ValueError) as err:
             Targets(**bad)
-        assert "\n" not in str(err.value) and "target" in str(err.value)
+        assert "\n" not in str(err.value) and next(iter(bad)) in str(err.value)
 
 
 def test_table1_verdict_on_the_model():

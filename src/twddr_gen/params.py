@@ -27,15 +27,15 @@ Drive Robot", Table 1.
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from ._cli import Parser, UsageError, fail
+from .schema import SettingError, check, read, setting, settings_of
 
 __all__ = [
     "PARAM_NAMES",
@@ -52,31 +52,6 @@ class ParamsError(ValueError):
     """A user's parameter set is invalid; the message is one line naming the key and fix."""
 
 
-#: Names, in the order of the parameter vector ``p`` of the generated code.
-PARAM_NAMES: tuple[str, ...] = ("m", "M", "g", "L", "I_x", "I_y", "I_z", "K", "J", "c", "d", "r")
-
-#: One line per parameter: meaning and SI unit (used in generated banners and docs).
-PARAM_DOCS: dict[str, str] = {
-    "m": "body mass [kg]",
-    "M": "mass of one wheel [kg]",
-    "g": "gravitational acceleration [m/s^2]",
-    "L": "axle to body centre of mass [m]",
-    "I_x": "body inertia about x_B, roll, at its centre of mass [kg m^2]",
-    "I_y": "body inertia about y_B, pitch, at its centre of mass [kg m^2]",
-    "I_z": "body inertia about z_B, yaw, at its centre of mass [kg m^2]",
-    "K": "wheel inertia about a diameter [kg m^2]",
-    "J": "wheel inertia about the axle [kg m^2]",
-    "c": "viscous friction per wheel, motor and bearing [N m s/rad]",
-    "d": "wheel track, distance between the wheels [m]",
-    "r": "wheel radius [m]",
-}
-
-# Which physical kind each parameter is, for validation messages.
-_MASSES = ("m", "M")
-_LENGTHS = ("L", "d", "r")
-_INERTIAS = ("I_x", "I_y", "I_z", "K", "J")
-
-
 @dataclass(frozen=True)
 class Params:
     """Robot parameters in SI units; defaults are the paper's Table 1.
@@ -86,20 +61,30 @@ class Params:
     (sqrt(2 * 2.651e-4 / 0.2121) = 0.04999 m).
 
     ``c`` is a viscous friction coefficient per wheel in N m s/rad (Table 1 prints N s/rad).
+    The body's principal inertias must obey the triangle inequality (a rigid body).
     """
 
-    m: float = 2.575
-    M: float = 0.2121
-    g: float = 9.81
-    L: float = 0.3895
-    I_x: float = 0.1278
-    I_y: float = 0.1248
-    I_z: float = 4.641e-3
-    K: float = 5.229e-3
-    J: float = 2.651e-4
-    c: float = 1.0
-    d: float = 0.15
-    r: float = 0.05
+    m: float = setting(2.575, "kg", "body mass", gt=0)
+    M: float = setting(0.2121, "kg", "mass of one wheel", gt=0)
+    g: float = setting(9.81, "m/s^2", "gravitational acceleration", ge=0)
+    L: float = setting(0.3895, "m", "axle to body centre of mass", gt=0)
+    I_x: float = setting(0.1278, "kg m^2", "body inertia about x_B, roll, at its centre of mass", gt=0)
+    I_y: float = setting(0.1248, "kg m^2", "body inertia about y_B, pitch, at its centre of mass", gt=0)
+    I_z: float = setting(4.641e-3, "kg m^2", "body inertia about z_B, yaw, at its centre of mass", gt=0)
+    K: float = setting(5.229e-3, "kg m^2", "wheel inertia about a diameter", gt=0)
+    J: float = setting(2.651e-4, "kg m^2", "wheel inertia about the axle", gt=0)
+    c: float = setting(1.0, "N m s/rad", "viscous friction per wheel, motor and bearing", ge=0)
+    d: float = setting(0.15, "m", "wheel track, distance between the wheels", gt=0)
+    r: float = setting(0.05, "m", "wheel radius", gt=0)
+
+    def __post_init__(self) -> None:
+        check(self)
+        # A rigid body's principal inertias obey I_a + I_b >= I_c for every permutation.
+        ix, iy, iz = self.I_x, self.I_y, self.I_z
+        for a, b, c_, name in ((ix, iy, iz, "I_z"), (iy, iz, ix, "I_x"), (iz, ix, iy, "I_y")):
+            if a + b < c_ * (1.0 - 1e-12):
+                raise SettingError(name, f"= {c_:g} kg m^2 exceeds the sum of the other two body inertias "
+                                   "(triangle inequality I_x + I_y >= I_z and permutations); fix I_x, I_y or I_z")
 
     def as_array(self) -> np.ndarray:
         """Parameter vector ``p`` in the order of :data:`PARAM_NAMES` (float64, shape (12,))."""
@@ -115,14 +100,16 @@ class Params:
         return params_from_mapping(merged)[0]
 
 
-assert tuple(f.name for f in fields(Params)) == PARAM_NAMES
+#: Names, in the order of the parameter vector ``p`` of the generated code.
+PARAM_NAMES: tuple[str, ...] = tuple(f.name for f, _ in settings_of(Params))
+
+#: One line per parameter: meaning and SI unit (from the declarations above).
+PARAM_DOCS: dict[str, str] = {f.name: f"{spec.doc} [{spec.unit}]" for f, spec in settings_of(Params)}
+
+assert PARAM_NAMES == ("m", "M", "g", "L", "I_x", "I_y", "I_z", "K", "J", "c", "d", "r")
 
 #: Table 1 of the paper, with r = 0.05 m (see :class:`Params`).
 DEFAULT = Params()
-
-
-def _fmt(value: Any) -> str:
-    return repr(value) if not isinstance(value, float) else f"{value:g}"
 
 
 def params_from_mapping(data: Mapping[str, Any], source: str = "parameters") -> tuple[Params, list[str]]:
@@ -148,38 +135,11 @@ def params_from_mapping(data: Mapping[str, Any], source: str = "parameters") -> 
         or non-finite value, non-positive mass, length or inertia, negative friction or
         gravity, or body inertias that violate the triangle inequality.
     """
-    for key in data:
-        if key not in PARAM_NAMES:
-            raise ParamsError(
-                f"{source}: unknown key {key!r}; valid keys are {', '.join(PARAM_NAMES)}"
-            )
-    values: dict[str, float] = {}
-    for key in PARAM_NAMES:
-        if key not in data:
-            continue
-        raw = data[key]
-        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-            raise ParamsError(f"{source}: {key} = {_fmt(raw)} is not a number; give it in SI units")
-        value = float(raw)
-        if not math.isfinite(value):
-            raise ParamsError(f"{source}: {key} = {_fmt(raw)} is not finite; give a finite number")
-        if key in _MASSES + _LENGTHS + _INERTIAS and value <= 0.0:
-            kind = "a mass" if key in _MASSES else "a length" if key in _LENGTHS else "an inertia"
-            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must be positive ({kind})")
-        if key in ("c", "g") and value < 0.0:
-            raise ParamsError(f"{source}: {key} = {_fmt(raw)} must not be negative")
-        values[key] = value
-    defaulted = [k for k in PARAM_NAMES if k not in values]
-    p = Params(**{**DEFAULT.as_dict(), **values})
-    # A rigid body's principal inertias obey I_a + I_b >= I_c for every permutation.
-    ix, iy, iz = p.I_x, p.I_y, p.I_z
-    for a, b, c_, name in ((ix, iy, iz, "I_z"), (iy, iz, ix, "I_x"), (iz, ix, iy, "I_y")):
-        if a + b < c_ * (1.0 - 1e-12):
-            raise ParamsError(
-                f"{source}: {name} = {_fmt(c_)} exceeds the sum of the other two body inertias "
-                f"(triangle inequality I_x + I_y >= I_z and permutations); fix I_x, I_y or I_z"
-            )
-    return p, defaulted
+    try:
+        p: Params = read(Params, data, what="parameter")
+    except SettingError as exc:
+        raise ParamsError(f"{source}: {exc}") from None
+    return p, [k for k in PARAM_NAMES if k not in data]
 
 
 def load_params(path: str | Path) -> tuple[Params, list[str]]:

@@ -1,8 +1,8 @@
 r"""Profiles: one TOML file with everything a closed-loop run depends on besides the robot.
 
-A profile maps one-to-one onto :class:`twddr_gen.simulate.settings.SimSettings` (plus a
-name, a description and optional design targets for the tuner). Two ship with the
-package (``twddr_gen/data/profiles/``):
+A profile is a :class:`twddr_gen.config.settings.SimSettings` with a name, a description
+and optional design targets for the tuner. Two ship with the package
+(``twddr_gen/data/profiles/``):
 
 ``paper`` (the default)
     Table 1 exactly: the paper's gains, its planner (rho_x = 0.5 m, v_far = 12 m/s,
@@ -12,28 +12,14 @@ package (``twddr_gen/data/profiles/``):
     recommended``, and planner limits from the robot's physics; its ``description``
     says why each number is what it is.
 
-File layout (every table optional except where noted; a missing table or key takes the
-``paper`` value, i.e. the :class:`SimSettings` default; an unknown table or key is an
-error)::
-
-    [profile]        name (str), description (str)
-    [gains.pitch]    kp, ki, kd, derivative_filter_s    (twddr_gen.gains format)
-    [gains.velocity] ...
-    [gains.yaw_rate] ...
-    [planner]        rho_x, v_near, v_far, speed_field, rho_theta, k_a_theta, k_b_theta,
-                     a_brake_max, heading_slowdown, a_lat_max, lateral_speed_floor
-    [actuator]       torque_limit_Nm, anti_windup, alpha_ref_max_rad,
-                     velocity_anti_windup, v_ref_rate_max_m_s2
-    [disturbances]   period_s, width_fraction, first_pulse_s, force_max_N, torque_max_Nm
-    [moving_target]  radius_m, angular_speed_rad_s
-    [run_lengths]    force_s, torque_s, stationary_s, moving_s, moving_disturbed_s
-    [simulation]     sample_time_s, max_step_s, mu, seed
-    [tune]           pm_deg, gm_db, ms, crossover_ratio, pitch_settling_s,
-                     max_crossover_rad_s, derivative_filter_s  (twddr_gen.tune.Targets)
-
-Optional limits (``a_brake_max``, ``heading_slowdown``, ``a_lat_max``,
-``torque_limit_Nm``, ``alpha_ref_max_rad``, ``v_ref_rate_max_m_s2``) are off when the
-key is absent (TOML has no null). If ``[gains]`` is present it must hold all three loops.
+File layout: ``[profile]`` (``name``, ``description``), the sections of
+:class:`~twddr_gen.config.settings.SimSettings` as tables of their names (``[gains.pitch]``,
+``[planner]``, ``[actuator]``, ...), its scalar settings under ``[simulation]``, and the
+tuner's targets under ``[tune]``. Every key, its type, unit, default and bounds are in
+docs/CONFIGURATION.md, generated from the declarations (``python -m twddr_gen.config``).
+A missing table or key takes the ``paper`` value; an unknown one is an error. Optional
+limits are off when their key is absent (TOML has no null). If ``[gains]`` is present it
+must hold all three loops, each with its four keys.
 
 Errors: :class:`ProfileError`, one line naming the file, the ``table.key`` and the fix;
 the CLIs print it and exit with code 2. :func:`write_profile` writes floats with
@@ -42,19 +28,16 @@ the CLIs print it and exit with code 2. :func:`write_profile` writes floats with
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..controllers.cascade import LOOP_NAMES
-from ..controllers.planner import PlannerSettings
-from .gains import LOOP_DOCS, GainsError, gains_from_mapping
+from ..schema import SettingError, read, settings_of, toml_lines, toml_value
+from .gains import gains_toml_lines
+from .settings import SCALARS_TABLE, SimSettings
 from .targets import Targets
-from .settings import (ActuatorLimits, DisturbanceSettings, MovingTargetSettings, RunLengths,
-                                SettingsError, SimSettings)
 
 __all__ = [
     "BUILTIN_PROFILES",
@@ -73,35 +56,11 @@ BUILTIN_PROFILES: tuple[str, ...] = ("paper", "recommended")
 #: The profile used when none is given.
 DEFAULT_PROFILE = "paper"
 
-#: Keys of the optional ``[tune]`` table (fields of :class:`twddr_gen.tune.Targets`).
-TUNE_KEYS: tuple[str, ...] = ("pm_deg", "gm_db", "ms", "crossover_ratio", "pitch_settling_s",
-                              "max_crossover_rad_s", "derivative_filter_s")
+#: Keys of the optional ``[tune]`` table: the file settings of :class:`Targets`.
+TUNE_KEYS: tuple[str, ...] = tuple(f.name for f, spec in settings_of(Targets) if spec.in_files)
 
-# table -> (dataclass, {key: (kind, unit)}); kind: "num", "opt" (number, absent = off),
-# "str", "bool", "numbool" (number or true/false), "int".
-_TABLES: dict[str, tuple[type, dict[str, tuple[str, str]]]] = {
-    "planner": (PlannerSettings, {
-        "rho_x": ("num", "m"), "v_near": ("num", "m/s"), "v_far": ("num", "m/s"),
-        "speed_field": ("str", "truncated_cone or soft_landing"), "rho_theta": ("num", "rad"),
-        "k_a_theta": ("num", "1/s"), "k_b_theta": ("num", "rad/s"), "a_brake_max": ("opt", "m/s^2"),
-        "heading_slowdown": ("numbool", "rad, or true for pi/2"), "a_lat_max": ("opt", "m/s^2"),
-        "lateral_speed_floor": ("num", "m/s")}),
-    "actuator": (ActuatorLimits, {
-        "torque_limit_Nm": ("opt", "N m per wheel"),
-        "anti_windup": ("str", "back-calculation, clamping or none"),
-        "alpha_ref_max_rad": ("opt", "rad"), "velocity_anti_windup": ("bool", "true or false"),
-        "v_ref_rate_max_m_s2": ("opt", "m/s^2")}),
-    "disturbances": (DisturbanceSettings, {
-        "period_s": ("num", "s"), "width_fraction": ("num", "fraction of the period"),
-        "first_pulse_s": ("num", "s"), "force_max_N": ("num", "N"), "torque_max_Nm": ("num", "N m")}),
-    "moving_target": (MovingTargetSettings, {"radius_m": ("num", "m"), "angular_speed_rad_s": ("num", "rad/s")}),
-    "run_lengths": (RunLengths, {k: ("num", "s") for k in
-                                 ("force_s", "torque_s", "stationary_s", "moving_s", "moving_disturbed_s")}),
-}
-_SIM_KEYS: dict[str, tuple[str, str]] = {"sample_time_s": ("num", "s"), "max_step_s": ("num", "s"),
-                                        "mu": ("num", "friction coefficient"), "seed": ("int", "integer >= 0")}
-_TABLE_ORDER = ("profile", "gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths",
-                "simulation", "tune")
+#: Tables of a profile besides those of :class:`SimSettings`.
+META_TABLE, TUNE_TABLE = "profile", "tune"
 
 
 class ProfileError(ValueError):
@@ -117,11 +76,12 @@ class Profile:
     name : str
         ``"paper"``, ``"recommended"`` or the user's name.
     settings : SimSettings
-        Everything :func:`twddr_gen.simulate.run_experiments` needs besides the robot.
+        Everything a closed-loop run needs besides the robot.
     description : str
         Why the numbers are what they are (plain text, may span lines).
     tune : dict
-        Design targets for ``python -m twddr_gen.tune --profile`` (keys :data:`TUNE_KEYS`).
+        Design targets for ``python -m twddr_gen.tune --profile`` (keys :data:`TUNE_KEYS`),
+        only those the file gives (the rest take :class:`Targets`' defaults).
     source : str
         Where it was read from (not compared, not written).
     """
@@ -136,53 +96,6 @@ class Profile:
         """A copy whose settings have some fields changed (``gains=...``, ``seed=...``)."""
         return Profile(self.name, self.settings.replace(**changes), self.description, dict(self.tune),
                        self.source)
-
-
-def _fail(src: str, where: str, text: str) -> ProfileError:
-    return ProfileError(f"{src}: {where} {text}")
-
-
-def _value(src: str, table: str, key: str, raw: Any, kind: str, unit: str) -> Any:
-    where = f"{table}.{key} = {raw!r}"
-    is_num = isinstance(raw, (int, float)) and not isinstance(raw, bool)
-    if kind in ("num", "opt"):
-        if not is_num:
-            return _raise(src, where, f"is not a number; give a number in {unit}"
-                          + (" (leave the key out to switch the limit off)" if kind == "opt" else ""))
-        if not math.isfinite(float(raw)):
-            return _raise(src, where, f"is not finite; give a finite number in {unit}")
-        return float(raw)
-    if kind == "int":
-        if isinstance(raw, bool) or not isinstance(raw, int) or raw < 0:
-            return _raise(src, where, f"must be an {unit}")
-        return int(raw)
-    if kind == "str":
-        if not isinstance(raw, str):
-            return _raise(src, where, f"must be a string: {unit}")
-        return raw
-    if kind == "bool":
-        if not isinstance(raw, bool):
-            return _raise(src, where, f"must be {unit}")
-        return raw
-    if kind == "numbool":
-        if isinstance(raw, bool):
-            return raw
-        if not is_num:
-            return _raise(src, where, f"must be a number ({unit}) or false")
-        return float(raw)
-    raise AssertionError(kind)
-
-
-def _raise(src: str, where: str, text: str) -> Any:
-    raise _fail(src, where, text)
-
-
-def _check_keys(src: str, table: str, body: Any, keys: Mapping[str, Any] | tuple[str, ...]) -> None:
-    if not isinstance(body, dict):
-        raise ProfileError(f"{src}: {table} = {body!r} must be a table [{table}]")
-    for key in body:
-        if key not in keys:
-            raise ProfileError(f"{src}: {table}.{key} is not a {table} key; valid keys are {', '.join(keys)}")
 
 
 def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name: str | None = None) -> Profile:
@@ -201,63 +114,29 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
     ProfileError
         One line naming ``table.key`` and the fix.
     """
-    src = source
-    for table, body in data.items():
-        if table not in _TABLE_ORDER:
-            if isinstance(body, dict):
-                raise ProfileError(f"{src}: unknown table [{table}]; valid tables are "
-                                   f"{', '.join('[' + t + ']' for t in _TABLE_ORDER)}")
-            raise ProfileError(f"{src}: top-level key {table} = {body!r} is not in a table; put it under "
-                               "the table it belongs to (e.g. [planner], [actuator], [simulation])")
-    meta = data.get("profile", {})
-    _check_keys(src, "profile", meta, ("name", "description"))
+    meta = data.get(META_TABLE, {})
+    tune = data.get(TUNE_TABLE, {})
+    rest = {k: v for k, v in data.items() if k not in (META_TABLE, TUNE_TABLE)}
+    try:
+        for table, body, keys in ((META_TABLE, meta, ("name", "description")), (TUNE_TABLE, tune, TUNE_KEYS)):
+            if not isinstance(body, dict):
+                raise SettingError(table, f"= {body!r} must be a table [{table}]")
+            for key in body:
+                if key not in keys:
+                    raise SettingError(f"{table}.{key}", f"is not a {table} key; valid keys are {', '.join(keys)}")
+        settings: SimSettings = read(SimSettings, rest, scalars_table=SCALARS_TABLE,
+                                     other_tables=(META_TABLE, TUNE_TABLE))
+        targets = read(Targets, tune, table=TUNE_TABLE)
+        given = {k: getattr(targets, k) for k in TUNE_KEYS if k in tune}
+    except SettingError as exc:
+        raise ProfileError(f"{source}: {exc}") from None
     pname = meta.get("name", name if name is not None else Path(source).stem)
     desc = meta.get("description", "")
     if not isinstance(pname, str) or not pname.strip():
-        raise ProfileError(f"{src}: profile.name = {pname!r} must be a non-empty string")
+        raise ProfileError(f"{source}: profile.name = {pname!r} must be a non-empty string")
     if not isinstance(desc, str):
-        raise ProfileError(f"{src}: profile.description = {desc!r} must be a string")
-
-    kwargs: dict[str, Any] = {}
-    if "gains" in data:
-        g = data["gains"]
-        if not isinstance(g, dict):
-            raise ProfileError(f"{src}: gains = {g!r} must be tables [gains.pitch], [gains.velocity], "
-                               "[gains.yaw_rate]")
-        try:
-            kwargs["gains"] = gains_from_mapping(g, src)
-        except GainsError as exc:
-            msg = str(exc)
-            for loop in LOOP_NAMES:
-                msg = msg.replace(f"[{loop}]", f"[gains.{loop}]").replace(f": {loop}.", f": gains.{loop}.")
-            msg = msg.replace("unknown table [", "unknown table [gains.")
-            raise ProfileError(msg) from None
-    for table, (cls, keys) in _TABLES.items():
-        if table not in data:
-            continue
-        body = data[table]
-        _check_keys(src, table, body, keys)
-        values = {k: _value(src, table, k, v, *keys[k]) for k, v in body.items()}
-        try:
-            kwargs[table] = cls(**values)
-        except (SettingsError, ValueError) as exc:
-            raise ProfileError(f"{src}: [{table}] {exc}") from None
-    sim = data.get("simulation", {})
-    _check_keys(src, "simulation", sim, _SIM_KEYS)
-    kwargs.update({k: _value(src, "simulation", k, v, *_SIM_KEYS[k]) for k, v in sim.items()})
-    try:
-        settings = SimSettings(**kwargs)
-    except (SettingsError, ValueError) as exc:
-        raise ProfileError(f"{src}: [simulation] {exc}") from None
-    tune = data.get("tune", {})
-    _check_keys(src, "tune", tune, TUNE_KEYS)
-    tvals = {k: _value(src, "tune", k, v, "num", "(see twddr_gen.tune.Targets)") for k, v in tune.items()}
-    if tvals:
-        try:
-            Targets(**tvals, sample_time_s=settings.sample_time_s)
-        except ValueError as exc:
-            raise ProfileError(f"{src}: [tune] {exc}") from None
-    return Profile(pname, settings, desc, tvals, source)
+        raise ProfileError(f"{source}: profile.description = {desc!r} must be a string")
+    return Profile(pname, settings, desc, given, source)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, str, str | None]:
@@ -298,58 +177,23 @@ def _parse(text: str, source: str, name: str | None = None) -> Profile:
     return profile_from_mapping(data, source, name)
 
 
-# ------------------------------------------------------------------------- writing
-def _toml(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, str):
-        if "\n" in v:
-            return '"""\n' + v.replace("\\", "\\\\").replace('"""', '\\"""') + '"""'
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    raise TypeError(f"cannot write {v!r} to a profile")
-
-
 def format_profile(profile: Profile, comment: str | None = None) -> str:
     """The TOML text of ``profile`` (every key written, optional limits only when on)."""
     s = profile.settings
     lines = [f"# twddr-gen profile {profile.name!r}: everything a closed-loop run depends on besides the robot",
-             "# (twddr_gen.profiles). Optional limits are off where their key is absent."]
+             "# (twddr_gen.config.profiles). Optional limits are off where their key is absent."]
     if comment:
         lines += [("# " + c).rstrip() for c in comment.splitlines()]
-    lines += ["", "[profile]", f"name = {_toml(profile.name)}"]
+    lines += ["", f"[{META_TABLE}]", f"name = {toml_value(profile.name)}"]
     if profile.description:
-        lines.append(f"description = {_toml(profile.description)}")
-    for loop in LOOP_NAMES:
-        g = getattr(s.gains, loop)
-        doc, (ukp, uki, ukd) = LOOP_DOCS[loop]
-        lines += ["", f"[gains.{loop}]  # {doc}",
-                  f"kp = {float(g.kp)!r}  # [{ukp}]", f"ki = {float(g.ki)!r}  # [{uki}]",
-                  f"kd = {float(g.kd)!r}  # [{ukd}]",
-                  f"derivative_filter_s = {float(g.derivative_filter_s)!r}  # [s]"]
-    for table, (_cls, keys) in _TABLES.items():
-        obj = getattr(s, table)
-        lines += ["", f"[{table}]"]
-        for key, (kind, unit) in keys.items():
-            v = getattr(obj, key)
-            if v is None:
-                lines.append(f"# {key}: off  [{unit}]")
-                continue
-            if kind in ("num", "opt") or (kind == "numbool" and not isinstance(v, bool)):
-                v = float(v)
-            lines.append(f"{key} = {_toml(v)}  # [{unit}]")
-    lines += ["", "[simulation]"]
-    for key, (_kind, unit) in _SIM_KEYS.items():
-        v = getattr(s, key)
-        lines.append(f"{key} = {_toml(int(v) if key == 'seed' else float(v))}  # [{unit}]")
+        lines.append(f"description = {toml_value(profile.description)}")
+    lines += gains_toml_lines(s.gains, prefix="gains.")
+    for table in ("planner", "actuator", "disturbances", "moving_target", "run_lengths"):
+        lines += [""] + toml_lines(getattr(s, table), table)
+    lines += [""] + toml_lines(s, SCALARS_TABLE)
     if profile.tune:
-        lines += ["", "[tune]  # design targets of python -m twddr_gen.tune --profile"]
-        for key in TUNE_KEYS:
-            if key in profile.tune:
-                lines.append(f"{key} = {float(profile.tune[key])!r}")
+        lines += ["", f"[{TUNE_TABLE}]  # design targets of python -m twddr_gen.tune --profile"]
+        lines += [f"{key} = {toml_value(float(profile.tune[key]))}" for key in TUNE_KEYS if key in profile.tune]
     return "\n".join(lines) + "\n"
 
 
@@ -359,9 +203,10 @@ def write_profile(path: str | Path, profile: Profile, comment: str | None = None
     text = format_profile(profile, comment)
     back = _parse(text, str(path), profile.name)
     if back != profile:  # never write a file that would not load back the same
-        raise ProfileError(f"{path}: profile does not round-trip; this is a bug in twddr_gen.profiles")
+        raise ProfileError(f"{path}: profile does not round-trip; this is a bug in twddr_gen.config.profiles")
     path.write_text(text, encoding="utf-8")
     return path
 
 
-assert {f.name for f in fields(SimSettings)} == set(_TABLES) | set(_SIM_KEYS) | {"gains"}
+assert set(SimSettings.__dataclass_fields__) - {f for f in ("sample_time_s", "max_step_s", "mu", "seed")} == \
+    {"gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths"}

@@ -3,7 +3,7 @@ r"""Everything a closed-loop run depends on besides the robot: one frozen settin
 :class:`SimSettings` gathers the controller gains, the planner settings, the actuator
 limits, the disturbances, the moving target and the run lengths. The defaults are the
 paper's: Table 1 gains and planner, no torque limit, the disturbances of Section 7.1 and
-7.2. A profile file (:mod:`twddr_gen.profiles`) maps one-to-one onto this object; nothing here is a
+7.2. A profile file (:mod:`twddr_gen.config.profiles`) maps one-to-one onto this object; nothing here is a
 module-level global that a run reads behind the caller's back.
 
 Choices the paper leaves open, and what is used (each says why):
@@ -26,12 +26,13 @@ Choices the paper leaves open, and what is used (each says why):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
-from ..controllers.cascade import LoopGains
+from ..controllers.cascade import ActuatorLimits, LoopGains
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
 from ..controllers.planner import PlannerSettings
+from ..schema import SettingError, check, section, setting
 from .gains import TABLE1
 
 __all__ = [
@@ -40,108 +41,26 @@ __all__ = [
     "MovingTargetSettings",
     "RunLengths",
     "SimSettings",
-    "SettingsError",
+    "SettingError",
 ]
-
-
-class SettingsError(ValueError):
-    """Invalid simulation settings; the message is one line naming the setting and fix."""
-
-
-def _positive(name: str, value: Any, unit: str, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SettingsError(f"{name} = {value!r} is not a number; give it in {unit}") from None
-    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
-    if not ok:
-        bound = ">= 0" if allow_zero else "> 0"
-        raise SettingsError(f"{name} = {value!r} {unit} must be finite and {bound}")
-    return v
-
-
-@dataclass(frozen=True)
-class ActuatorLimits:
-    """Motor torque limit and the limits inside the cascade. The paper has none (the default).
-
-    Parameters
-    ----------
-    torque_limit_Nm : float or None
-        Per-wheel motor torque limit [N m], applied to ``tau_L`` and ``tau_R`` with
-        integrator anti-windup (:class:`twddr_gen.cascade.Cascade`). ``None``: no limit.
-    anti_windup : str
-        Anti-windup mode of the PIDs against that limit (see :mod:`twddr_gen.pid`).
-    alpha_ref_max_rad : float or None
-        Lean set-point limit on the velocity PID's output [rad], in (0, pi/2), with
-        that PID's anti-windup. ``None``: no limit (the paper).
-    velocity_anti_windup : bool
-        Conditional integration of the velocity PID while a wheel torque is clipped
-        (:class:`twddr_gen.cascade.Cascade`); acts only when there is a torque limit.
-    v_ref_rate_max_m_s2 : float or None
-        Slew limit of the speed set point the velocity PID sees [m/s^2]
-        (:class:`twddr_gen.cascade.Cascade`). ``None``: none (the paper).
-    """
-
-    torque_limit_Nm: float | None = None
-    anti_windup: str = "back-calculation"
-    alpha_ref_max_rad: float | None = None
-    velocity_anti_windup: bool = True
-    v_ref_rate_max_m_s2: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.torque_limit_Nm is not None:
-            object.__setattr__(
-                self, "torque_limit_Nm", _positive("torque_limit_Nm", self.torque_limit_Nm, "N m")
-            )
-        if self.alpha_ref_max_rad is not None:
-            a = _positive("alpha_ref_max_rad", self.alpha_ref_max_rad, "rad")
-            if a >= 0.5 * math.pi:
-                raise SettingsError(f"alpha_ref_max_rad = {a!r} rad must be below pi/2; give e.g. 0.1")
-            object.__setattr__(self, "alpha_ref_max_rad", a)
-        if self.v_ref_rate_max_m_s2 is not None:
-            object.__setattr__(self, "v_ref_rate_max_m_s2",
-                               _positive("v_ref_rate_max_m_s2", self.v_ref_rate_max_m_s2, "m/s^2"))
-        if not isinstance(self.velocity_anti_windup, bool):
-            raise SettingsError(
-                f"velocity_anti_windup = {self.velocity_anti_windup!r} must be true or false")
-        if self.anti_windup not in ("back-calculation", "clamping", "none"):
-            raise SettingsError(
-                f"anti_windup = {self.anti_windup!r} is unknown; use back-calculation, clamping or none"
-            )
 
 
 @dataclass(frozen=True)
 class DisturbanceSettings:
     """Random impulse trains of paper Section 7.1 (force) and 7.2 (yaw torque).
 
-    Parameters
-    ----------
-    period_s : float
-        Impulse period [s]. Paper: 1 s.
-    width_fraction : float
-        Pulse width as a fraction of the period, in (0, 1). Paper: 5 %.
-    first_pulse_s : float
-        Start of the first pulse [s] (the paper does not say; 0.5 s).
-    force_max_N : float
-        Force magnitudes are uniform in [-force_max_N, force_max_N] [N]. Paper: 50 N.
-    torque_max_Nm : float
-        Yaw-torque magnitudes uniform in [-torque_max_Nm, torque_max_Nm] [N m]. Paper: 20.
+    Force magnitudes are uniform in [-force_max_N, force_max_N], yaw-torque magnitudes in
+    [-torque_max_Nm, torque_max_Nm] (paper: 50 N, 20 N m; period 1 s, width 5 %).
     """
 
-    period_s: float = 1.0
-    width_fraction: float = 0.05
-    first_pulse_s: float = 0.5
-    force_max_N: float = 50.0
-    torque_max_Nm: float = 20.0
+    period_s: float = setting(1.0, "s", "impulse period", gt=0)
+    width_fraction: float = setting(0.05, "", "pulse width as a fraction of the period", gt=0, lt=1)
+    first_pulse_s: float = setting(0.5, "s", "start of the first pulse (the paper does not say)", ge=0)
+    force_max_N: float = setting(50.0, "N", "largest force impulse F_d (7.1)", ge=0)
+    torque_max_Nm: float = setting(20.0, "N m", "largest yaw-torque impulse tau_d (7.2)", ge=0)
 
     def __post_init__(self) -> None:
-        _positive("period_s", self.period_s, "s")
-        w = _positive("width_fraction", self.width_fraction, "(fraction of the period)")
-        if w >= 1.0:
-            raise SettingsError(f"width_fraction = {w!r} must be below 1 (a pulse shorter than its period)")
-        _positive("first_pulse_s", self.first_pulse_s, "s", allow_zero=True)
-        _positive("force_max_N", self.force_max_N, "N", allow_zero=True)
-        _positive("torque_max_Nm", self.torque_max_Nm, "N m", allow_zero=True)
+        check(self)
 
     @property
     def width_s(self) -> float:
@@ -151,22 +70,13 @@ class DisturbanceSettings:
 
 @dataclass(frozen=True)
 class MovingTargetSettings:
-    """The circling target of paper Section 7.4 (the paper gives neither radius nor speed).
+    """The circling target of paper Section 7.4 (the paper gives neither radius nor speed)."""
 
-    Parameters
-    ----------
-    radius_m : float
-        Circle radius about the origin [m]; default 15.
-    angular_speed_rad_s : float
-        Angular speed about the origin [rad/s]; default 0.9 (13.5 m/s along the circle).
-    """
-
-    radius_m: float = 15.0
-    angular_speed_rad_s: float = 0.9
+    radius_m: float = setting(15.0, "m", "radius of the target's circle about the origin", gt=0)
+    angular_speed_rad_s: float = setting(0.9, "rad/s", "angular speed of the target about the origin", gt=0)
 
     def __post_init__(self) -> None:
-        _positive("radius_m", self.radius_m, "m")
-        _positive("angular_speed_rad_s", self.angular_speed_rad_s, "rad/s")
+        check(self)
 
     @property
     def speed_m_s(self) -> float:
@@ -178,77 +88,61 @@ class MovingTargetSettings:
 class RunLengths:
     """Simulated length of each experiment [s] (paper: 7.2 4.5 s, 7.4 41 s)."""
 
-    force_s: float = 10.0  #: 7.1
-    torque_s: float = 4.5  #: 7.2
-    stationary_s: float = 20.0  #: 7.3a-d
-    moving_s: float = 41.0  #: 7.4ccw, 7.4cw
-    moving_disturbed_s: float = 41.0  #: 7.5
+    force_s: float = setting(10.0, "s", "length of 7.1", gt=0)
+    torque_s: float = setting(4.5, "s", "length of 7.2", gt=0)
+    stationary_s: float = setting(20.0, "s", "length of 7.3a-d", gt=0)
+    moving_s: float = setting(41.0, "s", "length of 7.4ccw and 7.4cw", gt=0)
+    moving_disturbed_s: float = setting(41.0, "s", "length of 7.5", gt=0)
 
     def __post_init__(self) -> None:
-        for f in ("force_s", "torque_s", "stationary_s", "moving_s", "moving_disturbed_s"):
-            _positive(f, getattr(self, f), "s")
+        check(self)
 
     def scaled(self, factor: float) -> "RunLengths":
         """All lengths multiplied by ``factor`` > 0."""
-        factor = _positive("duration scale", factor, "(a factor)")
+        if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0):
+            raise SettingError("duration scale", f"= {factor!r} must be a positive number")
         return RunLengths(*(getattr(self, f) * factor for f in
                             ("force_s", "torque_s", "stationary_s", "moving_s", "moving_disturbed_s")))
 
     def uniform(self, duration_s: float) -> "RunLengths":
         """Every run ``duration_s`` long."""
-        d = _positive("duration", duration_s, "s")
-        return RunLengths(d, d, d, d, d)
+        return RunLengths(duration_s, duration_s, duration_s, duration_s, duration_s)
 
 
 @dataclass(frozen=True)
 class SimSettings:
     r"""All settings of a closed-loop run except the robot's parameters.
 
-    Parameters
-    ----------
-    gains : LoopGains
-        The three PIDs of Fig. 9 (:mod:`twddr_gen.gains`); Table 1 by default.
-    planner : PlannerSettings
-        APF planner (Section 5); Table 1, no limits, by default.
-    actuator : ActuatorLimits
-        Motor torque limit (off by default).
-    disturbances : DisturbanceSettings
-        Impulse trains of 7.1 and 7.2.
-    moving_target : MovingTargetSettings
-        The circling target of 7.4 and 7.5.
-    run_lengths : RunLengths
-        Length of each experiment.
-    sample_time_s : float
-        Controller sample time [s]; default 1 ms (the paper gives none).
-    max_step_s : float
-        Largest RK4 step [s]: each control interval is split into
-        ``ceil(sample_time_s / max_step_s)`` equal steps. 1 ms is stable for this stiff
-        plant (RK4's limit is about 3.6 ms for its pole near -770 1/s) and accurate to
-        about 1e-6 rad (tests/test_sim_engine.py).
-    mu : float
-        Friction coefficient for the slip flag (traction > mu x normal load); default 1.
-    seed : int
-        Seed of the random disturbances (numpy Generator); same seed, same run.
+    A profile file holds the sections as tables of the same names (``[planner]``,
+    ``[actuator]``, ...; the gains as ``[gains.pitch]`` etc.) and the scalar settings
+    under ``[simulation]`` (:data:`SCALARS_TABLE`).
+
+    ``max_step_s`` is the largest RK4 step: each control interval is split into
+    ``ceil(sample_time_s / max_step_s)`` equal steps. 1 ms is stable for this stiff plant
+    (RK4's limit is about 3.6 ms for its pole near -770 1/s) and accurate to about 1e-6
+    rad (tests/test_sim_engine.py).
     """
 
-    gains: LoopGains = TABLE1
-    planner: PlannerSettings = field(default_factory=PlannerSettings)
-    actuator: ActuatorLimits = field(default_factory=ActuatorLimits)
-    disturbances: DisturbanceSettings = field(default_factory=DisturbanceSettings)
-    moving_target: MovingTargetSettings = field(default_factory=MovingTargetSettings)
-    run_lengths: RunLengths = field(default_factory=RunLengths)
-    sample_time_s: float = DEFAULT_SAMPLE_TIME_S
-    max_step_s: float = 1e-3
-    mu: float = 1.0
-    seed: int = 0
+    gains: LoopGains = section(LoopGains, "the three PIDs of Fig. 9 (all four keys of each loop)",
+                               default=TABLE1, complete=True)
+    planner: PlannerSettings = section(PlannerSettings, "the APF planner of Section 5")
+    actuator: ActuatorLimits = section(ActuatorLimits, "motor torque limit and the cascade's limits")
+    disturbances: DisturbanceSettings = section(DisturbanceSettings, "impulse trains of 7.1 and 7.2")
+    moving_target: MovingTargetSettings = section(MovingTargetSettings, "the circling target of 7.4 and 7.5")
+    run_lengths: RunLengths = section(RunLengths, "length of each experiment")
+    sample_time_s: float = setting(DEFAULT_SAMPLE_TIME_S, "s", "controller sample time (the paper gives none)",
+                                   gt=0)
+    max_step_s: float = setting(1e-3, "s", "largest RK4 step of the plant", gt=0)
+    mu: float = setting(1.0, "", "friction coefficient for the slip flag (traction > mu x normal load)", gt=0)
+    seed: int = setting(0, "", "seed of the random disturbances (same seed, same run)", ge=0)
 
     def __post_init__(self) -> None:
-        _positive("sample_time_s", self.sample_time_s, "s")
-        _positive("max_step_s", self.max_step_s, "s")
-        _positive("mu", self.mu, "(friction coefficient)")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise SettingsError(f"seed = {self.seed!r} must be an integer >= 0")
+        check(self)
 
     def replace(self, **changes: Any) -> "SimSettings":
         """A copy with some fields changed (validated)."""
         return replace(self, **changes)
+
+
+#: The table of a profile that holds :class:`SimSettings`' own scalar settings.
+SCALARS_TABLE = "simulation"

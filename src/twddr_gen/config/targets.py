@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, replace
 
 from ..controllers.pid import DEFAULT_DERIVATIVE_FILTER_S, DEFAULT_SAMPLE_TIME_S
+from ..schema import check, setting
 
 __all__ = ["Targets"]
 
@@ -27,7 +28,7 @@ class Targets:
     pitch_settling_s : float
         Maximum 2 % settling time of the pitch loop's set-point step [s].
     sample_time_s : float
-        Controller sample time [s] (the paper gives none; 1 ms as ``twddr_gen.pid``).
+        Controller sample time [s] (the paper gives none; 1 ms as :mod:`twddr_gen.controllers.pid`).
     max_crossover_rad_s : float or None
         Highest allowed crossover [rad/s]; None: ``pi / (10 sample_time_s)``.
     derivative_filter_s : float
@@ -37,33 +38,24 @@ class Targets:
         of the zero-order hold (default), so that they hold for the sampled PID too.
     """
 
-    pm_deg: float = 45.0
-    gm_db: float = 6.0
-    ms: float = 2.0
-    crossover_ratio: float = 5.0
-    pitch_settling_s: float = 1.0
-    sample_time_s: float = DEFAULT_SAMPLE_TIME_S
-    max_crossover_rad_s: float | None = None
-    derivative_filter_s: float = DEFAULT_DERIVATIVE_FILTER_S
-    sample_delay: bool = True
+    pm_deg: float = setting(45.0, "deg", "minimum phase margin, every gain crossover", gt=0, lt=90)
+    gm_db: float = setting(6.0, "dB", "minimum gain margin, upward and (where it exists) downward", gt=0, lt=60)
+    ms: float = setting(2.0, "", "maximum peak sensitivity max |1/(1 + L)|", gt=1, lt=100)
+    crossover_ratio: float = setting(5.0, "", "minimum ratio of the pitch loop's lowest crossover to the "
+                                     "velocity loop's highest", ge=1, lt=1e3)
+    pitch_settling_s: float = setting(1.0, "s", "maximum 2 % settling time of the pitch set-point step",
+                                      gt=0, lt=1e3)
+    sample_time_s: float = setting(DEFAULT_SAMPLE_TIME_S, "s", "controller sample time", gt=0, lt=1,
+                                   in_files=False)
+    max_crossover_rad_s: float | None = setting(None, "rad/s", "highest allowed crossover (off: pi/(10 T_s))",
+                                                gt=0)
+    derivative_filter_s: float = setting(DEFAULT_DERIVATIVE_FILTER_S, "s",
+                                         "derivative filter time constant of designed gains", gt=0, lt=10)
+    sample_delay: bool = setting(True, doc="check margins with the zero-order hold's half-sample delay",
+                                 in_files=False)
 
     def __post_init__(self) -> None:
-        checks = [
-            ("pm_deg", self.pm_deg, 0.0 < self.pm_deg < 90.0, "a phase margin in (0, 90) deg"),
-            ("gm_db", self.gm_db, 0.0 < self.gm_db < 60.0, "a gain margin in (0, 60) dB"),
-            ("ms", self.ms, 1.0 < self.ms < 100.0, "a peak sensitivity in (1, 100)"),
-            ("crossover_ratio", self.crossover_ratio, 1.0 <= self.crossover_ratio < 1e3, "a ratio >= 1"),
-            ("pitch_settling_s", self.pitch_settling_s, 0.0 < self.pitch_settling_s < 1e3, "a time > 0 s"),
-            ("sample_time_s", self.sample_time_s, 0.0 < self.sample_time_s < 1.0, "a sample time in (0, 1) s"),
-            ("derivative_filter_s", self.derivative_filter_s, 0.0 < self.derivative_filter_s < 10.0,
-             "a filter time constant in (0, 10) s"),
-        ]
-        if self.max_crossover_rad_s is not None:
-            checks.append(("max_crossover_rad_s", self.max_crossover_rad_s, self.max_crossover_rad_s > 0.0,
-                           "a frequency > 0 rad/s"))
-        for name, value, ok, what in checks:
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
-                raise ValueError(f"target {name} = {value!r} is invalid; give {what}")
+        check(self)
 
     @property
     def crossover_limit(self) -> float:

@@ -74,7 +74,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Iterator
 
-from .pid import DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
+from ..schema import check, section, setting
+from .pid import ANTI_WINDUP_MODES, DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
 
 __all__ = [
     "LOOP_NAMES",
@@ -82,6 +83,8 @@ __all__ = [
     "VELOCITY_SIGN",
     "YAW_RATE_SIGN",
     "LoopGains",
+    "ActuatorLimits",
+    "NO_LIMITS",
     "Cascade",
     "as_loop_gains",
 ]
@@ -118,12 +121,15 @@ class LoopGains:
     yaw_rate : PIDGains
         ``theta_dot`` [rad/s] -> ``phi`` [N m].
 
-    Any object with these three attributes is accepted by ``twddr_gen.cascade``.
+    Any object with these three attributes is accepted by :class:`Cascade`.
     """
 
-    pitch: PIDGains
-    velocity: PIDGains
-    yaw_rate: PIDGains
+    pitch: PIDGains = section(PIDGains, "alpha [rad] -> u = tau_L + tau_R [N m]", required=True)
+    velocity: PIDGains = section(PIDGains, "v [m/s] -> alpha_ref [rad]", required=True)
+    yaw_rate: PIDGains = section(PIDGains, "theta_dot [rad/s] -> phi = tau_R - tau_L [N m]", required=True)
+
+    def __post_init__(self) -> None:
+        check(self)
 
     def __iter__(self) -> Iterator[tuple[str, PIDGains]]:
         """``(loop name, gains)`` pairs in :data:`LOOP_NAMES` order."""
@@ -142,10 +148,8 @@ class LoopGains:
 assert tuple(f.name for f in fields(LoopGains)) == LOOP_NAMES
 
 
-
-
 def as_loop_gains(gains: Any) -> LoopGains:
-    """The three loops' gains as a :class:`~twddr_gen.gains.LoopGains`.
+    """The three loops' gains as a :class:`LoopGains`.
 
     Accepts a ``LoopGains`` (what :func:`twddr_gen.config.gains.load_gains` returns;
     Table 1's are :data:`twddr_gen.config.gains.TABLE1`) or any object with ``pitch``,
@@ -166,6 +170,31 @@ def as_loop_gains(gains: Any) -> LoopGains:
     return LoopGains(*parts)
 
 
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """The motor torque limit and the limits inside the cascade (a profile's ``[actuator]``).
+
+    The paper has none of them: every limit is off by default. The module docstring says
+    what each does; :class:`Cascade` applies them.
+    """
+
+    torque_limit_Nm: float | None = setting(None, "N m", "per-wheel motor torque limit", gt=0)
+    anti_windup: AntiWindup = setting("back-calculation", doc="anti-windup of the PIDs against the limits",
+                                      choices=ANTI_WINDUP_MODES)
+    alpha_ref_max_rad: float | None = setting(None, "rad", "lean set-point limit on the velocity PID's output",
+                                              gt=0, lt=0.5 * math.pi)
+    velocity_anti_windup: bool = setting(True, doc="conditional integration of the velocity PID while a wheel "
+                                         "torque is clipped")
+    v_ref_rate_max_m_s2: float | None = setting(None, "m/s^2", "slew limit of the speed set point", gt=0)
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+#: No limit of any kind (the paper's setting).
+NO_LIMITS = ActuatorLimits()
+
+
 class Cascade:
     r"""The controller of paper Fig. 9 (see the module docstring for the loop signs).
 
@@ -173,75 +202,46 @@ class Cascade:
     ----------
     gains : LoopGains
         The three loops' gains (Table 1's: :data:`twddr_gen.config.gains.TABLE1`).
+    limits : ActuatorLimits
+        Torque limit, anti-windup mode, lean set-point limit, conditional integration of
+        the velocity PID, speed set-point slew limit; default none (the paper).
     sample_time_s : float
         Controller sample time :math:`T_s` [s]; default 1 ms (the paper gives none).
-    torque_limit_Nm : float or None
-        Per-wheel motor torque limit :math:`\tau_{max} > 0` [N m]; ``None`` (default, as
-        in the paper) means no limit.
     velocity_loop : bool
         Run the forward-velocity PID; if False, :math:`\alpha_{ref} = 0`.
     yaw_rate_loop : bool
         Run the yaw-rate PID; if False, :math:`\varphi = 0`.
-    anti_windup : {"back-calculation", "clamping", "none"}
-        Anti-windup of the pitch and yaw-rate PIDs against the torque limit, and of the
-        velocity PID against ``alpha_ref_max_rad``. ``"none"`` also turns off the
-        velocity loop's conditional integration (a fully wound-up reference case).
-    alpha_ref_max_rad : float or None
-        Lean set-point limit :math:`\alpha_{max} > 0` [rad] on the velocity PID's
-        output; ``None`` (default, as in the paper): no limit.
-    velocity_anti_windup : bool
-        Conditional integration of the velocity PID while a wheel torque is clipped
-        (module docstring); default True. Without a torque limit it never acts.
-    v_ref_rate_max_m_s2 : float or None
-        Slew limit :math:`a_{ref} > 0` [m/s^2] of the speed set point (module
-        docstring); ``None`` (default, as in the paper): the set point is used as given.
+
+    ``anti_windup = "none"`` also turns off the velocity loop's conditional integration
+    (a fully wound-up reference case).
 
     Raises
     ------
     ValueError
-        One line: non-positive sample time or torque limit, unknown anti-windup mode.
+        One line: non-positive sample time (the limits validate themselves).
     """
 
     def __init__(
         self,
         gains: LoopGains,
+        limits: ActuatorLimits = NO_LIMITS,
         sample_time_s: float = DEFAULT_SAMPLE_TIME_S,
-        torque_limit_Nm: float | None = None,
         velocity_loop: bool = True,
         yaw_rate_loop: bool = True,
-        anti_windup: AntiWindup = "back-calculation",
-        alpha_ref_max_rad: float | None = None,
-        velocity_anti_windup: bool = True,
-        v_ref_rate_max_m_s2: float | None = None,
     ) -> None:
         self.gains: LoopGains = as_loop_gains(gains)
-        if torque_limit_Nm is not None:
-            tl = float(torque_limit_Nm)
-            if not (math.isfinite(tl) and tl > 0.0):
-                raise ValueError(
-                    f"torque_limit_Nm = {torque_limit_Nm!r} N m must be positive and finite; pass a limit > 0 or None"
-                )
-            torque_limit_Nm = tl
-        self.torque_limit_Nm: float | None = torque_limit_Nm
-        if alpha_ref_max_rad is not None:
-            am = float(alpha_ref_max_rad)
-            if not (math.isfinite(am) and 0.0 < am < 0.5 * math.pi):
-                raise ValueError(
-                    f"alpha_ref_max_rad = {alpha_ref_max_rad!r} rad must be in (0, pi/2); pass e.g. 0.1 or None"
-                )
-            alpha_ref_max_rad = am
+        if not isinstance(limits, ActuatorLimits):
+            raise TypeError(f"limits = {limits!r} is not an ActuatorLimits; pass ActuatorLimits(...)")
+        self.limits: ActuatorLimits = limits
+        anti_windup = limits.anti_windup
+        alpha_ref_max_rad = limits.alpha_ref_max_rad
+        v_ref_rate_max_m_s2 = limits.v_ref_rate_max_m_s2
+        self.torque_limit_Nm: float | None = limits.torque_limit_Nm
         self.alpha_ref_max_rad: float | None = alpha_ref_max_rad
-        if v_ref_rate_max_m_s2 is not None:
-            ar = float(v_ref_rate_max_m_s2)
-            if not (math.isfinite(ar) and ar > 0.0):
-                raise ValueError(
-                    f"v_ref_rate_max_m_s2 = {v_ref_rate_max_m_s2!r} m/s^2 must be positive; pass e.g. 0.5 or None"
-                )
-            v_ref_rate_max_m_s2 = ar
         self.v_ref_rate_max_m_s2: float | None = v_ref_rate_max_m_s2
+        self.velocity_anti_windup: bool = limits.velocity_anti_windup and anti_windup != "none"
         self.velocity_loop: bool = bool(velocity_loop)
         self.yaw_rate_loop: bool = bool(yaw_rate_loop)
-        self.velocity_anti_windup: bool = bool(velocity_anti_windup) and anti_windup != "none"
         self.pitch_pid = PID(self.gains.pitch, sample_time_s, anti_windup=anti_windup)
         # alpha_ref = VELOCITY_SIGN * PID_v, VELOCITY_SIGN = +1: the limit is symmetric anyway.
         vel_limits = None if alpha_ref_max_rad is None else (-alpha_ref_max_rad, alpha_ref_max_rad)
@@ -330,9 +330,6 @@ class Cascade:
 
     def __repr__(self) -> str:
         return (
-            f"Cascade({self.gains!r}, sample_time_s={self.sample_time_s!r}, "
-            f"torque_limit_Nm={self.torque_limit_Nm!r}, velocity_loop={self.velocity_loop!r}, "
-            f"yaw_rate_loop={self.yaw_rate_loop!r}, alpha_ref_max_rad={self.alpha_ref_max_rad!r}, "
-            f"velocity_anti_windup={self.velocity_anti_windup!r}, "
-            f"v_ref_rate_max_m_s2={self.v_ref_rate_max_m_s2!r})"
+            f"Cascade({self.gains!r}, {self.limits!r}, sample_time_s={self.sample_time_s!r}, "
+            f"velocity_loop={self.velocity_loop!r}, yaw_rate_loop={self.yaw_rate_loop!r})"
         )

@@ -81,8 +81,10 @@ K. J. Astrom, T. Hagglund, *Advanced PID Control*, ISA, 2006, Sections 3.3-3.5
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass
 from typing import Literal, NamedTuple
+
+from ..schema import check, setting
 
 __all__ = [
     "DEFAULT_DERIVATIVE_FILTER_S",
@@ -110,7 +112,7 @@ ANTI_WINDUP_MODES: tuple[str, ...] = ("back-calculation", "clamping", "none")
 AntiWindup = Literal["back-calculation", "clamping", "none"]
 
 
-def _check_finite(name: str, value: float) -> float:
+def _check_finite(name: str, value: float) -> float:  # for the PID's own arguments
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -137,25 +139,23 @@ class PIDGains:
         an unfiltered derivative. The paper gives none; the default is
         :data:`DEFAULT_DERIVATIVE_FILTER_S`.
 
+    Gains are the positive numbers of Table 1; the sign that makes each loop's feedback
+    negative is the cascade's (:data:`twddr_gen.controllers.cascade.PITCH_SIGN` etc.).
+
     Raises
     ------
-    ValueError
-        A gain is not finite, or ``derivative_filter_s`` is negative or not finite.
+    twddr_gen.schema.SettingError
+        A value that is not a finite number >= 0 (a ``ValueError``).
     """
 
-    kp: float
-    ki: float
-    kd: float
-    derivative_filter_s: float = DEFAULT_DERIVATIVE_FILTER_S
+    kp: float = setting(MISSING, doc="proportional gain K_P", ge=0)
+    ki: float = setting(MISSING, doc="integral gain K_I", ge=0)
+    kd: float = setting(MISSING, doc="derivative gain K_D", ge=0)
+    derivative_filter_s: float = setting(DEFAULT_DERIVATIVE_FILTER_S, "s",
+                                         "time constant T_f of the derivative filter Kd s/(T_f s + 1)", ge=0)
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd", "derivative_filter_s"):
-            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
-        if self.derivative_filter_s < 0.0:
-            raise ValueError(
-                f"derivative_filter_s = {self.derivative_filter_s!r} s is negative; "
-                "pass a filter time constant >= 0 (0 = unfiltered)"
-            )
+        check(self)
 
     @property
     def integral_time(self) -> float:

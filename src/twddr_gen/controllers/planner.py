@@ -34,6 +34,8 @@ from typing import Literal, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..schema import SettingError, check, setting
+
 __all__ = [
     "attractive_potential",
     "attractive_field",
@@ -430,55 +432,37 @@ class PlannerSettings:
 
     Raises
     ------
-    ValueError
-        Non-positive thresholds, negative speeds, :math:`k_b \ne \rho_\theta k_a`,
-        non-positive limits, or unknown ``speed_field``.
+    twddr_gen.schema.SettingError
+        (a ``ValueError``) Non-positive thresholds, negative speeds,
+        :math:`k_b \ne \rho_\theta k_a`, non-positive limits, or unknown ``speed_field``.
     """
 
-    rho_x: float = 0.5
-    v_near: float = 0.0
-    v_far: float = 12.0
-    speed_field: Literal["truncated_cone", "soft_landing"] = "truncated_cone"
-    rho_theta: float = math.pi / 50.0
-    k_a_theta: float = 50.0 / 3.0
-    k_b_theta: float = math.pi / 3.0
-    a_brake_max: float | None = None
-    heading_slowdown: float | bool | None = None
-    a_lat_max: float | None = None
-    lateral_speed_floor: float = 1e-3
+    rho_x: float = setting(0.5, "m", "distance threshold rho_x of the speed field", gt=0)
+    v_near: float = setting(0.0, "m/s", "speed set point inside rho_x", ge=0)
+    v_far: float = setting(12.0, "m/s", "speed set point outside rho_x", ge=0)
+    speed_field: Literal["truncated_cone", "soft_landing"] = setting(
+        "truncated_cone", doc="speed field: Fig. 7's truncated cone or eq. (62)",
+        choices=("truncated_cone", "soft_landing"))
+    rho_theta: float = setting(math.pi / 50.0, "rad", "angular threshold rho_theta", gt=0)
+    k_a_theta: float = setting(50.0 / 3.0, "1/s", "angular set-point gain k_a", gt=0)
+    k_b_theta: float = setting(math.pi / 3.0, "rad/s", "angular set-point ceiling k_b = rho_theta k_a", gt=0)
+    a_brake_max: float | None = setting(None, "m/s^2", "braking limit: v_sp <= sqrt(2 a |e|)", gt=0)
+    heading_slowdown: float | bool | None = setting(
+        None, "rad", "width of the speed reduction with heading error (true: pi/2)", gt=0,
+        le=math.pi, or_bool=True)
+    a_lat_max: float | None = setting(None, "m/s^2", "lateral-acceleration limit on the yaw-rate set point", gt=0)
+    lateral_speed_floor: float = setting(1e-3, "m/s", "speed floor of the lateral limit (no division by 0)", gt=0)
 
     def __post_init__(self) -> None:
-        _check_positive("rho_x", self.rho_x, "m")
-        _check_positive("rho_theta", self.rho_theta, "rad")
-        _check_positive("k_a_theta", self.k_a_theta, "1/s")
-        _check_positive("lateral_speed_floor", self.lateral_speed_floor, "m/s")
-        for name in ("v_near", "v_far"):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} = {v!r} m/s must be >= 0 and finite; pass a speed >= 0")
-        if self.speed_field not in ("truncated_cone", "soft_landing"):
-            raise ValueError(
-                f"speed_field = {self.speed_field!r} is unknown; pass 'truncated_cone' or 'soft_landing'"
-            )
+        check(self)
         if not math.isclose(self.k_b_theta, self.rho_theta * self.k_a_theta, rel_tol=1e-9):
-            raise ValueError(
-                f"k_b_theta = {self.k_b_theta!r} breaks continuity k_b = rho_theta k_a "
-                f"= {self.rho_theta * self.k_a_theta!r}; set k_b_theta = rho_theta * k_a_theta"
-            )
-        hs = self.heading_slowdown
-        if hs is True:
+            raise SettingError(
+                "k_b_theta", f"= {self.k_b_theta:g} rad/s breaks continuity k_b = rho_theta k_a "
+                f"= {self.rho_theta * self.k_a_theta:g}; set k_b_theta = rho_theta * k_a_theta")
+        if self.heading_slowdown is True:
             object.__setattr__(self, "heading_slowdown", math.pi / 2.0)
-        elif hs is False:
+        elif self.heading_slowdown is False:
             object.__setattr__(self, "heading_slowdown", None)
-        elif hs is not None:
-            hs = float(hs)
-            if not (0.0 < hs <= math.pi):
-                raise ValueError(
-                    f"heading_slowdown = {hs!r} rad must be in (0, pi]; pass e.g. pi/2, True or None"
-                )
-        for name, unit in (("a_brake_max", "m/s^2"), ("a_lat_max", "m/s^2")):
-            if getattr(self, name) is not None:
-                _check_positive(name, getattr(self, name), unit)
 
 
 class PlannerOutput(NamedTuple):

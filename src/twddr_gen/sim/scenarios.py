@@ -154,17 +154,8 @@ def run_scenario(
 ) -> Trajectory:
     """Simulate one scenario: cascade and planner from ``settings``, robot from ``params``."""
     s = SimSettings() if settings is None else settings
-    cascade = Cascade(
-        s.gains,
-        sample_time_s=s.sample_time_s,
-        torque_limit_Nm=s.actuator.torque_limit_Nm,
-        velocity_loop=scenario.velocity_loop,
-        yaw_rate_loop=scenario.yaw_rate_loop,
-        anti_windup=s.actuator.anti_windup,  # type: ignore[arg-type]
-        alpha_ref_max_rad=s.actuator.alpha_ref_max_rad,
-        velocity_anti_windup=s.actuator.velocity_anti_windup,
-        v_ref_rate_max_m_s2=s.actuator.v_ref_rate_max_m_s2,
-    )
+    cascade = Cascade(s.gains, s.actuator, s.sample_time_s, velocity_loop=scenario.velocity_loop,
+                      yaw_rate_loop=scenario.yaw_rate_loop)
     planner = Planner(s.planner) if scenario.uses_planner else None
     return simulate(
         cascade,

@@ -30,7 +30,7 @@ from ..config.settings import (
     DisturbanceSettings,
     MovingTargetSettings,
     RunLengths,
-    SettingsError,
+    SettingError,
     SimSettings,
 )
 
@@ -44,7 +44,7 @@ __all__ = [
     "SCENARIO_IDS",
     "STATIONARY_TARGETS",
     "Scenario",
-    "SettingsError",
+    "SettingError",
     "SimSettings",
     "Trajectory",
     "build_scenario",

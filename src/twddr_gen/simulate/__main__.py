@@ -28,7 +28,7 @@ from .. import model
 from .._cli import Parser, UsageError, fail
 from ..config.gains import TABLE1, GainsError, load_gains
 from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile
-from ..config.settings import SettingsError
+from ..schema import SettingError
 from ..params import DEFAULT, ParamsError, load_params
 from .runner import expand_scenarios, run_experiments
 
@@ -96,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.seed is not None:
             changes["seed"] = args.seed
         settings = base.replace(**changes)
-    except (SettingsError, ValueError) as exc:
+    except (SettingError, ValueError) as exc:
         return fail(PROG, str(exc))
     out = args.out if args.out is not None else f"out/{profile.name}"
     use_c = {"auto": None, "c": True, "python": False}[args.integrator]

@@ -57,15 +57,15 @@ def _continuous(loop_name: str, gains: Any, params: Params | None) -> dict[str, 
 def _sampled(loop_name: str, gains: Any, params: Params | None, sample_time_s: float,
              max_step_s: float, use_c: bool | None) -> dict[str, Any]:
     if loop_name == "pitch":
-        c = Cascade(gains, sample_time_s, velocity_loop=False, yaw_rate_loop=False)
+        c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False, yaw_rate_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, x0=[0, 0, 0, 0.01, 0, 0, 0], max_step_s=max_step_s, use_c=use_c)
         step, err = 0.01, tr.states[:, 3]
     elif loop_name == "velocity":
-        c = Cascade(gains, sample_time_s, yaw_rate_loop=False)
+        c = Cascade(gains, sample_time_s=sample_time_s, yaw_rate_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, v_ref=0.01, max_step_s=max_step_s, use_c=use_c)
         step, err = 0.01, 0.01 - tr.states[:, 4]
     else:
-        c = Cascade(gains, sample_time_s, velocity_loop=False)
+        c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, theta_dot_ref=0.01, max_step_s=max_step_s, use_c=use_c)
         step, err = 0.01, 0.01 - tr.states[:, 5]
     out: dict[str, Any] = {"sampled_fell": tr.fell, "sampled_message": tr.message}
