@@ -6,6 +6,7 @@
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
 #   make lint             pyflakes over derive/, src/ and tests/ (generated/ is excluded)
+#   make typecheck        mypy over src/twddr_gen (py.typed promises types)
 #   make contract         the outside contract check (../shared/tools/check_contract.py)
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
@@ -19,7 +20,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: venv derive check-generated check-install test lint contract bench bench-derive demo figures clean
+.PHONY: venv derive check-generated check-install test lint typecheck contract bench bench-derive demo figures clean
 
 venv: $(STAMP)
 
@@ -58,6 +59,9 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(PY) -m pyflakes derive src tests
+
+typecheck: $(STAMP)
+	$(PY) -m mypy
 
 contract: $(STAMP)
 	$(PY) ../shared/tools/check_contract.py

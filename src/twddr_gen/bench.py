@@ -65,7 +65,6 @@ def _parts(gains: Any) -> list[str]:
     lib = model.c_library()
     if lib is not None:
         f = lib["twddr_rk4_step"]
-        f.argtypes = None
         f.restype = None
         z = (ctypes.c_double * 7)(0, 0, 0, 0.01, 0, 0, 0)
         u = (ctypes.c_double * 4)()
@@ -111,11 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"compiled C model: {'loaded' if lib is not None else 'NOT available (fallback only)'}")
     print("wall time of the simulation itself (loop and ground forces; no start-up, no plotting):")
     if lib is not None:
-        walls, tr = [], None
-        for _ in range(max(1, args.repeat)):
-            tr = _run(settings, use_c=True)
-            walls.append(tr.wall_s)
-        print(_line("fast path: C RK4 step + float planner", walls, tr.simulated_s, tr.message))
+        runs = [_run(settings, use_c=True) for _ in range(max(1, args.repeat))]
+        print(_line("fast path: C RK4 step + float planner", [r.wall_s for r in runs], runs[-1].simulated_s,
+                    runs[-1].message))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))

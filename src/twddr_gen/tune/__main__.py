@@ -41,7 +41,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from .._cli import Parser, UsageError, fail
 from ..config.gains import TABLE1, GainsError, load_gains
@@ -124,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             profile = load_profile(args.profile or "paper")
         except ProfileError as exc:
             raise _BadInput(str(exc)) from None
-        tt = dict(profile.tune)
+        tt: dict[str, Any] = dict(profile.tune)
         given = {"pm_deg": args.pm, "gm_db": args.gm, "ms": args.ms, "crossover_ratio": args.ratio,
                  "pitch_settling_s": args.settling, "max_crossover_rad_s": args.max_crossover}
         tt.update({k: v for k, v in given.items() if v is not None})
