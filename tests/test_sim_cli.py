@@ -36,7 +36,7 @@ def _bad(tmp_path: Path, capsys, argv: list[str], needle: str) -> None:
     assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0], lines[0]
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-simulate-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_unknown_scenario(tmp_path, capsys):
@@ -126,4 +126,16 @@ def test_a_failure_mid_run_leaves_nothing(tmp_path, monkeypatch, gains_file):
     with pytest.raises(RuntimeError, match="disk full"):
         main(["7.1", "7.2", "--duration", "0.5", "--gains", str(gains_file), "--out", str(out), "--quiet"])
     assert not out.exists()
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-simulate-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_out_that_is_a_file_or_the_current_directory(tmp_path, capsys, monkeypatch):
+    """Bad --out: one line, exit 2, before any run; the current directory is never replaced."""
+    f = tmp_path / "file"
+    f.write_text("x")
+    monkeypatch.chdir(tmp_path)
+    for out, needle in ((f, "is not a directory"), (tmp_path, "current directory"), (Path("."), "current directory")):
+        assert main(["7.1", "--out", str(out), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and "--out" in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

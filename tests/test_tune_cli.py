@@ -159,3 +159,16 @@ def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
     assert rc == EXIT_TARGETS_NOT_MET
     assert "target not met: velocity: stable" in se and "pitch settling" in se
     assert (tmp_path / "out" / "report.md").exists() and (tmp_path / "out" / "gains.toml").exists()
+
+
+def test_write_replaces_the_old_output_as_a_whole(tmp_path, monkeypatch):
+    """A successful write replaces the folder: an old file is gone, no temporaries remain."""
+    import twddr_gen.tune as tune
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "marker").write_text("old")
+    monkeypatch.setattr(tune, "loop_figures", lambda analyses, folder, loop: {})
+    write_outputs(_fake_result(), out)
+    assert sorted(p.name for p in out.iterdir()) == ["gains.toml", "report.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

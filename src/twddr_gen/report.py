@@ -11,19 +11,23 @@ writes ``DIR/metrics.md``: per run, the paper's claim, the ``paper`` profile's r
 and the ``recommended`` profile's result side by side, and a short summary in plain
 words of which claims hold on the correctly derived model and why. ``--reuse`` reads
 existing ``DIR/<profile>/metrics.json`` files instead of running again (a missing one
-is still run). Bad input: one line on stderr, exit code 2, nothing written.
+is still run). ``DIR`` is written all at once (:func:`twddr_gen._output.output_folder`):
+on success ``paper/``, ``recommended/`` and ``metrics.md`` are replaced together and the
+folder's other entries (``tune/``, ``limits/`` of ``make demo``) are kept; on any error
+``DIR`` is left as it was. Bad input: one line on stderr, exit code 2, nothing written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
 from ._cli import Parser, UsageError, fail
+from ._output import OutputError, check_output_folder, output_folder
 from .params import DEFAULT, ParamsError, Params, load_params
 from .config.profiles import Profile, ProfileError, load_profile
 from .sim.scenarios import SCENARIO_IDS
@@ -36,26 +40,41 @@ PROFILES: tuple[str, ...] = ("paper", "recommended")
 
 
 def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool = False,
-                 quiet: bool = False) -> dict[str, tuple[Profile, dict[str, dict[str, Any]]]]:
-    """Run (or read) both profiles; ``{name: (profile, metrics.json content)}``."""
+                 quiet: bool = False, *, write_dir: str | Path | None = None,
+                 ) -> dict[str, tuple[Profile, dict[str, dict[str, Any]]]]:
+    """Run (or read) both profiles; ``{name: (profile, metrics.json content)}``.
 
+    Parameters
+    ----------
+    out_dir : path
+        Where ``--reuse`` reads ``<profile>/metrics.json``, and where the runs are written
+        unless ``write_dir`` is given.
+    params : Params, optional
+        Robot parameters (Table 1 by default).
+    reuse : bool
+        Read an existing ``out_dir/<profile>/metrics.json`` instead of running.
+    quiet : bool
+        No progress lines.
+    write_dir : path, optional
+        Where the runs are written (:func:`main` passes the temporary folder that becomes
+        ``out_dir``); default ``out_dir``.
+    """
     out = Path(out_dir)
+    dest = out if write_dir is None else Path(write_dir)
     results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]] = {}
     for name in PROFILES:
         prof = load_profile(name)
         mj = out / name / "metrics.json"
         if reuse and mj.is_file():
             entries = json.loads(mj.read_text(encoding="utf-8"))
+            # the reused folder is carried into the new DIR by output_folder(keep_others=True)
         else:
-            log = open(os.devnull, "w") if quiet else sys.stdout
-            try:
+            with contextlib.ExitStack() as stack:
+                log = stack.enter_context(open(os.devnull, "w")) if quiet else sys.stdout
                 if not quiet:
                     print(f"profile {name}:", flush=True)
-                entries = run_experiments(list(SCENARIO_IDS), out / name, prof.settings, params,
+                entries = run_experiments(list(SCENARIO_IDS), dest / name, prof.settings, params,
                                           gains_source=f"profile {name}", log=log, profile_name=name)
-            finally:
-                if quiet:
-                    log.close()
         results[name] = (prof, entries)
     return results
 
@@ -114,7 +133,11 @@ def _summary(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]]) -> l
         f"upright; stationary targets held (<= 0.1 m, <= 0.05 m/s at the end): "
         f"{', '.join(held) or 'none'}; the moving target is pursued with a continuous yaw set point. "
         "So what Section 7 sets out to show, balance under impulses, reaching and holding targets and "
-        "pursuit through +-pi, does hold on the correct model, ")
+        "pursuit through +-pi, "
+        + ("does hold on the correct model once the set points stay within what this robot's motors "
+           "and ground contact can deliver (the limits above)." if len(ok) == len(rec) else
+           f"holds on the correct model only in part: {', '.join(r for r in rec if r not in ok)} fall "
+           "even within those limits."))
     if dist:
         lines.append(
             f"- Under the paper's disturbance magnitudes (50 N, 20 N m) a wheel slips or lifts in "
@@ -146,7 +169,7 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
         e = e_p or e_r
         lines.append(f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {_cell(e_p)} | "
                      f"{e_p['verdict'] if e_p else '-'} | {_cell(e_r)} | {e_r['verdict'] if e_r else '-'} |")
-    lines += ["", "Definitions as in `twddr_gen.simulate.metrics`: settling and recovery use a 2 % band of each "
+    lines += ["", "Definitions as in `twddr_gen.sim.metrics`: settling and recovery use a 2 % band of each "
               "pulse's peak held until the next pulse; a stationary target is held when the run ends within "
               "0.1 m of it at <= 0.05 m/s; a wheel slips where the horizontal force it needs exceeds mu times "
               "its derived normal load, and lifts where that load is below zero.", ""]
@@ -164,16 +187,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = p.parse_args(argv)
         params = load_params(args.params)[0] if args.params else DEFAULT
         out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"--out {out} exists and is not a directory; give a directory")
+        try:
+            check_output_folder(out)
+        except OutputError as exc:
+            raise UsageError(f"--out {exc}") from None
     except (UsageError, ParamsError, ProfileError) as exc:
         return fail(PROG, str(exc))
-    results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet)
-    text = format_side_by_side(results)
-    fd, tmp = tempfile.mkstemp(prefix=".metrics-", suffix=".md", dir=out)
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, out / "metrics.md")
+    with output_folder(out, keep_others=True) as tmp:
+        results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet, write_dir=tmp)
+        (tmp / "metrics.md").write_text(format_side_by_side(results), encoding="utf-8")
     print(f"wrote {out / 'metrics.md'}, {out / 'paper'}/ and {out / 'recommended'}/")
     return 0
 

@@ -19,7 +19,7 @@ NumPy on scalars in the loop). Fallback: :func:`twddr_gen.model.rk4_step` with
 ``use_c=False`` (the same RK4 over the generated pure-Python right-hand side). Both run
 the same loop body; ``tests/test_sim_engine.py`` shows they agree to 1e-9.
 
-The planner runs through :meth:`~twddr_gen.planner.Planner.step`, its computation on
+The planner runs through :meth:`~twddr_gen.controllers.planner.Planner.step`, its computation on
 plain floats (about 0.5 us a sample).
 
 A run ends early, without raising, when the robot falls (:math:`|\alpha| > \pi/2`) or

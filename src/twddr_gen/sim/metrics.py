@@ -33,7 +33,7 @@ Definitions (every key carries its unit):
     stayed below :math:`\pi/2` (a jump of the unwound atan2 would be about :math:`2\pi`).
 ``max_traction_over_load``, ``wheel_slipped``, ``first_slip_s``
     Largest horizontal ground force a wheel needs over :math:`\mu N` (traction and its
-    share of the lateral force, :func:`~twddr_gen.simulate.engine.wheel_slip_ratio`),
+    share of the lateral force, :func:`~twddr_gen.sim.engine.wheel_slip_ratio`),
     whether it exceeded 1, and when first. :math:`N` is the derived normal load
     (``normal_load`` = ``"derived"``).
 ``min_normal_load_N``, ``wheel_lifted``, ``first_lift_s``
@@ -363,7 +363,7 @@ def format_metrics_md(
               "rho_x of the target; force/(mu load) compares the horizontal force each wheel needs "
               "(traction and its share of the lateral force) with mu times its derived normal load; "
               "a wheel lifts where its load is below zero. Full definitions: "
-              "`twddr_gen.simulate.metrics`.", ""]
+              "`twddr_gen.sim.metrics`.", ""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     return "\n".join(lines)

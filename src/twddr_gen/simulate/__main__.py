@@ -8,7 +8,7 @@ Usage::
                                  [--mu MU] [--integrator auto|c|python]
 
 SCENARIO is a run id (7.1, 7.2, 7.3a-7.3d, 7.4ccw, 7.4cw, 7.5), 7.3 or 7.4 for the
-group, or ``all`` (the default). The profile (:mod:`twddr_gen.profiles`; default
+group, or ``all`` (the default). The profile (:mod:`twddr_gen.config.profiles`; default
 ``paper``) gives gains, planner, limits, disturbances, run lengths, sample time, mu and
 seed; ``--gains``, ``--seed``, ``--sample-time``, ``--mu`` and the duration options
 override its parts, ``--params`` gives the robot. Writes ``<id>.png``, ``metrics.json``
@@ -26,6 +26,7 @@ from typing import Sequence
 
 from .. import model
 from .._cli import Parser, UsageError, fail
+from .._output import OutputError, check_output_folder
 from ..config.gains import TABLE1, GainsError, load_gains
 from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile
 from ..config.settings import SettingsError
@@ -99,6 +100,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (SettingsError, ValueError) as exc:
         return fail(PROG, str(exc))
     out = args.out if args.out is not None else f"out/{profile.name}"
+    try:
+        check_output_folder(out)
+    except OutputError as exc:
+        return fail(PROG, f"--out {exc}")
     use_c = {"auto": None, "c": True, "python": False}[args.integrator]
     if use_c:
 

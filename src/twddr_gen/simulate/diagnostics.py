@@ -3,10 +3,10 @@ r"""Loop checks: is each PID loop of the cascade stable on this model, and if no
 Two views of each loop (pitch; velocity around the closed pitch loop; yaw rate):
 
 * **continuous**: the closed-loop poles of the linear loop with the continuous PID
-  (:func:`twddr_gen.loops.closed_loop`); a pole with positive real part means the loop
+  (:func:`twddr_gen.linear.loops.closed_loop`); a pole with positive real part means the loop
   is unstable whatever the sample rate.
 * **sampled, nonlinear**: a small step on the nonlinear model with the discrete PIDs at
-  the configured sample time (:func:`twddr_gen.simulate.engine.simulate`): 0.01 rad of
+  the configured sample time (:func:`twddr_gen.sim.engine.simulate`): 0.01 rad of
   initial pitch for the pitch loop, a 0.01 m/s speed step for the velocity loop, a
   0.01 rad/s yaw-rate step for the yaw-rate loop, each for :data:`CHECK_SECONDS`.
   A loop that is stable in continuous time can still diverge when sampled if its

@@ -11,9 +11,9 @@ the largest magnitude of **one** impulse that the closed loop survives:
   torque about the vertical axis on the body, with the loops of run 7.2 (pitch and yaw
   rate, by default).
 
-Which loops run is taken from :func:`~twddr_gen.simulate.scenarios.build_scenario` for
-"7.1" and "7.2" under the same :class:`~twddr_gen.simulate.settings.SimSettings`, and
-the run itself goes through :func:`~twddr_gen.simulate.scenarios.run_scenario`, so a
+Which loops run is taken from :func:`~twddr_gen.sim.scenarios.build_scenario` for
+"7.1" and "7.2" under the same :class:`~twddr_gen.config.settings.SimSettings`, and
+the run itself goes through :func:`~twddr_gen.sim.scenarios.run_scenario`, so a
 profile that changes the cascade (anti-windup, loops) changes the map the same way.
 
 One run (:func:`impulse_run`)
@@ -255,7 +255,7 @@ def impulse_run(
         Simulated time after the end of the pulse [s].
     loops : {"scenario", "all"}
         ``"scenario"``: the loops of run 7.1 (force) or 7.2 (torque) as
-        :func:`~twddr_gen.simulate.scenarios.build_scenario` sets them; ``"all"``: the
+        :func:`~twddr_gen.sim.scenarios.build_scenario` sets them; ``"all"``: the
         whole cascade, velocity and yaw-rate loops with set points 0.
 
     Returns

@@ -1,21 +1,20 @@
 """Run a set of Section 7 experiments and write their plots and reports into a folder.
 
 :func:`run_experiments` is what ``python -m twddr_gen.simulate`` calls after checking
-its arguments. Everything is written into a temporary folder beside the output folder
-and moved into place only when every run, plot and report is done, so an interrupted
-or failed call leaves the output folder as it was.
+its arguments. Everything is written through :func:`twddr_gen._output.output_folder`: into
+a temporary folder beside the output folder, renamed into place only when every run, plot
+and report is done, so an interrupted or failed call leaves the output folder as it was.
 """
 
 from __future__ import annotations
 
 import functools
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Sequence, TextIO
 
 from .. import model
+from .._output import output_folder
 from ..config.gains import TABLE1
 from ..config.settings import SimSettings
 from ..params import DEFAULT, Params
@@ -102,15 +101,17 @@ def run_experiments(
     Parameters
     ----------
     run_ids : sequence of str
-        Ids of :data:`~twddr_gen.simulate.scenarios.SCENARIO_IDS`.
+        Ids of :data:`~twddr_gen.sim.scenarios.SCENARIO_IDS`.
     out_dir : path
-        Output folder (created; existing files of the same names are replaced).
+        Output folder, written all at once (:func:`twddr_gen._output.output_folder`): on
+        success its files of the same names are replaced and its other entries kept; on
+        any error it is left as it was.
     settings : SimSettings, optional
     params : Params, optional
     gains_source, params_source : str
         Where the gains and parameters came from, for the report header.
     use_c : bool or None
-        See :func:`~twddr_gen.simulate.engine.simulate`.
+        See :func:`~twddr_gen.sim.engine.simulate`.
     log : text stream, optional
         One line per finished run (default: stdout).
     progress : callable, optional
@@ -131,9 +132,7 @@ def run_experiments(
         gains_source = "Table 1" if s.gains == TABLE1 else "custom"
     scenarios = [build_scenario(r, s) for r in run_ids]
 
-    parent = out.parent if out.parent.exists() else Path(tempfile.gettempdir())
-    tmp = Path(tempfile.mkdtemp(prefix=".twddr-simulate-", dir=parent))
-    try:
+    with output_folder(out, keep_others=True) as tmp:
         entries: dict[str, dict[str, Any]] = {}
         kinds: dict[str, str] = {}
         path_used = "c"
@@ -171,10 +170,4 @@ def run_experiments(
         write_metrics_json(entries, tmp / "metrics.json")
         md = format_metrics_md(entries, kinds, _header(s, p, gains_source, params_source, path_used, profile_name), notes)
         (tmp / "metrics.md").write_text(md, encoding="utf-8")
-
-        out.mkdir(parents=True, exist_ok=True)
-        for f in sorted(tmp.iterdir()):
-            shutil.move(str(f), str(out / f.name))  # a rename when on the same file system
-        return entries
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return entries

@@ -22,15 +22,13 @@ Programmatic use::
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+from .._output import output_folder
 from ..config.gains import TABLE1, write_gains
-from ..config.profiles import write_profile
+from ..config.profiles import Profile, write_profile
 from ..controllers.cascade import LoopGains
 from ..linear.analysis import LoopAnalysis, Margins, StepMetrics, analyse_loop
 from ..config.targets import Targets
@@ -123,15 +121,22 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
 
 
 def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Sequence[Section] = (),
-                  command: str = "python -m twddr_gen.tune", profile=None) -> Path:
+                  command: str = "python -m twddr_gen.tune", profile: Profile | None = None) -> Path:
     """Write ``report.md``, the PNGs and ``gains.toml`` into ``out_dir``, all or nothing.
 
-    With ``profile`` (a :class:`twddr_gen.profiles.Profile`, normally the tuned profile
+    With ``profile`` (a :class:`twddr_gen.config.profiles.Profile`, normally the tuned profile
     with the designed gains) also ``profile.toml``.
 
-    Everything is written into a temporary directory beside ``out_dir`` and moved into
-    place at the end; an existing ``out_dir`` is replaced only then. On any error the
-    temporary directory is removed and ``out_dir`` is left as it was.
+    Written with :func:`twddr_gen._output.output_folder`: into a temporary folder beside
+    ``out_dir``, renamed into place at the end; an existing ``out_dir`` is replaced (as a
+    whole) only then. On any error the temporary folder is removed and ``out_dir`` is left
+    as it was.
+
+    Raises
+    ------
+    twddr_gen._output.OutputError
+        ``out_dir`` exists and is not a folder, or is the current directory (an
+        :class:`OSError`, raised before anything is written).
 
     Returns
     -------
@@ -139,14 +144,7 @@ def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Seque
         ``out_dir``.
     """
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise NotADirectoryError(f"--out {out_dir} exists and is not a directory")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it 0700
+    with output_folder(out_dir) as tmp:
         t0 = time.perf_counter()
         figures = {}
         for b, dl in zip(result.baseline, result.design.loops):
@@ -161,19 +159,8 @@ def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Seque
                       "NOT every target met: " + "; ".join(f"{c.loop} {c.text}" for c in d.failures())))
         write_gains(tmp / "gains.toml", d.gains, comment=comment)
         if profile is not None:
-
             write_profile(tmp / "profile.toml", profile, comment=comment)
         result.seconds["report"] = time.perf_counter() - t0
         text = render_report(result, figures, extra_sections, "gains.toml", command)
         (tmp / "report.md").write_text(text, encoding="utf-8")
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
-            os.replace(tmp, out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out_dir

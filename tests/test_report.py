@@ -1,0 +1,102 @@
+"""``python -m twddr_gen.report``: DIR is written all at once (paper/, recommended/, metrics.md).
+
+The runs are replaced by a stub (the real ones take seconds and are covered by
+test_sim_cli.py): what is tested is the folder handling and the summary's text.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from twddr_gen import report
+from twddr_gen.sim.scenarios import SCENARIO_IDS
+
+
+def _entry(fell: bool) -> dict:
+    return {"fell": fell, "message": "upright for the whole 1 s", "verdict": "no: fell" if fell else "yes: ok",
+            "paper_figure": "Fig. 10", "paper_claim": "claim",
+            "metrics": {"max_abs_alpha_rad": 0.1, "wheel_slipped": False, "wheel_lifted": False,
+                        "target_held": True}}
+
+
+def _stub(calls: list[str], fail_on: str | None = None):
+    def run_experiments(run_ids, out_dir, settings, params, **kw):
+        name = kw["profile_name"]
+        calls.append(name)
+        if name == fail_on:
+            raise RuntimeError("disk on fire")
+        out = Path(out_dir)
+        out.mkdir(parents=True)
+        entries = {r: _entry(fell=(name == "paper" and r != "7.1")) for r in run_ids}
+        (out / "metrics.json").write_text(json.dumps(entries))
+        return entries
+    return run_experiments
+
+
+def _old_out(tmp_path: Path) -> Path:
+    out = tmp_path / "out"
+    for d in ("paper", "recommended", "tune"):
+        (out / d).mkdir(parents=True)
+        (out / d / "old.txt").write_text(d)
+    (out / "metrics.md").write_text("old summary")
+    return out
+
+
+def test_success_replaces_the_report_and_keeps_the_other_folders(tmp_path, monkeypatch, capsys):
+    out = _old_out(tmp_path)
+    calls: list[str] = []
+    monkeypatch.setattr(report, "run_experiments", _stub(calls))
+    assert report.main(["--out", str(out), "--quiet"]) == 0
+    assert calls == ["paper", "recommended"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.md", "paper", "recommended", "tune"]
+    assert sorted(p.name for p in (out / "paper").iterdir()) == ["metrics.json"]  # the old run is gone
+    assert (out / "tune" / "old.txt").read_text() == "tune"  # another command's output is kept
+    assert (out / "metrics.md").read_text().startswith("# Section 7")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_failure_in_the_second_profile_leaves_the_old_folder(tmp_path, monkeypatch):
+    out = _old_out(tmp_path)
+    monkeypatch.setattr(report, "run_experiments", _stub([], fail_on="recommended"))
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        report.main(["--out", str(out), "--quiet"])
+    assert (out / "metrics.md").read_text() == "old summary"
+    assert all((out / d / "old.txt").read_text() == d for d in ("paper", "recommended", "tune"))
+    assert sorted(p.name for p in (out / "paper").iterdir()) == ["old.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_reuse_keeps_the_reused_profile_folder(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    (out / "paper").mkdir(parents=True)
+    (out / "paper" / "metrics.json").write_text(json.dumps({r: _entry(r != "7.1") for r in SCENARIO_IDS}))
+    (out / "paper" / "7.1.png").write_bytes(b"png")
+    calls: list[str] = []
+    monkeypatch.setattr(report, "run_experiments", _stub(calls))
+    assert report.main(["--out", str(out), "--quiet", "--reuse"]) == 0
+    assert calls == ["recommended"]
+    assert (out / "paper" / "7.1.png").read_bytes() == b"png"
+
+
+def test_bad_out_is_one_line_and_nothing_written(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert report.main(["--out", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "not a directory" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_the_summary_ends_in_full_sentences(tmp_path, monkeypatch):
+    """Every summary bullet of metrics.md ends with a full stop (one used to end mid-sentence)."""
+    out = tmp_path / "out"
+    monkeypatch.setattr(report, "run_experiments", _stub([]))
+    assert report.main(["--out", str(out), "--quiet"]) == 0
+    text = (out / "metrics.md").read_text()
+    summary = text.split("## Summary")[1].split("## Per run")[0]
+    bullets = [b.strip() for b in summary.split("\n- ") if b.strip()]
+    assert len(bullets) >= 4
+    assert all(b.endswith(".") for b in bullets), [b[-60:] for b in bullets if not b.endswith(".")]
