@@ -39,9 +39,9 @@ def test_saturation_with_anti_windup_recovers_without_the_wound_up_overshoot():
         assert tr.saturated.any(), "the test must saturate the wheels"
     # back-swing of the pitch and reverse speed after the push
     assert abs(aw.alpha.min()) < 0.75 * abs(wound.alpha.min()), (aw.alpha.min(), wound.alpha.min())
-    assert abs(aw.states[:, 4].min()) < 0.8 * abs(wound.states[:, 4].min())
+    assert abs(aw["v"].min()) < 0.8 * abs(wound["v"].min())
     # and it ends close to rest
-    assert abs(aw.states[-1, 4]) < 0.05
+    assert abs(aw["v"][-1]) < 0.05
 
 
 def test_velocity_integrator_is_held_while_the_wheels_saturate():
@@ -89,17 +89,16 @@ def test_planner_limits_hold_along_a_run(recommended_runs, rid):
     p = s.planner
     n = len(tr.inputs)
     assert p.a_brake_max and p.a_lat_max and p.heading_slowdown
-    e = tr.target - tr.states[:n, :2]
-    dist = np.hypot(e[:, 0], e[:, 1])
+    dist = np.hypot(tr.target[:, 0] - tr["x"][:n], tr.target[:, 1] - tr["y"][:n])
     # braking: v_sp <= sqrt(2 a_brake e)
     assert np.all(tr.v_sp <= np.sqrt(2.0 * p.a_brake_max * dist) + 1e-9)
     # heading: v_sp <= v_far * max(0, cos(pi |e_theta| / (2 w)))
-    wrapped = np.abs(np.remainder(tr.theta_des - tr.states[:n, 2] + math.pi, 2 * math.pi) - math.pi)
+    wrapped = np.abs(np.remainder(tr.theta_des - tr["theta"][:n] + math.pi, 2 * math.pi) - math.pi)
     w = float(p.heading_slowdown)
     cap = p.v_far * np.where(wrapped < w, np.cos(0.5 * math.pi * wrapped / w), 0.0)
     assert np.all(tr.v_sp <= cap + 1e-9)
     # lateral: |v theta_dot_sp| <= a_lat (speed floor 1 mm/s)
-    v = np.maximum(np.abs(tr.states[:n, 4]), p.lateral_speed_floor)
+    v = np.maximum(np.abs(tr["v"][:n]), p.lateral_speed_floor)
     assert np.all(np.abs(v * tr.theta_dot_sp) <= p.a_lat_max + 1e-9)
     # and each limit is active somewhere (otherwise the test proves nothing)
     assert np.any(np.abs(v * tr.theta_dot_sp) >= p.a_lat_max - 1e-6) or rid == "7.3b"

@@ -88,9 +88,9 @@ def test_force_sign_symmetry(settings: SimSettings) -> None:
     p = impulse_run("force", 7.0, 5.0, settings)
     m = impulse_run("force", -7.0, 5.0, settings)
     assert len(p.t) == len(m.t)
-    assert np.max(np.abs(p.states[:, 3])) > 1e-3  # the pulse did something
-    np.testing.assert_allclose(m.states[:, [0, 3, 4, 6]], -p.states[:, [0, 3, 4, 6]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.inputs[:, :2], -p.inputs[:, :2], rtol=0, atol=1e-9)
+    assert np.max(np.abs(p["alpha"])) > 1e-3  # the pulse did something
+    for name in ("x", "alpha", "v", "alpha_dot", "tau_L", "tau_R"):
+        np.testing.assert_allclose(m[name], -p[name], rtol=0, atol=1e-9, err_msg=name)
     np.testing.assert_allclose(m.wheel_loads, p.wheel_loads, rtol=0, atol=1e-9)
     assert judge(p) == judge(m)
 
@@ -99,10 +99,13 @@ def test_torque_sign_symmetry(settings: SimSettings) -> None:
     """+tau_d and -tau_d mirror left-right: theta, theta_dot negated, wheels swapped, to 1e-9."""
     p = impulse_run("torque", 3.0, 2.0, settings)
     m = impulse_run("torque", -3.0, 2.0, settings)
-    assert np.max(np.abs(p.states[:, 5])) > 0.1
-    np.testing.assert_allclose(m.states[:, [2, 5]], -p.states[:, [2, 5]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.states[:, [0, 3, 4]], p.states[:, [0, 3, 4]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.inputs[:, [1, 0]], p.inputs[:, :2], rtol=0, atol=1e-9)
+    assert np.max(np.abs(p["theta_dot"])) > 0.1
+    for name in ("theta", "theta_dot"):
+        np.testing.assert_allclose(m[name], -p[name], rtol=0, atol=1e-9, err_msg=name)
+    for name in ("x", "alpha", "v"):
+        np.testing.assert_allclose(m[name], p[name], rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(m["tau_R"], p["tau_L"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(m["tau_L"], p["tau_R"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(m.wheel_loads[:, ::-1], p.wheel_loads, rtol=0, atol=1e-9)
     assert bool(m.slipped.any()) == bool(p.slipped.any())
 
@@ -146,8 +149,8 @@ def test_yaw_torque_cannot_tip_the_robot(settings: SimSettings) -> None:
     r = find_survivable_impulse("torque", 2.0, settings, hi=100.0, probe_fractions=())
     assert (r.status, r.magnitude) == ("at_least", 100.0)
     traj = impulse_run("torque", 100.0, 2.0, settings)
-    assert np.max(np.abs(traj.states[:, 3])) < 1e-9
-    assert np.max(np.abs(traj.states[:, 5])) > 10.0  # it did spin
+    assert np.max(np.abs(traj["alpha"])) < 1e-9
+    assert np.max(np.abs(traj["theta_dot"])) > 10.0  # it did spin
 
 
 def test_nothing_survived_gives_zero(settings: SimSettings) -> None:

@@ -36,7 +36,7 @@ from twddr_gen.simulate import (
     wheel_slip_ratio,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.sim.engine import substeps
+from twddr_gen.sim.engine import INPUT_INDEX, STATE_INDEX, state_vector, substeps
 
 needs_c = pytest.mark.skipif(model.c_library() is None, reason="compiled C model not built")
 
@@ -68,7 +68,7 @@ def test_fast_path_equals_python_fallback_to_1e9():
     slow = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
                     torque=sc.torque, use_c=False)
     assert fast.path == "c" and slow.path == "python"
-    assert not fast.fell and np.abs(fast.inputs[:, 2]).max() > 1.0  # a force pulse happened
+    assert not fast.fell and np.abs(fast["F_d"]).max() > 1.0  # a force pulse happened
     np.testing.assert_allclose(fast.states, slow.states, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.inputs, slow.inputs, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.theta_dot_sp, slow.theta_dot_sp, rtol=0, atol=1e-9)
@@ -169,7 +169,7 @@ def test_closed_loop_mirror_symmetry():
     c = simulate(Cascade(EXAMPLE_GAINS), 3.0, planner=Planner(), target=StationaryTarget(10, -10))
     flip = np.array([1, -1, -1, 1, 1, -1, 1.0])
     np.testing.assert_allclose(a.states, c.states * flip, rtol=0, atol=1e-9)
-    assert np.abs(a.states[:, 1]).max() > 1.0
+    assert np.abs(a["y"]).max() > 1.0
 
 
 def test_wheel_loads_at_rest_and_no_traction():
@@ -212,7 +212,7 @@ def test_a_fall_is_reported_not_raised():
     assert run.fell and run.end_reason == "fell"
     assert 0.0 < run.fall_time_s < 0.1
     assert run.message.startswith("fell at t = ") and run.message.endswith("s (|alpha| > pi/2)")
-    assert abs(run.states[-1, 3]) > math.pi / 2 and np.all(np.abs(run.states[:-1, 3]) <= math.pi / 2)
+    assert abs(run["alpha"][-1]) > math.pi / 2 and np.all(np.abs(run["alpha"][:-1]) <= math.pi / 2)
     assert len(run.states) == len(run.inputs) + 1 == round(run.fall_time_s / 1e-3) + 1
 
 
@@ -236,7 +236,7 @@ def test_impulses_have_the_stated_period_width_and_bounds():
     s = SimSettings(gains=EXAMPLE_GAINS)
     sc = build_scenario("7.1", s)
     run = run_scenario(sc, s)
-    f = run.inputs[:, 2]
+    f = run["F_d"]
     on = np.nonzero(f != 0.0)[0]
     edges = np.split(on, np.nonzero(np.diff(on) > 1)[0] + 1)
     assert len(edges) == len(sc.force.amplitudes) == 9
@@ -289,10 +289,29 @@ def test_substeps_for_slow_sample_times():
 def test_falls_back_to_python_without_the_c_library(monkeypatch):
     """No compiled model (no C compiler at install): the engine runs the Python RK4, and
     demanding C says how to get it."""
-    ref = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=[0, 0, 0, 0.02, 0, 0, 0])
+    ref = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02))
     monkeypatch.setattr(model, "c_library", lambda: None)
-    run = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=[0, 0, 0, 0.02, 0, 0, 0])
+    run = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02))
     assert run.path == "python"
     np.testing.assert_allclose(run.states, ref.states, rtol=0, atol=1e-9)
     with pytest.raises(RuntimeError, match="compiled C model is not available"):
         simulate(Cascade(EXAMPLE_GAINS), 0.3, use_c=True)
+
+
+def test_columns_by_name():
+    """States and inputs are read by the names of model.STATES / model.INPUTS."""
+    assert tuple(STATE_INDEX) == model.STATES and tuple(INPUT_INDEX) == model.INPUTS
+    run = simulate(Cascade(EXAMPLE_GAINS), 0.2, x0=state_vector(alpha=0.02, v=0.1))
+    assert run["alpha"][0] == 0.02 and run.state("v")[0] == 0.1 and run.alpha is not None
+    for i, name in enumerate(model.STATES):
+        np.testing.assert_array_equal(run[name], run.states[:, i])
+        assert run[name].shape == (len(run.t),)
+    for i, name in enumerate(model.INPUTS):
+        np.testing.assert_array_equal(run.input(name), run.inputs[:, i])
+        assert run[name].shape == (len(run.inputs),)
+    np.testing.assert_array_equal(run.u, run["tau_L"] + run["tau_R"])
+    assert run.pose(-1) == (run["x"][-1], run["y"][-1], run["theta"][-1])
+    for bad in (lambda: run["gamma"], lambda: run.state("tau_L"), lambda: run.input("alpha"),
+                lambda: state_vector(pitch=0.1)):
+        with pytest.raises(KeyError, match="alpha"):  # the message lists the names
+            bad()

@@ -51,6 +51,9 @@ from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Params
 
 __all__ = [
+    "STATE_INDEX",
+    "INPUT_INDEX",
+    "state_vector",
     "WheelLoads",
     "derived_wheel_loads",
     "static_wheel_loads",
@@ -61,6 +64,33 @@ __all__ = [
 ]
 
 HALF_PI = 0.5 * math.pi
+
+#: Column of each state in ``Trajectory.states`` (the names of :data:`twddr_gen.model.STATES`).
+STATE_INDEX: dict[str, int] = {name: i for i, name in enumerate(model.STATES)}
+#: Column of each input in ``Trajectory.inputs`` (the names of :data:`twddr_gen.model.INPUTS`).
+INPUT_INDEX: dict[str, int] = {name: i for i, name in enumerate(model.INPUTS)}
+_NX = len(model.STATES)
+_NU = len(model.INPUTS)
+# columns the loop and the post-processing read (names, never bare numbers)
+_X, _Y, _THETA, _ALPHA, _V, _THETA_DOT = (STATE_INDEX[k] for k in ("x", "y", "theta", "alpha", "v", "theta_dot"))
+_TAU_L, _TAU_R, _F_D, _TAU_D = (INPUT_INDEX[k] for k in ("tau_L", "tau_R", "F_d", "tau_d"))
+
+
+def state_vector(**values: float) -> list[float]:
+    """A state (7 floats, the order of :data:`twddr_gen.model.STATES`) from named values; the rest 0.
+
+    >>> state_vector(alpha=0.01)
+    [0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0]
+
+    Raises
+    ------
+    KeyError
+        A name that is not a state; the message lists the states.
+    """
+    unknown = sorted(set(values) - set(STATE_INDEX))
+    if unknown:
+        raise KeyError(f"unknown state(s) {', '.join(unknown)}; the states are {', '.join(model.STATES)}")
+    return [float(values.get(name, 0.0)) for name in model.STATES]
 
 #: ``wheel_loads(states (n,7), inputs (n,4), params) -> (n, 2)`` normal loads [N].
 WheelLoads = Callable[[NDArray[np.float64], NDArray[np.float64], Params], NDArray[np.float64]]
@@ -124,6 +154,11 @@ def substeps(sample_time_s: float, max_step_s: float) -> int:
 class Trajectory:
     """What one closed-loop run recorded. Arrays of samples ``k = 0 .. n-1`` are at
     ``t[k]`` (inputs held until ``t[k+1]``); ``states`` has one more row, the end state.
+
+    Read the state and input columns by name, never by index: ``traj["alpha"]``,
+    ``traj.state("v")``, ``traj.input("F_d")`` (names of :data:`twddr_gen.model.STATES`
+    and :data:`twddr_gen.model.INPUTS`; :data:`STATE_INDEX`, :data:`INPUT_INDEX` give the
+    columns for a 2-D selection).
 
     Attributes
     ----------
@@ -200,10 +235,54 @@ class Trajectory:
     duration_s: float
     extras: dict[str, Any] = field(default_factory=dict)
 
+    def state(self, name: str) -> NDArray[np.float64]:
+        """One state's column by name (:data:`twddr_gen.model.STATES`), shape (n+1,).
+
+        A view into ``states``. ``traj.state("alpha")`` is also ``traj["alpha"]``.
+
+        Raises
+        ------
+        KeyError
+            ``name`` is not a state; the message lists the states.
+        """
+        try:
+            return self.states[:, STATE_INDEX[name]]
+        except KeyError:
+            raise KeyError(f"{name!r} is not a state; the states are {', '.join(model.STATES)}") from None
+
+    def input(self, name: str) -> NDArray[np.float64]:
+        """One input's column by name (:data:`twddr_gen.model.INPUTS`), shape (n,).
+
+        A view into ``inputs``. ``traj.input("F_d")`` is also ``traj["F_d"]``.
+
+        Raises
+        ------
+        KeyError
+            ``name`` is not an input; the message lists the inputs.
+        """
+        try:
+            return self.inputs[:, INPUT_INDEX[name]]
+        except KeyError:
+            raise KeyError(f"{name!r} is not an input; the inputs are {', '.join(model.INPUTS)}") from None
+
+    def __getitem__(self, name: str) -> NDArray[np.float64]:
+        """A state (shape (n+1,)) or an input (shape (n,)) by name: ``traj["alpha"]``, ``traj["tau_L"]``."""
+        if name in INPUT_INDEX:
+            return self.input(name)
+        if name in STATE_INDEX:
+            return self.state(name)
+        raise KeyError(f"{name!r} is neither a state ({', '.join(model.STATES)}) nor an input "
+                       f"({', '.join(model.INPUTS)})")
+
     @property
     def alpha(self) -> NDArray[np.float64]:
         """Pitch at each sample time [rad], shape (n+1,)."""
-        return self.states[:, 3]
+        return self.state("alpha")
+
+    def pose(self, row: int) -> tuple[float, float, float]:
+        """``(x, y, theta)`` of one row of ``states`` [m, m, rad] (``-1``: the last)."""
+        z = self.states[row]
+        return float(z[_X]), float(z[_Y]), float(z[_THETA])
 
     @property
     def upright_rows(self) -> int:
@@ -294,7 +373,8 @@ def simulate(
     force, torque : callable, optional
         ``F_d(t)`` [N] and ``tau_d(t)`` [N m], e.g. :class:`~.disturbances.ImpulseTrain`.
     x0 : sequence of 7 floats, optional
-        Initial state; upright rest at the origin by default.
+        Initial state in the order of :data:`twddr_gen.model.STATES` (build it by name
+        with :func:`state_vector`); upright rest at the origin by default.
     max_step_s : float
         Largest RK4 step [s] (see :func:`substeps`).
     mu : float
@@ -332,8 +412,8 @@ def simulate(
     n = max(1, int(math.ceil(duration_s / ts - 1e-9)))
     nsub = substeps(ts, max_step_s)
     h = ts / nsub
-    z0 = [0.0] * 7 if x0 is None else [float(v) for v in x0]
-    if len(z0) != 7 or not all(math.isfinite(v) for v in z0):
+    z0 = [0.0] * _NX if x0 is None else [float(v) for v in x0]
+    if len(z0) != _NX or not all(math.isfinite(v) for v in z0):
         raise ValueError(f"x0 = {z0!r} must be 7 finite states {', '.join(model.STATES)}")
 
     lib = model.c_library() if use_c is not False else None
@@ -350,15 +430,16 @@ def simulate(
 
     # ---------------------------------------------------------------- buffers
     # One row per sample; the C step reads row k and writes row k + 1 in place.
-    Row7 = ctypes.c_double * 7
-    Row4 = ctypes.c_double * 4
-    S = (Row7 * (n + 1))()
+    RowX = ctypes.c_double * _NX
+    RowU = ctypes.c_double * _NU
+    S = (RowX * (n + 1))()
     S[0][:] = z0
-    U = (Row4 * n)()
-    inp = np.frombuffer(U, dtype=float).reshape(n, 4)
-    inp[:, 2] = f_d
-    inp[:, 3] = tau_d
-    P = (ctypes.c_double * 12)(*model.param_vector(params).tolist())
+    U = (RowU * n)()
+    inp = np.frombuffer(U, dtype=float).reshape(n, _NU)
+    inp[:, _F_D] = f_d
+    inp[:, _TAU_D] = tau_d
+    pv = model.param_vector(params).tolist()
+    P = (ctypes.c_double * len(pv))(*pv)
     h_c = ctypes.c_double(h)
     nsub_c = ctypes.c_int(nsub)
     VSP = [float(v_ref)] * n  # constant set points unless a planner overwrites them
@@ -381,11 +462,11 @@ def simulate(
 
     plan = planner
     if planner is not None:
-        planner.reset(z0[2])
+        planner.reset(z0[_THETA])
         TX = target_xy[:, 0].tolist()
         TY = target_xy[:, 1].tolist()
 
-    cascade.reset(alpha=z0[3], v=z0[4], theta_dot=z0[5])
+    cascade.reset(alpha=z0[_ALPHA], v=z0[_V], theta_dot=z0[_THETA_DOT])
     ctrl = cascade.update
     v_ref = float(v_ref)
     w_ref = float(theta_dot_ref)
@@ -401,35 +482,38 @@ def simulate(
     t_wall0 = time.perf_counter()
     k0 = 0
     row = S[0]
+    # the state and input columns as locals (names, at the cost of nothing in the loop)
+    ix, iy, ith, ial, iv, iw = _X, _Y, _THETA, _ALPHA, _V, _THETA_DOT
+    itl, itr = _TAU_L, _TAU_R
     try:
         while k0 < n and reason == "completed":
             k1 = min(n, k0 + chunk)
             for k in range(k0, k1):
-                al = row[3]
-                v = row[4]
+                al = row[ial]
+                v = row[iv]
                 if plan is not None:
-                    vsp, wsp = pstep(TX[k], TY[k], row[0], row[1], row[2], v)
+                    vsp, wsp = pstep(TX[k], TY[k], row[ix], row[iy], row[ith], v)
                     VSP[k] = vsp
                     WSP[k] = wsp
                     THD[k] = plan.theta_des
                 else:
                     vsp = v_ref
                     wsp = w_ref
-                tl, tr = ctrl(vsp, wsp, al, v, row[5])
+                tl, tr = ctrl(vsp, wsp, al, v, row[iw])
                 u = U[k]
-                u[0] = tl
-                u[1] = tr
+                u[itl] = tl
+                u[itr] = tr
                 AREF[k] = cascade.alpha_ref
                 nxt = S[k + 1]
                 rk4(row, u, P, h_c, nsub_c, nxt)
                 row = nxt
-                a = nxt[3]
+                a = nxt[ial]
                 if not (-HALF_PI <= a <= HALF_PI):
                     end = k + 1
                     reason = "fell" if math.isfinite(a) else "non-finite"
                     break
             if reason == "completed":
-                block = np.frombuffer(S, dtype=float, count=7 * (k1 + 1 - k0), offset=8 * 7 * k0)
+                block = np.frombuffer(S, dtype=float, count=_NX * (k1 + 1 - k0), offset=8 * _NX * k0)
                 if not np.isfinite(block).all():
                     end = k1
                     reason = "non-finite"
@@ -440,13 +524,13 @@ def simulate(
         if gc_was_enabled:
             gc.enable()
 
-    states_all = np.frombuffer(S, dtype=float).reshape(n + 1, 7)
+    states_all = np.frombuffer(S, dtype=float).reshape(n + 1, _NX)
     if reason == "non-finite":
         # the record ends at the last finite state
         finite = np.isfinite(states_all[: end + 1]).all(axis=1)
         end = int(np.argmin(finite)) - 1
     states = states_all[: end + 1].copy()
-    inputs = np.frombuffer(U, dtype=float).reshape(n, 4)[:end].copy()
+    inputs = np.frombuffer(U, dtype=float).reshape(n, _NU)[:end].copy()
 
     loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
     if end > 0:
@@ -460,7 +544,7 @@ def simulate(
     if lim is None:
         saturated = np.zeros(end, dtype=bool)
     else:  # the cascade clips to exactly +-lim
-        saturated = (np.abs(inputs[:, :2]) >= lim).any(axis=1)
+        saturated = (np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1)
     wall = time.perf_counter() - t_wall0
 
     t = np.arange(end + 1) * ts
@@ -484,8 +568,8 @@ def simulate(
         theta_dot_sp=np.array(WSP[:end]),
         theta_des=np.array(THD[:end]),
         alpha_ref=np.array(AREF[:end]),
-        u=inputs[:, 0] + inputs[:, 1],
-        phi=inputs[:, 1] - inputs[:, 0],
+        u=inputs[:, _TAU_L] + inputs[:, _TAU_R],
+        phi=inputs[:, _TAU_R] - inputs[:, _TAU_L],
         saturated=saturated,
         target=None if target_xy is None else target_xy[:end].copy(),
         ground_forces=forces,

@@ -177,12 +177,13 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
     m: dict[str, Any] = {}
     rows = traj.upright_rows  # metrics stop before the row that ends a fall
     t = traj.t[:rows]
-    states = traj.states[:rows]
     n = len(traj.inputs)
     ts = traj.t[:n]
-    alpha = states[:, 3]
+    alpha = traj["alpha"][:rows]
+    x, y, speed = traj["x"], traj["y"], traj["v"]
     m["max_abs_alpha_rad"] = _r(float(np.max(np.abs(alpha))) if alpha.size else 0.0)
-    m["max_torque_Nm"] = _r(float(np.max(np.abs(traj.inputs[:, :2]))) if n else 0.0)
+    m["max_torque_Nm"] = _r(max(float(np.max(np.abs(traj["tau_L"]))), float(np.max(np.abs(traj["tau_R"]))))
+                            if n else 0.0)
     end_s = traj.duration_s
     kind = scenario.kind
 
@@ -197,7 +198,7 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
         m["max_abs_force_N"] = _r(max((abs(a) for a in applied), default=0.0))
 
     if scenario.torque is not None:
-        err = traj.theta_dot_sp - traj.states[:n, 5]
+        err = traj.theta_dot_sp - traj["theta_dot"][:n]
         m["max_abs_yaw_rate_error_rad_s"] = _r(float(np.max(np.abs(err))) if n else 0.0)
         starts = list(scenario.torque.starts_s)
         rec = settling_times(ts, err, starts, end_s, YAW_BAND_FLOOR_RAD_S, run_end_s=float(t[-1])) if n else []
@@ -209,9 +210,9 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
         m["max_abs_tau_d_Nm"] = _r(max((abs(a) for a in applied), default=0.0))
 
     if scenario.target is not None and n:
-        dist = np.hypot(traj.target[:, 0] - traj.states[:n, 0], traj.target[:, 1] - traj.states[:n, 1])
+        dist = np.hypot(traj.target[:, 0] - x[:n], traj.target[:, 1] - y[:n])
         tgt_end = np.asarray(scenario.target.position(float(t[-1])), dtype=float)
-        final = float(np.hypot(*(tgt_end - states[-1, :2])))
+        final = float(np.hypot(tgt_end[0] - x[rows - 1], tgt_end[1] - y[rows - 1]))
         m["final_distance_m"] = _r(final)
         m["min_distance_m"] = _r(float(dist.min()))
         rho = settings.planner.rho_x
@@ -219,8 +220,8 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
             hit = np.nonzero(dist <= rho)[0]
             m["arrival_time_s"] = _r(float(ts[hit[0]])) if hit.size else None
             m["arrival_radius_m"] = rho
-            m["final_speed_m_s"] = _r(abs(float(states[-1, 4])))
-            ok = (dist <= HOLD_DISTANCE_M) & (np.abs(traj.states[:n, 4]) <= HOLD_SPEED_M_S)
+            m["final_speed_m_s"] = _r(abs(float(speed[rows - 1])))
+            ok = (dist <= HOLD_DISTANCE_M) & (np.abs(speed[:n]) <= HOLD_SPEED_M_S)
             held = bool(ok[-1]) and not traj.fell and final <= HOLD_DISTANCE_M
             m["target_held"] = held
             bad = np.nonzero(~ok)[0]

@@ -26,7 +26,7 @@ import numpy as np
 from ..controllers.cascade import Cascade
 from ..linear import loops
 from ..params import Params
-from ..sim.engine import simulate
+from ..sim.engine import simulate, state_vector
 
 __all__ = ["CHECK_SECONDS", "loop_checks", "describe_loop_checks"]
 
@@ -58,16 +58,16 @@ def _sampled(loop_name: str, gains: Any, params: Params | None, sample_time_s: f
              max_step_s: float, use_c: bool | None) -> dict[str, Any]:
     if loop_name == "pitch":
         c = Cascade(gains, sample_time_s, velocity_loop=False, yaw_rate_loop=False)
-        tr = simulate(c, CHECK_SECONDS, params, x0=[0, 0, 0, 0.01, 0, 0, 0], max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, tr.states[:, 3]
+        tr = simulate(c, CHECK_SECONDS, params, x0=state_vector(alpha=0.01), max_step_s=max_step_s, use_c=use_c)
+        step, err = 0.01, tr["alpha"]
     elif loop_name == "velocity":
         c = Cascade(gains, sample_time_s, yaw_rate_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, v_ref=0.01, max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, 0.01 - tr.states[:, 4]
+        step, err = 0.01, 0.01 - tr["v"]
     else:
         c = Cascade(gains, sample_time_s, velocity_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, theta_dot_ref=0.01, max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, 0.01 - tr.states[:, 5]
+        step, err = 0.01, 0.01 - tr["theta_dot"]
     out: dict[str, Any] = {"sampled_fell": tr.fell, "sampled_message": tr.message}
     if not tr.fell:
         out["sampled_final_error_fraction"] = float(abs(err[-1]) / step)

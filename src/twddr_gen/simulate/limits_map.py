@@ -131,6 +131,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import numpy as np
+
 from .._cli import Parser, UsageError, fail
 from ..config.gains import GainsError, load_gains
 from ..config.profiles import ProfileError, load_profile
@@ -315,9 +317,10 @@ class RunOutcome:
     @classmethod
     def of(cls, traj: Trajectory, magnitude: float = math.nan) -> "RunOutcome":
         """Summarize a :class:`Trajectory`."""
-        up = traj.states[: traj.upright_rows]
-        return cls(float(magnitude), traj.end_reason, float(traj.states[-1, 3]), float(traj.states[-1, 5]),
-                   float(abs(up[:, 3]).max()) if len(up) else 0.0,
+        alpha = traj["alpha"]
+        up = alpha[: traj.upright_rows]
+        return cls(float(magnitude), traj.end_reason, float(alpha[-1]), float(traj["theta_dot"][-1]),
+                   float(np.abs(up).max()) if len(up) else 0.0,
                    bool(traj.lifted.any()), bool(traj.slipped.any()))
 
 

@@ -57,7 +57,7 @@ def _pitch_axes(ax_a: Axes, ax_f: Axes, traj: Trajectory, short: bool = False) -
     ax_a.set_ylabel(r"$\alpha$ [rad]" if short else r"pitch $\alpha$ [rad]")
     ax_a.grid(True, alpha=0.3)
     _fell_marker(ax_a, traj)
-    ax_f.step(traj.t[:n], traj.inputs[:, 2], where="post", lw=1.0, color="tab:orange")
+    ax_f.step(traj.t[:n], traj["F_d"], where="post", lw=1.0, color="tab:orange")
     ax_f.set_ylabel(r"$F_d$ [N]" if short else r"force $F_d$ [N]")
     ax_f.set_xlabel("time t [s]")
     ax_f.grid(True, alpha=0.3)
@@ -65,14 +65,14 @@ def _pitch_axes(ax_a: Axes, ax_f: Axes, traj: Trajectory, short: bool = False) -
 
 def _yaw_axes(ax_e: Axes, ax_t: Axes, traj: Trajectory, short: bool = False) -> None:
     n = len(traj.inputs)
-    err = traj.theta_dot_sp - traj.states[:n, 5]
+    err = traj.theta_dot_sp - traj["theta_dot"][:n]
     ax_e.plot(traj.t[:n], err, lw=1.0, color="tab:blue")
     _autoscale(ax_e, err)
     ax_e.set_ylabel(r"$\dot\theta_{sp} - \dot\theta$ [rad/s]" if short
                     else r"yaw-rate error $\dot\theta_{sp} - \dot\theta$ [rad/s]")
     ax_e.grid(True, alpha=0.3)
     _fell_marker(ax_e, traj)
-    ax_t.step(traj.t[:n], traj.inputs[:, 3], where="post", lw=1.0, color="tab:orange")
+    ax_t.step(traj.t[:n], traj["tau_d"], where="post", lw=1.0, color="tab:orange")
     ax_t.set_ylabel(r"$\tau_d$ [N m]" if short else r"torque $\tau_d$ [N m]")
     ax_t.set_xlabel("time t [s]")
     ax_t.grid(True, alpha=0.3)
@@ -88,8 +88,8 @@ def _tee(ax: Axes, x: float, y: float, theta: float, size: float, color: str, la
 
 
 def _path_axes(ax: Axes, traj: Trajectory, scenario: Scenario) -> None:
-    states = traj.states[: traj.upright_rows]
-    xy = states[:, :2]
+    rows = traj.upright_rows
+    xy = np.column_stack([traj["x"][:rows], traj["y"][:rows]])
     ax.plot(xy[:, 0], xy[:, 1], color=_PATH, lw=1.2, label="robot path")
     moving = scenario.kind != "stationary"
     if traj.target is not None and len(traj.target):
@@ -101,8 +101,8 @@ def _path_axes(ax: Axes, traj: Trajectory, scenario: Scenario) -> None:
     pts = np.vstack([xy, traj.target]) if traj.target is not None and len(traj.target) else xy
     span = float(np.ptp(pts[:, 0]) + np.ptp(pts[:, 1])) / 2.0 if len(pts) > 1 else 1.0
     size = max(0.04 * span, 0.3)
-    _tee(ax, *states[0, :3], size, _START, "start pose")
-    _tee(ax, *states[-1, :3], size, _END, "end pose")
+    _tee(ax, *traj.pose(0), size, _START, "start pose")
+    _tee(ax, *traj.pose(rows - 1), size, _END, "end pose")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
