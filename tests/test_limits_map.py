@@ -1,4 +1,5 @@
-"""Tests of the limits map, src/twddr_gen/simulate/limits_map.py.
+"""Tests of the limits map: src/twddr_gen/sim/{bisection,impulse,limits}.py (the computation)
+and src/twddr_gen/simulate/limits_map.py (figure, files, command).
 
 Layers: the bisection on a synthetic monotone predicate (exact threshold known); the
 sign symmetry that lets the search use positive magnitudes only (mirrored runs agree to
@@ -8,8 +9,8 @@ survivable force grows with the torque limit; the yaw torque cannot tip the robo
 pitch; the PNG, JSON and markdown are written; bad CLI input gives one line and exit 2
 with nothing written.
 
-Gains: :data:`twddr_gen.simulate.EXAMPLE_GAINS` (Table 1's pitch PID, small PI outer
-loops; stabilizing on the derived model), so no test waits for the tuner.
+Gains: ``tests/example_gains.py`` (Table 1's pitch PID, small PI outer loops; stabilizing
+on the derived model), so no test waits for the tuner.
 """
 
 from __future__ import annotations
@@ -26,19 +27,11 @@ import pytest
 from twddr_gen.config.gains import write_gains
 from example_gains import EXAMPLE_GAINS
 from twddr_gen.config.settings import SimSettings
-from twddr_gen.simulate.limits_map import (
-    LimitsMap,
-    bisect_threshold,
-    find_survivable_impulse,
-    impulse_run,
-    judge,
-    limits_map,
-    main,
-    parse_limits,
-    plot_limits_map,
-    survivable_impulse,
-    write_limits_map,
-)
+from twddr_gen.sim.bisection import bisect_threshold
+from twddr_gen.sim.impulse import impulse_run, judge
+from twddr_gen.sim.limits import LimitsMap, find_survivable_impulse, limits_map, survivable_impulse
+from twddr_gen.simulate import limits_map as limits_map_command
+from twddr_gen.simulate.limits_map import main, parse_limits, plot_limits_map, write_limits_map
 
 TOL = 0.01  # relative bisection tolerance used below (the default)
 
@@ -163,8 +156,10 @@ def test_nothing_survived_gives_zero(settings: SimSettings) -> None:
 def test_bad_arguments(settings: SimSettings) -> None:
     with pytest.raises(ValueError, match="kind"):
         survivable_impulse("push", 5.0, settings)
-    with pytest.raises(ValueError, match="torque limit"):
+    with pytest.raises(ValueError, match="torque_limit_Nm"):  # the settings object's own message
         survivable_impulse("force", -1.0, settings)
+    with pytest.raises(ValueError, match="torque_limit_Nm"):  # checked before the first run
+        limits_map((5.0, 0.0), settings)
     with pytest.raises(ValueError, match="criterion"):
         survivable_impulse("force", 5.0, settings, criterion="brave")
     with pytest.raises(ValueError, match="signs"):
@@ -203,7 +198,33 @@ def test_png_json_md_written(small_map: LimitsMap, tmp_path: Path) -> None:
     assert d["rows"][1]["torque_Nm"]["upright"]["status"] == "at_least"
     md = (tmp_path / "out" / "limits_map.md").read_text()
     assert "| 5 |" in md and "| none |" in md and ">= 200" in md
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-limits-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_write_is_all_or_nothing(small_map: LimitsMap, tmp_path: Path, monkeypatch) -> None:
+    """A failure after the figure leaves the old folder as it was; no temporary remains."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "limits_map.md").write_text("old")
+
+    def boom(result):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(limits_map_command, "format_limits_map_md", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_limits_map(small_map, out)
+    assert sorted(p.name for p in out.iterdir()) == ["limits_map.md"] and (out / "limits_map.md").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_the_old_names_are_still_importable() -> None:
+    """Scripts that import the computation from the command module keep working."""
+    from twddr_gen.sim import limits
+
+    for name in ("limits_map", "find_survivable_impulse", "survivable_impulse", "LimitsMap", "ImpulseSearch",
+                 "DEFAULT_TORQUE_LIMITS_NM"):
+        assert getattr(limits_map_command, name) is getattr(limits, name)
+    assert limits_map_command.impulse_run is impulse_run and limits_map_command.judge is judge
 
 
 # --------------------------------------------------------------------------- CLI
@@ -218,7 +239,7 @@ def test_parse_limits() -> None:
     "argv, needle",
     [
         (["--limits", "2,abc"], "'abc' is not a number"),
-        (["--limits", "0"], "must be a torque limit > 0"),
+        (["--limits", "0"], "torque_limit_Nm = 0.0 N m must be"),
         (["--gains", "/nonexistent/gains.toml"], "/nonexistent/gains.toml"),
         (["--params", "/nonexistent/p.toml"], "/nonexistent/p.toml"),
         (["--recovery", "-1"], "--recovery"),
@@ -238,7 +259,7 @@ def test_cli_bad_input(tmp_path: Path, capsys, argv: list[str], needle: str) -> 
     assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0], lines[0]
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-limits-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_cli_bad_input_as_module(tmp_path: Path) -> None:
