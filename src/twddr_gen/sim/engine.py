@@ -20,7 +20,7 @@ NumPy on scalars in the loop). Fallback: :func:`twddr_gen.model.rk4_step` with
 the same loop body; ``tests/test_sim_engine.py`` shows they agree to 1e-9.
 
 The planner runs through :meth:`~twddr_gen.controllers.planner.Planner.step`, its computation on
-plain floats (about 0.5 us a sample).
+plain floats (no NumPy on scalars in the loop).
 
 A run ends early, without raising, when the robot falls (:math:`|\alpha| > \pi/2`) or
 the state stops being finite; :attr:`Trajectory.message` says when ("fell at t =
@@ -148,7 +148,6 @@ def substeps(sample_time_s: float, max_step_s: float) -> int:
     return max(1, int(math.ceil(sample_time_s / max_step_s - 1e-9)))
 
 
-# ------------------------------------------------------------------------- planner
 # ---------------------------------------------------------------------- trajectory
 @dataclass
 class Trajectory:
@@ -449,7 +448,8 @@ def simulate(
 
     if lib is not None:
         # A fresh function object (model's prototype is untouched), called with ctypes
-        # arrays and no argtypes: about 0.5 us a call, against 2 us with conversions.
+        # arrays and no argtypes, so no argument is converted on the way in (the README's
+        # "Measured figures" give the speed).
         rk4 = lib["twddr_rk4_step"]
         rk4.argtypes = None
         rk4.restype = None

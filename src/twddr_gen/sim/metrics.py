@@ -73,7 +73,7 @@ BAND_FRACTION = 0.02  #: settling band, fraction of each pulse's peak deviation
 ALPHA_BAND_FLOOR_RAD = 1e-3  #: smallest pitch band [rad]
 YAW_BAND_FLOOR_RAD_S = 1e-3  #: smallest yaw-rate band [rad/s]
 HOLD_DISTANCE_M = 0.1  #: a stationary target is held within this distance [m] ...
-HOLD_SPEED_M_S = 0.05  #: ... at no more than this speed [m/s] (issue 5)
+HOLD_SPEED_M_S = 0.05  #: ... at no more than this speed [m/s]
 
 #: What the paper claims per experiment (values in the metric's unit, or words).
 PAPER_CLAIMS: dict[str, dict[str, Any]] = {

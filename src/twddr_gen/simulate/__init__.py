@@ -7,7 +7,7 @@ closed loop itself is :mod:`twddr_gen.sim`; the settings are :mod:`twddr_gen.con
 - :mod:`.runner`       :func:`run_experiments`: runs, plots, metrics.json/.md, atomically
 - :mod:`.plots`        figures in the manner of the paper's Fig. 10-14
 - :mod:`.diagnostics`  loop checks: why a gain set falls (linear analysis beside short runs)
-- :mod:`.limits_map`   the limits map (largest survivable impulse per torque limit)
+- :mod:`.limits_map`   the limits map's figure, files and CLI (the map: :mod:`twddr_gen.sim.limits`)
 
 The names most users want are re-exported here.
 
