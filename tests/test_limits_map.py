@@ -1,4 +1,5 @@
-"""Tests of the limits map, src/twddr_gen/simulate/limits_map.py.
+"""Tests of the limits map: src/twddr_gen/sim/{bisection,impulse,limits}.py (the computation)
+and src/twddr_gen/simulate/limits_map.py (figure, files, command).
 
 Layers: the bisection on a synthetic monotone predicate (exact threshold known); the
 sign symmetry that lets the search use positive magnitudes only (mirrored runs agree to
@@ -8,8 +9,8 @@ survivable force grows with the torque limit; the yaw torque cannot tip the robo
 pitch; the PNG, JSON and markdown are written; bad CLI input gives one line and exit 2
 with nothing written.
 
-Gains: :data:`twddr_gen.simulate.EXAMPLE_GAINS` (Table 1's pitch PID, small PI outer
-loops; stabilizing on the derived model), so no test waits for the tuner.
+Gains: ``tests/example_gains.py`` (Table 1's pitch PID, small PI outer loops; stabilizing
+on the derived model), so no test waits for the tuner.
 """
 
 from __future__ import annotations
@@ -26,19 +27,11 @@ import pytest
 from twddr_gen.config.gains import write_gains
 from example_gains import EXAMPLE_GAINS
 from twddr_gen.config.settings import SimSettings
-from twddr_gen.simulate.limits_map import (
-    LimitsMap,
-    bisect_threshold,
-    find_survivable_impulse,
-    impulse_run,
-    judge,
-    limits_map,
-    main,
-    parse_limits,
-    plot_limits_map,
-    survivable_impulse,
-    write_limits_map,
-)
+from twddr_gen.sim.bisection import bisect_threshold
+from twddr_gen.sim.impulse import impulse_run, judge
+from twddr_gen.sim.limits import LimitsMap, find_survivable_impulse, limits_map, survivable_impulse
+from twddr_gen.simulate import limits_map as limits_map_command
+from twddr_gen.simulate.limits_map import main, parse_limits, plot_limits_map, write_limits_map
 
 TOL = 0.01  # relative bisection tolerance used below (the default)
 
@@ -88,9 +81,9 @@ def test_force_sign_symmetry(settings: SimSettings) -> None:
     p = impulse_run("force", 7.0, 5.0, settings)
     m = impulse_run("force", -7.0, 5.0, settings)
     assert len(p.t) == len(m.t)
-    assert np.max(np.abs(p.states[:, 3])) > 1e-3  # the pulse did something
-    np.testing.assert_allclose(m.states[:, [0, 3, 4, 6]], -p.states[:, [0, 3, 4, 6]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.inputs[:, :2], -p.inputs[:, :2], rtol=0, atol=1e-9)
+    assert np.max(np.abs(p["alpha"])) > 1e-3  # the pulse did something
+    for name in ("x", "alpha", "v", "alpha_dot", "tau_L", "tau_R"):
+        np.testing.assert_allclose(m[name], -p[name], rtol=0, atol=1e-9, err_msg=name)
     np.testing.assert_allclose(m.wheel_loads, p.wheel_loads, rtol=0, atol=1e-9)
     assert judge(p) == judge(m)
 
@@ -99,10 +92,13 @@ def test_torque_sign_symmetry(settings: SimSettings) -> None:
     """+tau_d and -tau_d mirror left-right: theta, theta_dot negated, wheels swapped, to 1e-9."""
     p = impulse_run("torque", 3.0, 2.0, settings)
     m = impulse_run("torque", -3.0, 2.0, settings)
-    assert np.max(np.abs(p.states[:, 5])) > 0.1
-    np.testing.assert_allclose(m.states[:, [2, 5]], -p.states[:, [2, 5]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.states[:, [0, 3, 4]], p.states[:, [0, 3, 4]], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(m.inputs[:, [1, 0]], p.inputs[:, :2], rtol=0, atol=1e-9)
+    assert np.max(np.abs(p["theta_dot"])) > 0.1
+    for name in ("theta", "theta_dot"):
+        np.testing.assert_allclose(m[name], -p[name], rtol=0, atol=1e-9, err_msg=name)
+    for name in ("x", "alpha", "v"):
+        np.testing.assert_allclose(m[name], p[name], rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(m["tau_R"], p["tau_L"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(m["tau_L"], p["tau_R"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(m.wheel_loads[:, ::-1], p.wheel_loads, rtol=0, atol=1e-9)
     assert bool(m.slipped.any()) == bool(p.slipped.any())
 
@@ -146,8 +142,8 @@ def test_yaw_torque_cannot_tip_the_robot(settings: SimSettings) -> None:
     r = find_survivable_impulse("torque", 2.0, settings, hi=100.0, probe_fractions=())
     assert (r.status, r.magnitude) == ("at_least", 100.0)
     traj = impulse_run("torque", 100.0, 2.0, settings)
-    assert np.max(np.abs(traj.states[:, 3])) < 1e-9
-    assert np.max(np.abs(traj.states[:, 5])) > 10.0  # it did spin
+    assert np.max(np.abs(traj["alpha"])) < 1e-9
+    assert np.max(np.abs(traj["theta_dot"])) > 10.0  # it did spin
 
 
 def test_nothing_survived_gives_zero(settings: SimSettings) -> None:
@@ -160,8 +156,10 @@ def test_nothing_survived_gives_zero(settings: SimSettings) -> None:
 def test_bad_arguments(settings: SimSettings) -> None:
     with pytest.raises(ValueError, match="kind"):
         survivable_impulse("push", 5.0, settings)
-    with pytest.raises(ValueError, match="torque limit"):
+    with pytest.raises(ValueError, match="torque_limit_Nm"):  # the settings object's own message
         survivable_impulse("force", -1.0, settings)
+    with pytest.raises(ValueError, match="torque_limit_Nm"):  # checked before the first run
+        limits_map((5.0, 0.0), settings)
     with pytest.raises(ValueError, match="criterion"):
         survivable_impulse("force", 5.0, settings, criterion="brave")
     with pytest.raises(ValueError, match="signs"):
@@ -200,7 +198,33 @@ def test_png_json_md_written(small_map: LimitsMap, tmp_path: Path) -> None:
     assert d["rows"][1]["torque_Nm"]["upright"]["status"] == "at_least"
     md = (tmp_path / "out" / "limits_map.md").read_text()
     assert "| 5 |" in md and "| none |" in md and ">= 200" in md
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-limits-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_write_is_all_or_nothing(small_map: LimitsMap, tmp_path: Path, monkeypatch) -> None:
+    """A failure after the figure leaves the old folder as it was; no temporary remains."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "limits_map.md").write_text("old")
+
+    def boom(result):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(limits_map_command, "format_limits_map_md", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_limits_map(small_map, out)
+    assert sorted(p.name for p in out.iterdir()) == ["limits_map.md"] and (out / "limits_map.md").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_the_old_names_are_still_importable() -> None:
+    """Scripts that import the computation from the command module keep working."""
+    from twddr_gen.sim import limits
+
+    for name in ("limits_map", "find_survivable_impulse", "survivable_impulse", "LimitsMap", "ImpulseSearch",
+                 "DEFAULT_TORQUE_LIMITS_NM"):
+        assert getattr(limits_map_command, name) is getattr(limits, name)
+    assert limits_map_command.impulse_run is impulse_run and limits_map_command.judge is judge
 
 
 # --------------------------------------------------------------------------- CLI
@@ -215,7 +239,7 @@ def test_parse_limits() -> None:
     "argv, needle",
     [
         (["--limits", "2,abc"], "'abc' is not a number"),
-        (["--limits", "0"], "must be a torque limit > 0"),
+        (["--limits", "0"], "torque_limit_Nm = 0 N m must be positive"),
         (["--gains", "/nonexistent/gains.toml"], "/nonexistent/gains.toml"),
         (["--params", "/nonexistent/p.toml"], "/nonexistent/p.toml"),
         (["--recovery", "-1"], "--recovery"),
@@ -235,7 +259,7 @@ def test_cli_bad_input(tmp_path: Path, capsys, argv: list[str], needle: str) -> 
     assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0], lines[0]
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twddr-limits-")]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_cli_bad_input_as_module(tmp_path: Path) -> None:

@@ -3,10 +3,10 @@ r"""Loop checks: is each PID loop of the cascade stable on this model, and if no
 Two views of each loop (pitch; velocity around the closed pitch loop; yaw rate):
 
 * **continuous**: the closed-loop poles of the linear loop with the continuous PID
-  (:func:`twddr_gen.loops.closed_loop`); a pole with positive real part means the loop
+  (:func:`twddr_gen.linear.loops.closed_loop`); a pole with positive real part means the loop
   is unstable whatever the sample rate.
 * **sampled, nonlinear**: a small step on the nonlinear model with the discrete PIDs at
-  the configured sample time (:func:`twddr_gen.simulate.engine.simulate`): 0.01 rad of
+  the configured sample time (:func:`twddr_gen.sim.engine.simulate`): 0.01 rad of
   initial pitch for the pitch loop, a 0.01 m/s speed step for the velocity loop, a
   0.01 rad/s yaw-rate step for the yaw-rate loop, each for :data:`CHECK_SECONDS`.
   A loop that is stable in continuous time can still diverge when sampled if its
@@ -26,7 +26,7 @@ import numpy as np
 from ..controllers.cascade import Cascade
 from ..linear import loops
 from ..params import Params
-from ..sim.engine import simulate
+from ..sim.engine import simulate, state_vector
 
 __all__ = ["CHECK_SECONDS", "loop_checks", "describe_loop_checks"]
 
@@ -58,16 +58,16 @@ def _sampled(loop_name: str, gains: Any, params: Params | None, sample_time_s: f
              max_step_s: float, use_c: bool | None) -> dict[str, Any]:
     if loop_name == "pitch":
         c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False, yaw_rate_loop=False)
-        tr = simulate(c, CHECK_SECONDS, params, x0=[0, 0, 0, 0.01, 0, 0, 0], max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, tr.states[:, 3]
+        tr = simulate(c, CHECK_SECONDS, params, x0=state_vector(alpha=0.01), max_step_s=max_step_s, use_c=use_c)
+        step, err = 0.01, tr["alpha"]
     elif loop_name == "velocity":
         c = Cascade(gains, sample_time_s=sample_time_s, yaw_rate_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, v_ref=0.01, max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, 0.01 - tr.states[:, 4]
+        step, err = 0.01, 0.01 - tr["v"]
     else:
         c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False)
         tr = simulate(c, CHECK_SECONDS, params, theta_dot_ref=0.01, max_step_s=max_step_s, use_c=use_c)
-        step, err = 0.01, 0.01 - tr.states[:, 5]
+        step, err = 0.01, 0.01 - tr["theta_dot"]
     out: dict[str, Any] = {"sampled_fell": tr.fell, "sampled_message": tr.message}
     if not tr.fell:
         out["sampled_final_error_fraction"] = float(abs(err[-1]) / step)
