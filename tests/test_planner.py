@@ -189,14 +189,80 @@ def test_angular_field_continuous_and_saturates():
     assert inside.any() and (~inside).any()
 
 
-def test_planner_yaw_rate_uses_unwrapped_error():
-    """theta_des = 2 pi + 0.01 against theta = 0: the error is 2 pi + 0.01 (turn a full
-    circle back, the paper's wind-up), not the wrapped 0.01, so the set point saturates."""
+def _short_way(angle: float) -> float:
+    """``angle`` wrapped to [-pi, pi] by its definition: the representative nearest 0."""
+    k = math.floor(angle / (2 * math.pi) + 0.5)
+    return angle - 2 * math.pi * k
+
+
+@pytest.mark.parametrize(
+    "offset, expected_rate",
+    [
+        (2 * math.pi + 0.01, 50 / 3 * 0.01),  # one turn ahead, 0.01 rad off: small left correction
+        (2 * math.pi - 0.01, -50 / 3 * 0.01),  # 0.01 rad short of a turn: small right correction
+        (-2 * math.pi + 0.01, 50 / 3 * 0.01),
+        (math.pi + 0.1, -math.pi / 3),  # just past half a turn: the short way is clockwise
+        (-math.pi - 0.1, math.pi / 3),
+        (4 * math.pi + 3.0, math.pi / 3),  # two turns ahead plus 3 rad: left, saturated
+    ],
+)
+def test_yaw_error_takes_the_short_way(offset, expected_rate):
+    """theta_des - theta = 2 pi + 0.01: the heading is 0.01 rad off, so the yaw-rate set
+    point is the small k_a 0.01 (not a saturated whole turn back) and the heading
+    slowdown allows 12 cos(0.01) m/s; theta_des itself keeps its wound-up value."""
+    planner = Planner(PlannerSettings(heading_slowdown=True))
+    planner.reset(theta0=offset)  # the wind-up branch: theta_des near `offset`
+    direction = _short_way(offset)
+    target = (5 * math.cos(direction), 5 * math.sin(direction))
+    v_sp, thd, th = planner.update(0.0, 0.0, 0.0, 0.0, 0.0, target)
+    assert th == pytest.approx(offset, abs=1e-12)  # continuous set point, not wrapped
+    assert thd == pytest.approx(expected_rate, rel=1e-9)
+    assert v_sp == pytest.approx(12.0 * max(0.0, math.cos(direction)), abs=1e-12)
+
+
+def test_slowdown_and_yaw_rate_agree_on_the_misalignment():
+    """Random poses, with the robot's yaw many turns from theta_des: whenever the heading
+    slowdown allows more than 12 cos(rho_theta) (misaligned by less than rho_theta), the
+    yaw-rate set point is unsaturated, and whenever it stops the robot (misaligned by pi/2
+    or more) the yaw-rate set point is saturated. The old code broke both (its angular
+    field saw the unwrapped error)."""
+    s = PlannerSettings(heading_slowdown=True)
+    planner = Planner(s)
+    rng = np.random.default_rng(5)
+    fast = stopped = 0
+    for _ in range(2000):
+        theta = rng.uniform(-6 * math.pi, 6 * math.pi)
+        planner.reset(theta + rng.uniform(-8 * math.pi, 8 * math.pi))
+        v_sp, thd, _ = planner.update(0.0, 0.0, 0.0, theta, 0.0, tuple(rng.uniform(-9, 9, 2)))
+        if v_sp > 12.0 * math.cos(s.rho_theta) + 1e-9:
+            fast += 1
+            assert abs(thd) < s.k_b_theta
+        if v_sp == 0.0:
+            stopped += 1
+            assert abs(thd) == pytest.approx(s.k_b_theta, rel=1e-12)
+    assert fast > 10 and stopped > 500
+
+
+def test_theta_des_stays_continuous_through_pi():
+    """A target circling a robot at rest three times each way (1 mrad per sample): theta_des
+    follows the unwrapped bearing (no 2 pi jumps at +-pi, 3 turns up and back), while the
+    yaw-rate set point always has the sign of the short-way error."""
     planner = Planner()
-    planner.reset(theta0=2 * math.pi)
-    _, thd, th = planner.update(0.0, 0.0, 0.0, 0.0, 0.0, (math.cos(0.01), math.sin(0.01)))
-    assert th == pytest.approx(2 * math.pi + 0.01, rel=1e-12)
-    assert thd == pytest.approx(math.pi / 3, rel=1e-12)
+    planner.reset(0.0)
+    bearing = np.concatenate([np.linspace(0.0, 6 * math.pi, 18_850), np.linspace(6 * math.pi, -0.5, 19_000)])
+    theta = 0.3  # the robot does not move; its yaw is 0.3 rad
+    des = []
+    for b in bearing:
+        _, thd, th = planner.update(0.0, 0.0, 0.0, theta, 0.0, (3 * math.cos(b), 3 * math.sin(b)))
+        des.append(th)
+        err = _short_way(b - theta)
+        if abs(err) > 1e-6 and abs(abs(err) - math.pi) > 1e-6:
+            assert math.copysign(1.0, thd) == math.copysign(1.0, err)
+    des = np.array(des)
+    np.testing.assert_allclose(des, bearing, atol=1e-9)
+    assert np.max(np.abs(np.diff(des))) <= np.max(np.abs(np.diff(bearing))) + 1e-9  # about 1 mrad
+    crossings = np.count_nonzero(np.diff(np.floor((des + math.pi) / (2 * math.pi))))
+    assert crossings == 6  # crossed +-pi three times up and three times back
 
 
 # -------------------------------------------------------------- optional limits

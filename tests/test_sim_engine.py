@@ -103,11 +103,11 @@ def test_planner_step_equals_the_field_functions(options):
         v_ref = float(np.hypot(*f))
         if v_ref > 0:
             theta_des = wind_up(math.atan2(f[1], f[0]), theta_des)
-        e_th = theta_des - theta
+        e_th = math.remainder(theta_des - theta, 2 * math.pi)  # the short way (Planner.step)
         w_ref = float(angular_field(e_th, settings.k_a_theta, settings.rho_theta))
         if settings.heading_slowdown is not None:
             wid = math.pi / 2 if settings.heading_slowdown is True else float(settings.heading_slowdown)
-            wr = abs(math.remainder(e_th, 2 * math.pi))
+            wr = abs(e_th)
             v_ref *= math.cos(0.5 * math.pi * wr / wid) if wr < wid else 0.0
         if settings.a_brake_max is not None:
             v_ref = min(v_ref, math.sqrt(2 * settings.a_brake_max * float(np.hypot(*e))))

@@ -11,7 +11,7 @@ Pipeline of :meth:`Planner.update`::
     F = truncated cone (Fig. 7) or paraboloid+cone field eq. (62)-(63)
     v_sp = ||F||                                         eq. (64)
     theta_des = atan2(F_y, F_x), wound up                eq. (65)-(67)
-    e_theta = theta_des - theta                          (both continuous, not wrapped)
+    e_theta = theta_des - theta, wrapped to (-pi, pi]    the short way; theta_des stays continuous
     theta_dot_sp = angular field of e_theta              Table 1: rho_theta, k_a, k_b
     optional limits (off by default): heading slowdown, braking, lateral acceleration
 
@@ -237,7 +237,9 @@ def angular_field(e_theta: ArrayLike, k_a: float, rho: float) -> NDArray[np.floa
     Parameters
     ----------
     e_theta : array_like
-        Yaw error :math:`\theta_{des} - \theta` [rad], not wrapped.
+        Yaw error [rad]. :class:`Planner` passes :math:`\theta_{des} - \theta` wrapped
+        to :math:`(-\pi, \pi]` (the short way round, see :meth:`Planner.step`); the
+        function itself applies no wrap.
     k_a : float
         Gain inside the threshold [1/s].
     rho : float
@@ -503,9 +505,13 @@ class Planner:
        section, or at the target) eq. (65) has no direction; the previous
        :math:`\theta_{des}` is held rather than taking ``atan2(0, 0) = 0``, so the
        robot does not turn when it stops.
-    4. :math:`e_\theta = \theta_{des} - \theta`, both continuous (not wrapped; the
-       robot's :math:`\theta` is the integrated yaw), and
-       :math:`\dot\theta_{sp}` = :func:`angular_field` (:math:`e_\theta`).
+    4. :math:`e_\theta` = :math:`\theta_{des} - \theta` wrapped to :math:`(-\pi, \pi]`
+       (both angles are continuous; the robot's :math:`\theta` is the integrated yaw),
+       and :math:`\dot\theta_{sp}` = :func:`angular_field` (:math:`e_\theta`). The same
+       :math:`e_\theta` feeds the heading slowdown. The robot turns the short way
+       towards :math:`\theta_{des}`, while :math:`\theta_{des}` itself stays the
+       continuous, wound-up set point of eq. (65)-(67), which never jumps by
+       :math:`2\pi` at :math:`\pm\pi` (see :meth:`step` for why).
     5. Optional limits, in this order: heading slowdown, braking (:math:`\min`), lateral
        acceleration on :math:`\dot\theta_{sp}` (see :class:`PlannerSettings`).
 
@@ -583,13 +589,39 @@ class Planner:
         return PlannerOutput(v_sp, theta_dot_sp, self.theta_des)
 
     def step(self, tx: float, ty: float, x: float, y: float, theta: float, v: float) -> tuple[float, float]:
-        """One planner step on plain floats: target ``(tx, ty)`` [m], pose, speed [m/s] ->
+        r"""One planner step on plain floats: target ``(tx, ty)`` [m], pose, speed [m/s] ->
         ``(v_sp [m/s], theta_dot_sp [rad/s])``; :attr:`theta_des` is updated.
 
         The computation of :meth:`update` (the steps of the class docstring), without
-        arrays, so that the simulation loop can call it every sample (about 0.5 us);
+        arrays, so that the simulation loop can call it every sample;
         ``tests/test_sim_engine.py`` checks it against the array functions
         :func:`truncated_cone_field`, :func:`attractive_field` and :func:`angular_field`.
+
+        Notes
+        -----
+        **Yaw error: the short way.** Both the angular field and the heading slowdown
+        use one yaw error,
+
+        .. math::
+
+            e_	heta = 	heta_{des} - 	heta - 2\pi\,\operatorname{round}\!\left(
+                rac{	heta_{des} - 	heta}{2\pi}ight) \in [-\pi, \pi],
+
+        the misalignment between the heading and the direction of the field. The two
+        angles themselves stay continuous: :math:`	heta` is the integrated yaw, and
+        :math:`	heta_{des}` is wound up by eq. (65)-(67) (:func:`wind_up`), so the logged
+        set point never jumps at :math:`\pm\pi`. What a user expects from a pursuit is
+        that the robot turns towards the target by the smaller angle: when the target
+        has circled the robot once more than the robot has turned,
+        :math:`	heta_{des} - 	heta = 2\pi + 0.01`, the heading is 0.01 rad off, so the
+        robot should drive on at nearly full speed with a small correction, not stop
+        and turn a whole circle back. Feeding the unwrapped difference to the angular
+        field (as a literal reading of the paper's wind-up would) asks for that extra
+        turn, and feeding it to one limit but not the other made the slowdown say "full
+        speed" while the yaw-rate set point said "spin". Exactly at
+        :math:`|e_	heta| = \pi` the direction of the turn is a tie; ``math.remainder``
+        breaks it (to :math:`+\pi` or :math:`-\pi`), and once the robot turns either way the
+        error moves away from the tie, so the choice does not chatter.
         """
         ex = tx - x
         ey = ty - y
@@ -606,14 +638,14 @@ class Planner:
         v_sp = math.hypot(fx, fy)  # eq. (64)
         if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
             self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
-        e_theta = self.theta_des - theta
+        e_theta = math.remainder(self.theta_des - theta, _TWO_PI)  # the short way (Notes)
         w = self._k_a_theta * e_theta
         kb = self._k_b_theta
         w_sp = kb if w > kb else (-kb if w < -kb else w)
         if self._heading is not None:
             wid = self._heading
-            wrapped = math.remainder(e_theta, _TWO_PI)
-            v_sp *= math.cos(0.5 * math.pi * abs(wrapped) / wid) if abs(wrapped) < wid else 0.0
+            a = abs(e_theta)
+            v_sp *= math.cos(0.5 * math.pi * a / wid) if a < wid else 0.0
         if self._a_brake is not None:
             v_sp = min(v_sp, math.sqrt(2.0 * self._a_brake * n))
         if self._a_lat is not None:
