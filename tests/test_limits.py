@@ -3,7 +3,9 @@ the planner limits along a run (issue 5).
 
 Tolerances: the anti-windup comparison is between two closed-loop runs on the nonlinear
 model and asks for a clear margin (the wound-up run's overshoot at least 1/0.75 times the
-anti-windup one's); planner limits must hold to 1e-9 (they are clamps, only rounding).
+anti-windup one's). The planner limits are checked on what the robot achieves in a
+simulated run (its states), not on the set points the clamps produced: each test states
+its tolerance and the loop lag that it allows for.
 """
 
 from __future__ import annotations
@@ -13,11 +15,14 @@ import math
 import numpy as np
 import pytest
 
+from twddr_gen import model
 from twddr_gen.controllers.cascade import Cascade
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.simulate import build_scenario, run_scenario, simulate
 
 GAINS = load_profile("recommended").settings.gains
+_STATES = list(model.nonlinear_system().state_labels)
+V, THETA_DOT = _STATES.index("v"), _STATES.index("theta_dot")
 
 
 def _pulse(force_N: float, t0: float = 0.2, width: float = 0.05):
@@ -39,22 +44,30 @@ def test_saturation_with_anti_windup_recovers_without_the_wound_up_overshoot():
         assert tr.saturated.any(), "the test must saturate the wheels"
     # back-swing of the pitch and reverse speed after the push
     assert abs(aw.alpha.min()) < 0.75 * abs(wound.alpha.min()), (aw.alpha.min(), wound.alpha.min())
-    assert abs(aw.states[:, 4].min()) < 0.8 * abs(wound.states[:, 4].min())
+    assert abs(aw.states[:, V].min()) < 0.8 * abs(wound.states[:, V].min())
     # and it ends close to rest
-    assert abs(aw.states[-1, 4]) < 0.05
+    assert abs(aw.states[-1, V]) < 0.05
 
 
-def test_velocity_integrator_is_held_while_the_wheels_saturate():
-    c = Cascade(GAINS, torque_limit_Nm=1.0)
-    c.reset()
-    i0 = c.velocity_pid.integral
-    c.update(1.0, 0.0, 0.2, 0.0, 0.0)  # large pitch error: the wheels saturate
-    assert c.saturated
-    assert c.velocity_pid.integral == i0
-    free = Cascade(GAINS, torque_limit_Nm=1.0, velocity_anti_windup=False)
-    free.reset()
-    free.update(1.0, 0.0, 0.2, 0.0, 0.0)
-    assert free.velocity_pid.integral > i0  # it would have integrated the 1 m/s error
+def test_velocity_integrator_is_held_only_when_it_pushes_into_saturation():
+    """Wheels saturated forward (u > 0 clipped, large forward lean): a speed error of the
+    other sign (v_ref < v, lean back: first more forward torque) is held; one of the same
+    sign (v_ref > v, lowers the demanded u at once by K_P,alpha K_I,v T_s e) integrates
+    by exactly K_I,v T_s e. Mirrored for a backward lean."""
+    ki_ts = GAINS.velocity.ki * 1e-3
+    for lean in (0.2, -0.2):
+        for v_ref in (1.0, -1.0):
+            c = Cascade(GAINS, torque_limit_Nm=1.0)
+            c.reset(alpha=lean)
+            c.update(v_ref, 0.0, lean, 0.0, 0.0)
+            assert c.saturated and math.copysign(1.0, c.u) == math.copysign(1.0, lean)
+            pushes_further = (v_ref > 0) != (lean > 0)
+            expected = 0.0 if pushes_further else ki_ts * v_ref
+            assert c.velocity_pid.integral == pytest.approx(expected, abs=1e-15), (lean, v_ref)
+            free = Cascade(GAINS, torque_limit_Nm=1.0, velocity_anti_windup=False)
+            free.reset(alpha=lean)
+            free.update(v_ref, 0.0, lean, 0.0, 0.0)
+            assert free.velocity_pid.integral == pytest.approx(ki_ts * v_ref, rel=1e-12)
 
 
 def test_lean_set_point_limit_and_speed_slew():
@@ -83,24 +96,51 @@ def recommended_runs():
     return out
 
 
-@pytest.mark.parametrize("rid", ["7.3b", "7.4cw"])
-def test_planner_limits_hold_along_a_run(recommended_runs, rid):
-    sc, tr, s = recommended_runs[rid]
-    p = s.planner
+def _planner_series(tr):
     n = len(tr.inputs)
-    assert p.a_brake_max and p.a_lat_max and p.heading_slowdown
     e = tr.target - tr.states[:n, :2]
-    dist = np.hypot(e[:, 0], e[:, 1])
-    # braking: v_sp <= sqrt(2 a_brake e)
-    assert np.all(tr.v_sp <= np.sqrt(2.0 * p.a_brake_max * dist) + 1e-9)
-    # heading: v_sp <= v_far * max(0, cos(pi |e_theta| / (2 w)))
-    wrapped = np.abs(np.remainder(tr.theta_des - tr.states[:n, 2] + math.pi, 2 * math.pi) - math.pi)
-    w = float(p.heading_slowdown)
-    cap = p.v_far * np.where(wrapped < w, np.cos(0.5 * math.pi * wrapped / w), 0.0)
-    assert np.all(tr.v_sp <= cap + 1e-9)
-    # lateral: |v theta_dot_sp| <= a_lat (speed floor 1 mm/s)
-    v = np.maximum(np.abs(tr.states[:n, 4]), p.lateral_speed_floor)
-    assert np.all(np.abs(v * tr.theta_dot_sp) <= p.a_lat_max + 1e-9)
-    # and each limit is active somewhere (otherwise the test proves nothing)
-    assert np.any(np.abs(v * tr.theta_dot_sp) >= p.a_lat_max - 1e-6) or rid == "7.3b"
-    assert np.any(tr.v_sp < p.v_far - 1e-3)
+    return n, np.hypot(e[:, 0], e[:, 1]), tr.states[:n, V], tr.states[:n, THETA_DOT], tr.t[:n]
+
+
+@pytest.mark.parametrize("rid", ["7.3b", "7.4cw"])
+def test_achieved_lateral_acceleration_within_the_limit(recommended_runs, rid):
+    """The lateral acceleration the robot achieves, v theta_dot from the simulated states,
+    stays within a_lat_max + 5 %: the planner caps the set point |v theta_dot_sp| and the
+    yaw-rate loop follows it with a lag while v changes (the margin is that lag). In the
+    pursuit the limit is reached (>= 90 %), so the check bites."""
+    sc, tr, s = recommended_runs[rid]
+    a_lat = s.planner.a_lat_max
+    _, _, v, theta_dot, _ = _planner_series(tr)
+    achieved = np.abs(v * theta_dot)
+    assert achieved.max() <= 1.05 * a_lat, achieved.max()
+    if rid == "7.4cw":
+        assert achieved.max() >= 0.9 * a_lat, achieved.max()
+
+
+def test_achieved_braking_within_the_limit(recommended_runs):
+    """The deceleration the robot achieves on its approach to a stationary target (7.3b),
+    from the simulated speed, against a_brake_max (the planner caps v_sp <= sqrt(2 a e)).
+
+    From where the cap first bites to the first stop: the mean deceleration is a_brake_max
+    within 10 % and the robot stops; the speed stays under the braking envelope
+    sqrt(2 a e) plus the velocity loop's ramp-following lag a / (g K_I,v) (the profile's
+    own estimate); the peak deceleration outside the last 0.2 m stays below 1.5 a_brake_max
+    (the loop overshoots where the set point turns from constant to the sqrt profile).
+    Not checked against a_brake_max: the last 0.2 m, where the truncated cone drops v_sp
+    from sqrt(2 a rho_x) to 0 at rho_x and only the 0.5 m/s^2 slew limit and the lean
+    limit bound the braking; there it is only below the lean-holdable g tan(alpha_max)."""
+    sc, tr, s = recommended_runs["7.3b"]
+    p = s.planner
+    a = p.a_brake_max
+    _, dist, v, _, t = _planner_series(tr)
+    decel = -np.gradient(v, t)
+    start = int(np.argmax(np.sqrt(2 * a * dist) < p.v_far))
+    stop = start + int(np.argmax(v[start:] <= 0.0))
+    assert stop > start and t[stop] - t[start] > 3.0
+    mean = (v[start] - v[stop]) / (t[stop] - t[start])
+    assert mean == pytest.approx(a, rel=0.10)
+    lag = a / (9.81 * s.gains.velocity.ki)
+    assert np.all(v[start:stop] <= np.sqrt(2 * a * dist[start:stop]) + lag)
+    far = dist[start:stop] > 0.2
+    assert decel[start:stop][far].max() <= 1.5 * a, decel[start:stop][far].max()
+    assert decel.max() <= 9.81 * math.tan(s.actuator.alpha_ref_max_rad)

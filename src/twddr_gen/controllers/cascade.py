@@ -6,7 +6,7 @@ Three discrete PIDs (:class:`twddr_gen.controllers.pid.PID`, paper eq. 68) run a
     v_ref ──► PID_v ──► alpha_ref ──► PID_alpha ──► u   ┐
     theta_dot_ref ──────────────────► PID_yaw   ──► phi ┴─► tau_L = (u - phi)/2
                                                             tau_R = (u + phi)/2
-                                                            [per-wheel limit, optional]
+                                                  [torque limit, optional: u before phi]
 
 Sign convention (fixed by the project; the constants below).
 Every loop forms :math:`e = r - y` and uses the positive gains of Table 1:
@@ -31,11 +31,28 @@ uncontrolled") are simply not run: ``velocity_loop=False`` holds
 
 Motor torque limit (off by default, as in the paper)
 ----------------------------------------------------
-With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque is clipped to
-:math:`[-\tau_{max}, \tau_{max}]`. The torques actually applied define the applied
-:math:`u_s = \tau_L^s + \tau_R^s` and :math:`\varphi_s = \tau_R^s - \tau_L^s`; the pitch
-and yaw-rate PIDs are told these (through :meth:`~twddr_gen.controllers.pid.PID.track`) so that their
-integrators do not wind up (back-calculation or clamping, as each PID is configured).
+With ``torque_limit_Nm`` = :math:`\tau_{max}` each wheel torque must stay in
+:math:`[-\tau_{max}, \tau_{max}]`. Since :math:`\max(|\tau_L|, |\tau_R|) = (|u| +
+|\varphi|)/2`, a wheel saturates exactly when :math:`|u| + |\varphi| > 2\tau_{max}`. Then
+**balance comes first**: the two wheels together can give :math:`|u| \le 2\tau_{max}`,
+and the yaw command gets what is left,
+
+.. math::
+
+    u_s = \operatorname{sat}_{2\tau_{max}}(u), \qquad
+    \varphi_s = \operatorname{sat}_{2\tau_{max} - |u_s|}(\varphi), \qquad
+    \tau_L = (u_s - \varphi_s)/2, \quad \tau_R = (u_s + \varphi_s)/2,
+
+where :math:`\operatorname{sat}_c` clips to :math:`[-c, c]`. So :math:`u` is applied in full
+whenever two wheels can give it, and :math:`\varphi` is scaled back first. Clipping each
+wheel on its own instead would take torque away from :math:`u` for a turn (with
+:math:`u = 150`, :math:`\varphi = 30`, :math:`\tau_{max} = 80` N m it applies
+:math:`u_s = 140`): the pitch loop would lose 10 N m of balance torque to a turn, which
+costs a fall where a slower turn costs only time. The pitch and yaw-rate PIDs are
+told the applied :math:`u_s` and :math:`\varphi_s` (through
+:meth:`~twddr_gen.controllers.pid.PID.track`) so that their integrators do not wind up
+(back-calculation or clamping, as each PID is configured).
+
 The velocity loop's output is a pitch set point, which no actuator limits directly, but
 its integrator winds up all the same while the wheels saturate: the inner loop cannot
 follow :math:`\alpha_{ref}`, the speed error persists and
@@ -43,8 +60,35 @@ follow :math:`\alpha_{ref}`, the speed error persists and
 paper's settings, where nothing saturates):
 
 * **conditional integration** (``velocity_anti_windup=True``, the default): in a sample
-  in which a wheel torque is clipped, the velocity PID's integrator keeps the value it
-  had before the sample (its increment :math:`K_I T_s e_k` is discarded);
+  in which a wheel saturates, the velocity PID's integrator keeps the value it had
+  before the sample (its increment :math:`K_I T_s e_k` is discarded) **only if that
+  increment would raise the demanded torque in the direction already saturated**
+  (:meth:`~twddr_gen.controllers.pid.PID.hold_integral` with :math:`\sigma =
+  \mathrm{VELOCITY\_SIGN}\cdot\mathrm{PITCH\_SIGN}\cdot\operatorname{sign}(K_{P,\alpha})
+  \cdot\operatorname{sign}(u)`; an increment keeping the sign of :math:`\sigma` is held).
+
+  Which sign of the velocity error raises the demanded :math:`u`: an increment
+  :math:`\Delta I_v` raises :math:`\alpha_{ref}` by :math:`\mathrm{VELOCITY\_SIGN}\,\Delta
+  I_v` and so changes the demanded :math:`u = -\mathrm{PID}_\alpha(\alpha_{ref} -
+  \alpha)` by :math:`-K_{P,\alpha}\Delta I_v` at once, and the pitch integrator keeps
+  moving it the same way (:math:`-K_{I,\alpha}\Delta I_v` per second) for as long as
+  :math:`\alpha` does not follow. So a **negative** velocity error, :math:`v_{ref} < v`
+  (brake: lean back), raises the demanded :math:`u`: to lean back the wheels must first
+  drive forward, past the centre of mass. With :math:`u > 0` saturated (a wheel at
+  :math:`+\tau_{max}`), integrating :math:`v_{ref} - v < 0` is held: the wheels cannot
+  drive further forward, the lean back cannot start, and the integrator would only
+  store the error, to be released as a deep back-swing once the wheels come out of
+  saturation (the push test of ``tests/test_limits.py``). :math:`v_{ref} - v > 0` keeps
+  integrating: it lowers the demand and helps leave the saturation. Mirrored for
+  :math:`u < 0`. Only after the lean has been reached does the sign reverse (a held
+  forward lean needs forward torque, against friction at a steady speed: the closed
+  pitch loop's step response from :math:`\alpha_{ref}` to :math:`u` starts at
+  :math:`-K_{P,\alpha}` and ends positive, the non-minimum-phase start of every lean);
+  that is the plant's response once the loop is closed again, not what the controller
+  stores while its output is clipped, and the lean set-point limit below bounds what it
+  can store in that direction. Where only the yaw command is scaled back,
+  :math:`\operatorname{sign}(u)` is still the direction in which the saturated wheel's
+  demand grows (more :math:`|u|` leaves less for :math:`\varphi`);
 * **lean set-point limit** ``alpha_ref_max_rad`` = :math:`\alpha_{max}`: the velocity
   PID's output is saturated to :math:`[-\alpha_{max}, \alpha_{max}]` with that PID's own
   anti-windup (``anti_windup``), so that the robot is never asked to lean further than
@@ -140,6 +184,43 @@ class LoopGains:
 
 
 assert tuple(f.name for f in fields(LoopGains)) == LOOP_NAMES
+
+def _demand_sign(pitch: PIDGains) -> float:
+    """Sign of the change of the demanded ``u`` per unit increase of ``alpha_ref``, now.
+
+    ``u = PITCH_SIGN * PID_alpha(alpha_ref - alpha)``: ``PITCH_SIGN * sign(K_P)`` (or of
+    ``K_I`` for a loop without a proportional term); -1 for every positive gain set.
+    """
+    k = pitch.kp if pitch.kp != 0.0 else pitch.ki
+    return PITCH_SIGN * (1.0 if k > 0.0 else (-1.0 if k < 0.0 else 0.0))
+
+
+def _share_torque(u: float, phi: float, limit: float) -> tuple[float, float]:
+    r"""Applied ``(u_s, phi_s)`` [N m] under a per-wheel limit, balance first.
+
+    :math:`u_s = \operatorname{sat}_{2\tau_{max}}(u)`,
+    :math:`\varphi_s = \operatorname{sat}_{2\tau_{max} - |u_s|}(\varphi)`, so that
+    :math:`|u_s| + |\varphi_s| \le 2\tau_{max}`, i.e. both wheels within
+    :math:`\pm\tau_{max}` (module docstring). Returns ``(u, phi)`` themselves (the same
+    floats) when they fit.
+
+    Parameters
+    ----------
+    u, phi : float
+        Demanded :math:`u = \tau_L + \tau_R` and :math:`\varphi = \tau_R - \tau_L` [N m].
+    limit : float
+        Per-wheel limit :math:`\tau_{max} > 0` [N m].
+
+    Returns
+    -------
+    (float, float)
+        :math:`(u_s, \varphi_s)` [N m].
+    """
+    both = 2.0 * limit
+    u_s = both if u > both else (-both if u < -both else u)
+    left = both - abs(u_s)
+    phi_s = left if phi > left else (-left if phi < -left else phi)
+    return u_s, phi_s
 
 
 
@@ -278,7 +359,7 @@ class Cascade:
     def update(
         self, v_ref: float, theta_dot_ref: float, alpha: float, v: float, theta_dot: float
     ) -> tuple[float, float]:
-        """One controller sample: set points and measurements -> ``(tau_L, tau_R)`` [N m].
+        r"""One controller sample: set points and measurements -> ``(tau_L, tau_R)`` [N m].
 
         Parameters
         ----------
@@ -293,8 +374,19 @@ class Cascade:
         -------
         (float, float)
             Applied wheel torques ``tau_L, tau_R`` [N m], after the limit if one is set.
-            ``alpha_ref``, ``u``, ``phi`` and ``saturated`` of the sample are left as
-            attributes.
+            ``alpha_ref``, ``u``, ``phi`` (the applied values) and ``saturated`` (a
+            wheel reached the limit) of the sample are left as attributes.
+
+        Notes
+        -----
+        Under the torque limit the balance command comes first (module docstring):
+        :math:`u` is clipped only to :math:`\pm 2\tau_{max}`, what two wheels can give,
+        and the yaw command :math:`\varphi` only to what is left,
+        :math:`|\varphi| \le 2\tau_{max} - |u|`. The pitch and yaw-rate PIDs are told
+        the applied values (:meth:`~twddr_gen.controllers.pid.PID.track`); the velocity
+        PID's integrator is held only where its increment would ask for more torque in
+        the saturated direction (:meth:`~twddr_gen.controllers.pid.PID.hold_integral`
+        with :math:`\sigma = \mathrm{VELOCITY\_SIGN}\cdot\operatorname{sign}(u)`).
         """
         vel = self._velocity
         dv = self._dv_max
@@ -311,16 +403,20 @@ class Cascade:
         self.alpha_ref = alpha_ref
         lim = self.torque_limit_Nm
         if lim is not None and (tau_l > lim or tau_l < -lim or tau_r > lim or tau_r < -lim):
-            tau_l = lim if tau_l > lim else (-lim if tau_l < -lim else tau_l)
-            tau_r = lim if tau_r > lim else (-lim if tau_r < -lim else tau_r)
-            u = tau_l + tau_r
-            phi = tau_r - tau_l
-            # Tell the PIDs the outputs that these applied torques correspond to.
+            u_dem = u
+            u, phi = _share_torque(u, phi, lim)
+            # |u| + |phi| <= 2 lim holds exactly; the halves may round one ulp past lim.
+            tau_l = min(max(0.5 * (u - phi), -lim), lim)
+            tau_r = min(max(0.5 * (u + phi), -lim), lim)
+            # Tell the PIDs the applied outputs (track() ignores an unchanged one).
             self.pitch_pid.track(u / PITCH_SIGN)
             if yaw is not None:
                 self.yaw_rate_pid.track(phi / YAW_RATE_SIGN)
             if vel is not None and self.velocity_anti_windup:
-                self.velocity_pid.hold_integral()
+                # An increment dI raises alpha_ref by VELOCITY_SIGN dI and the demanded u by
+                # _demand_sign * VELOCITY_SIGN dI: held if that is towards sign(u_dem).
+                towards = 1.0 if u_dem > 0.0 else (-1.0 if u_dem < 0.0 else 0.0)
+                self.velocity_pid.hold_integral(VELOCITY_SIGN * _demand_sign(self.gains.pitch) * towards)
             self.saturated = True
         else:
             self.saturated = False

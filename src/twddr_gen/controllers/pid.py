@@ -416,16 +416,40 @@ class PID:
         self._raw = (p, i, d, v, u)
         return u
 
-    def hold_integral(self) -> None:
-        r"""Discard the integrator change of the last :meth:`update` (conditional integration).
+    def hold_integral(self, direction: float | None = None) -> bool:
+        r"""Discard the integrator change of the last :meth:`update` if it pushes into saturation.
 
-        For a loop whose output no actuator limits directly but which cannot be followed
-        while something downstream saturates (the cascade's velocity loop while the
-        wheels saturate): called right after :meth:`update`, it puts the integrator back
-        to the value that sample started from, so that sample adds nothing to
-        :math:`\int e\,dt`.
+        Conditional integration for a loop whose output no actuator limits directly but
+        which cannot be followed while something downstream saturates (the cascade's
+        velocity loop while the wheels saturate). Called right after :meth:`update`
+        (and :meth:`track`, if used), it puts the integrator back to the value that
+        sample started from, so that sample adds nothing to :math:`\int e\,dt`, when
+
+        .. math::
+
+            (I_{k+1} - I_k)\,\sigma > 0,
+
+        with :math:`\sigma` = ``direction``: the sign of an integrator change that
+        would drive the downstream saturation further (the caller knows the sign of
+        the path from this integrator to the saturated signal). A change of the other
+        sign leads out of the saturation and is kept.
+
+        Parameters
+        ----------
+        direction : float or None
+            :math:`\sigma`; only its sign matters, and 0 holds nothing. ``None``
+            (default): hold whatever the sign (unconditional).
+
+        Returns
+        -------
+        bool
+            True if the change was discarded.
         """
-        self._integral = self._raw[1]
+        i = self._raw[1]
+        if direction is None or (self._integral - i) * direction > 0.0:
+            self._integral = i
+            return True
+        return False
 
     def track(self, applied: float) -> None:
         r"""Tell the PID that ``applied``, not its own output, acted in the last sample.
