@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -100,66 +101,83 @@ def _holds(e: dict[str, Any]) -> bool:
     return e["verdict"].startswith("yes") and not e["fell"]
 
 
-def _summary(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]]) -> list[str]:
-    paper = results["paper"][1]
+def _summary(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]], params: Params) -> list[str]:
+    """The summary bullets; every number is computed here from ``params`` and the profiles."""
+    paper_prof, paper = results["paper"]
     rec_prof, rec = results["recommended"]
+    p, pl, d = params, paper_prof.settings.planner, paper_prof.settings.disturbances
     lines: list[str] = []
     fell = [r for r, e in paper.items() if e["fell"]]
     upright = [r for r, e in paper.items() if not e["fell"]]
     lines.append(
-        f"- **With the paper's own settings** (Table 1 gains, 12 m/s, no limits) "
-        f"{len(upright)} of {len(paper)} runs stay upright ({', '.join(upright) or 'none'})"
-        + (f"; {', '.join(fell)} fall or diverge" if fell else "") + ". "
+        f"- **With the paper's own settings** (Table 1 gains, {pl.v_far:g} m/s, no limits; seed "
+        f"{paper_prof.settings.seed}, one run each) {len(upright)} of {len(paper)} runs stay upright "
+        f"({', '.join(upright) or 'none'})" + (f"; {', '.join(fell)} fall or diverge" if fell else "") + ". "
         "On the correctly derived model Table 1's velocity-loop gains do not stabilize the cascade "
         "(closed-loop pole in the right half plane, `python -m twddr_gen.tune`), and its yaw-rate gains "
-        "are unstable when sampled at 1 ms, so every run that closes those loops fails; only the "
-        "pitch loop of Table 1 works, which is why 7.1 (pitch loop alone) survives.")
+        f"are unstable when sampled at {paper_prof.settings.sample_time_s * 1e3:g} ms, so every run that "
+        "closes those loops fails; only the pitch loop of Table 1 works, which is why 7.1 (pitch loop "
+        "alone) survives.")
+    hold_torque = 2.0 * p.c * pl.v_far / p.r
+    brake = pl.v_far ** 2 / (2.0 * pl.rho_x)
+    lean = rec_prof.settings.actuator.alpha_ref_max_rad or 0.1
+    sideways = pl.v_far * pl.k_b_theta
+    lift = p.g * (0.5 * p.d) / (p.r + p.L)
     lines.append(
-        "- **The paper's planner settings are not physical** for this robot whatever the gains: holding "
-        "12 m/s against c = 1 N m s/rad per wheel takes 2 c v / r = 480 N m of motor torque; stopping from "
-        "12 m/s within rho_x = 0.5 m needs about 144 m/s^2 of braking (leaning 0.1 rad holds about g tan 0.1 = 1 m/s^2); "
-        "12 m/s at pi/3 rad/s of yaw rate is 12.6 m/s^2 sideways, while a wheel lifts at about "
-        "g (d/2)/(r + L) = 1.67 m/s^2. With the tuner's stabilizing gains instead of Table 1's, the 12 m/s "
-        "set-point step asks for a lean far beyond pi/2 and every navigation run falls within 0.1 s.")
+        f"- **The paper's planner settings are not physical** for this robot whatever the gains: holding "
+        f"{pl.v_far:g} m/s against c = {p.c:g} N m s/rad per wheel takes 2 c v / r = {hold_torque:.3g} N m "
+        f"of motor torque; stopping from {pl.v_far:g} m/s within rho_x = {pl.rho_x:g} m needs about "
+        f"{brake:.3g} m/s^2 of braking (leaning {lean:g} rad holds about g tan {lean:g} = "
+        f"{p.g * math.tan(lean):.2g} m/s^2); {pl.v_far:g} m/s at {pl.k_b_theta:.3g} rad/s of yaw rate is "
+        f"{sideways:.3g} m/s^2 sideways, while a wheel lifts at about g (d/2)/(r + L) = {lift:.3g} m/s^2.")
     ok = [r for r, e in rec.items() if not e["fell"]]
     held = [r for r, e in rec.items() if e["metrics"].get("target_held")]
     s = rec_prof.settings
     dist = [r for r, e in rec.items() if e["metrics"].get("wheel_slipped") or e["metrics"].get("wheel_lifted")]
     lim = s.actuator.torque_limit_Nm
+    limit_text = ("no torque limit" if lim is None else
+                  f"torque limit {lim:g} N m per wheel, so v_max = tau_max r / c = {lim * p.r / p.c:.3g} m/s"
+                  if p.c > 0 else f"torque limit {lim:g} N m per wheel")
     lines.append(
-        f"- **With the `recommended` profile** (torque limit {lim:g} N m per wheel, so v_max = "
-        f"tau_max r / c = {lim * 0.05:g} m/s; v_far {s.planner.v_far:g} m/s; braking, heading and "
-        f"lateral-acceleration limits; gains designed by the tuner) {len(ok)} of {len(rec)} runs stay "
-        f"upright; stationary targets held (<= 0.1 m, <= 0.05 m/s at the end): "
-        f"{', '.join(held) or 'none'}; the moving target is pursued with a continuous yaw set point. "
-        "So what Section 7 sets out to show, balance under impulses, reaching and holding targets and "
-        "pursuit through +-pi, "
-        + ("does hold on the correct model once the set points stay within what this robot's motors "
-           "and ground contact can deliver (the limits above)." if len(ok) == len(rec) else
+        f"- **With the `recommended` profile** ({limit_text}; v_far {s.planner.v_far:g} m/s; braking, "
+        f"heading and lateral-acceleration limits; gains designed by the tuner; seed {s.seed}, one run "
+        f"each) {len(ok)} of {len(rec)} runs stay upright; stationary targets held (<= 0.1 m, <= 0.05 m/s "
+        f"at the end): {', '.join(held) or 'none'}; the moving target is pursued with a continuous yaw "
+        "set point. So for this seed what Section 7 sets out to show, balance under impulses, reaching "
+        "and holding targets and pursuit through +-pi, "
+        + ("holds on the correct model once the set points stay within what this robot's motors "
+           "and ground contact can deliver (the limits above). One seed is not a verdict: how often the "
+           "profile fails over other seeds and uncertain parameters takes a study of many runs."
+           if len(ok) == len(rec) else
            f"holds on the correct model only in part: {', '.join(r for r in rec if r not in ok)} fall "
            "even within those limits."))
     if dist:
+        static_load = 0.5 * (p.m + 2.0 * p.M) * p.g
+        need = d.torque_max_Nm / (0.5 * p.d)
         lines.append(
-            f"- Under the paper's disturbance magnitudes (50 N, 20 N m) a wheel slips or lifts in "
-            f"{', '.join(dist)} even with the recommended profile: a 20 N m yaw-torque impulse needs "
-            "20 / (d/2) = 267 N of differential traction, about nine times what mu = 1 and the 14.7 N "
-            "load per wheel give. The rigid model keeps rolling; a real robot would skid there.")
+            f"- Under the paper's disturbance magnitudes ({d.force_max_N:g} N, {d.torque_max_Nm:g} N m) a wheel "
+            f"slips or lifts in {', '.join(dist)} even with the recommended profile: a {d.torque_max_Nm:g} N m "
+            f"yaw-torque impulse needs {d.torque_max_Nm:g} / (d/2) = {need:.3g} N of differential traction, "
+            f"about {need / (s.mu * static_load):.2g} times what mu = {s.mu:g} and the {static_load:.3g} N "
+            "static load per wheel give. The rigid model keeps rolling; a real robot would skid there.")
     claims = [r for r, e in paper.items() if _holds(e)]
     lines.append(f"- Runs whose paper claim the `paper` profile reproduces: {', '.join(claims) or 'none'}; "
                  f"the `recommended` profile: {', '.join(r for r, e in rec.items() if _holds(e)) or 'none'}.")
     return lines
 
 
-def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]]) -> str:
+def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]],
+                        params: Params = DEFAULT) -> str:
     """The text of ``out/metrics.md`` (module docstring)."""
     paper = results["paper"][1]
     rec = results["recommended"][1]
     lines = ["# Section 7: the paper's claims, the `paper` profile and the `recommended` profile", "",
              "Each profile's own report, plots and metrics.json: [paper/metrics.md](paper/metrics.md), "
              "[recommended/metrics.md](recommended/metrics.md). Same derived model, same robot "
-             "(Table 1, r = 0.05 m); the profiles differ in gains, planner, limits and run lengths "
+             f"({'Table 1, r = 0.05 m' if params == DEFAULT else 'the parameters given'}); the profiles "
+             "differ in gains, planner, limits and run lengths "
              "(`twddr_gen/data/profiles/`).", "", "## Summary", ""]
-    lines += _summary(results)
+    lines += _summary(results, params)
     lines += ["", "## Per run", "",
               "| run | paper's figure | paper's claim | `paper` profile | agrees? | `recommended` profile | agrees? |",
               "|---|---|---|---|---|---|---|"]
@@ -167,6 +185,7 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
     for rid in order:
         e_p, e_r = paper.get(rid), rec.get(rid)
         e = e_p or e_r
+        assert e is not None
         lines.append(f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {_cell(e_p)} | "
                      f"{e_p['verdict'] if e_p else '-'} | {_cell(e_r)} | {e_r['verdict'] if e_r else '-'} |")
     lines += ["", "Definitions as in `twddr_gen.sim.metrics`: settling and recovery use a 2 % band of each "
@@ -195,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, str(exc))
     with output_folder(out, keep_others=True) as tmp:
         results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet, write_dir=tmp)
-        (tmp / "metrics.md").write_text(format_side_by_side(results), encoding="utf-8")
+        (tmp / "metrics.md").write_text(format_side_by_side(results, params), encoding="utf-8")
     print(f"wrote {out / 'metrics.md'}, {out / 'paper'}/ and {out / 'recommended'}/")
     return 0
 

@@ -304,6 +304,11 @@ def _fmt_t(t: float) -> str:
     return f"{t:.2f}" if t >= 0.1 else f"{t:.3g}"
 
 
+def _view(buf: Any) -> NDArray[np.float64]:
+    """A flat float64 view of a ctypes array of doubles (no copy: the C step writes into it)."""
+    return np.frombuffer(memoryview(buf).cast("B"), dtype=np.float64)
+
+
 def _sample(fn: Callable[..., Any] | None, times: NDArray[np.float64]) -> NDArray[np.float64]:
     """Evaluate a disturbance at an array of times; a scalar-only callable is looped."""
     if fn is None:
@@ -320,16 +325,16 @@ def _sample(fn: Callable[..., Any] | None, times: NDArray[np.float64]) -> NDArra
 def _target_positions(target: Target | Sequence[float] | None, times: NDArray[np.float64]) -> NDArray[np.float64] | None:
     if target is None:
         return None
-    if not hasattr(target, "position"):
+    if not isinstance(target, Target):
         xy = np.asarray(target, dtype=float).reshape(2)
         return np.broadcast_to(xy, times.shape + (2,)).copy()
-    try:
-        pos = np.asarray(target.position(times), dtype=float)
+    try:  # vectorised where the target supports arrays of times
+        pos = np.asarray(target.position(times), dtype=np.float64)  # type: ignore[arg-type]
         if pos.shape == times.shape + (2,):
             return pos
     except (TypeError, ValueError):
         pass
-    return np.array([np.asarray(target.position(float(t)), dtype=float) for t in times])
+    return np.array([np.asarray(target.position(float(t)), dtype=np.float64) for t in times], dtype=np.float64)
 
 
 def simulate(
@@ -419,7 +424,7 @@ def simulate(
     if use_c and lib is None:
         raise RuntimeError("the compiled C model is not available; reinstall with a C compiler (`make venv`)")
 
-    t_samples = np.arange(n) * ts
+    t_samples: NDArray[np.float64] = np.arange(n, dtype=float) * ts
     t_mid = t_samples + 0.5 * ts
     f_d = _sample(force, t_mid)
     tau_d = _sample(torque, t_mid)
@@ -432,9 +437,9 @@ def simulate(
     RowX = ctypes.c_double * _NX
     RowU = ctypes.c_double * _NU
     S = (RowX * (n + 1))()
-    S[0][:] = z0
+    S[0][:] = z0  # type: ignore[assignment]  # ctypes takes floats for c_double
     U = (RowU * n)()
-    inp = np.frombuffer(U, dtype=float).reshape(n, _NU)
+    inp = _view(U).reshape(n, _NU)
     inp[:, _F_D] = f_d
     inp[:, _TAU_D] = tau_d
     pv = model.param_vector(params).tolist()
@@ -450,18 +455,21 @@ def simulate(
         # A fresh function object (model's prototype is untouched), called with ctypes
         # arrays and no argtypes, so no argument is converted on the way in (the README's
         # "Measured figures" give the speed).
-        rk4 = lib["twddr_rk4_step"]
+        rk4: Any = lib["twddr_rk4_step"]
         rk4.argtypes = None
         rk4.restype = None
         path = "c"
     else:
-        def rk4(row: Any, u: Any, _p: Any, _h: Any, _ns: Any, nxt: Any) -> None:
+        def rk4_python(row: Any, u: Any, _p: Any, _h: Any, _ns: Any, nxt: Any) -> None:
             nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
+
+        rk4 = rk4_python
 
         path = "python"
 
     plan = planner
     if planner is not None:
+        assert target_xy is not None, "a planner needs a target"
         planner.reset(z0[_THETA])
         TX = target_xy[:, 0].tolist()
         TY = target_xy[:, 1].tolist()
@@ -474,7 +482,7 @@ def simulate(
     chunk = max(1, int(round(progress_every_s / ts)))
     end = n  # number of completed intervals
     reason = "completed"
-    pstep = plan.step if plan is not None else None
+    pstep: Any = plan.step if plan is not None else None
     # The loop allocates only small tuples; the cyclic garbage collector would walk the
     # whole heap (matplotlib's objects included) every few thousand of them for nothing.
     gc_was_enabled = gc.isenabled()
@@ -513,7 +521,7 @@ def simulate(
                     reason = "fell" if math.isfinite(a) else "non-finite"
                     break
             if reason == "completed":
-                block = np.frombuffer(S, dtype=float, count=_NX * (k1 + 1 - k0), offset=8 * _NX * k0)
+                block = _view(S)[_NX * k0:_NX * (k1 + 1)]
                 if not np.isfinite(block).all():
                     end = k1
                     reason = "non-finite"
@@ -524,13 +532,13 @@ def simulate(
         if gc_was_enabled:
             gc.enable()
 
-    states_all = np.frombuffer(S, dtype=float).reshape(n + 1, _NX)
+    states_all = _view(S).reshape(n + 1, _NX)
     if reason == "non-finite":
         # the record ends at the last finite state
         finite = np.isfinite(states_all[: end + 1]).all(axis=1)
         end = int(np.argmin(finite)) - 1
     states = states_all[: end + 1].copy()
-    inputs = np.frombuffer(U, dtype=float).reshape(n, _NU)[:end].copy()
+    inputs = _view(U).reshape(n, _NU)[:end].copy()
 
     loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
     if end > 0:
@@ -538,16 +546,16 @@ def simulate(
     else:
         forces = np.zeros((0, 3))
     ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
-    slipped = (ratio > 1.0).any(axis=1) if end > 0 else np.zeros(0, bool)
-    lifted = (loads < 0.0).any(axis=1) if end > 0 else np.zeros(0, bool)
+    slipped: NDArray[np.bool_] = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)  # (0,) when end = 0
+    lifted: NDArray[np.bool_] = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
     lim = cascade.torque_limit_Nm
     if lim is None:
-        saturated = np.zeros(end, dtype=bool)
+        saturated: NDArray[np.bool_] = np.zeros(end, dtype=np.bool_)
     else:  # the cascade clips to exactly +-lim
-        saturated = (np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1)
+        saturated = np.asarray((np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1), dtype=np.bool_)
     wall = time.perf_counter() - t_wall0
 
-    t = np.arange(end + 1) * ts
+    t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
     fall_time = None
     if reason == "fell":
         fall_time = float(t[end])
@@ -558,8 +566,8 @@ def simulate(
     else:
         message = f"upright for the whole {n * ts:g} s"
     sim_s = float(t[-1])
-    kind = {static_wheel_loads: "static", derived_wheel_loads: "derived"}.get(
-        wheel_loads, getattr(wheel_loads, "__name__", "custom"))
+    kinds: dict[Callable[..., Any], str] = {static_wheel_loads: "static", derived_wheel_loads: "derived"}
+    kind: str = kinds.get(wheel_loads) or str(getattr(wheel_loads, "__name__", "custom"))
     return Trajectory(
         t=t,
         states=states,

@@ -209,7 +209,7 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
         applied = [a for s0, a in zip(starts, scenario.torque.amplitudes) if s0 < t[-1]]
         m["max_abs_tau_d_Nm"] = _r(max((abs(a) for a in applied), default=0.0))
 
-    if scenario.target is not None and n:
+    if scenario.target is not None and traj.target is not None and n:
         dist = np.hypot(traj.target[:, 0] - x[:n], traj.target[:, 1] - y[:n])
         tgt_end = np.asarray(scenario.target.position(float(t[-1])), dtype=float)
         final = float(np.hypot(tgt_end[0] - x[rows - 1], tgt_end[1] - y[rows - 1]))

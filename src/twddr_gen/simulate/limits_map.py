@@ -331,7 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         gains_source = (f"designed by design_gains(params, Targets()) in {time.perf_counter() - t0:.0f} s"
                         f" ({'every target met' if design.met else 'NOT every target met'})")
     else:
-        gains_source = str(args.gains) if args.gains else f"profile {profile.name!r}"
+        gains_source = str(args.gains) if args.gains else f"profile {profile.name!r}" if profile else "given"
     g = gains
     gains_text = (f"{gains_source}: pitch ({g.pitch.kp:.4g}, {g.pitch.ki:.4g}, {g.pitch.kd:.4g}), "
                   f"velocity ({g.velocity.kp:.4g}, {g.velocity.ki:.4g}, {g.velocity.kd:.4g}), "
