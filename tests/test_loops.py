@@ -10,7 +10,7 @@ from twddr_gen import model
 from twddr_gen.linear import loops
 from twddr_gen.config.gains import TABLE1
 from twddr_gen.controllers.pid import PIDGains
-from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_transfer_function
+from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_matrices, pid_state_space, pid_transfer_function
 
 
 def _cl_poles(loop: loops.Loop, gains: PIDGains, sign: float) -> np.ndarray:
@@ -120,8 +120,8 @@ def test_pid_block_matches_pid_transfer_functions(gains):
     w = np.array([0.01, 0.3, 7.0, 150.0, 4000.0])
     c = pid_transfer_function(gains)
     c_r, c_y = pid_2dof_transfer_functions(gains)
-    on_err = loops.pid_controller(gains, 1.0, "r", "y", "c", derivative_on="error")
-    on_meas = loops.pid_controller(gains, 1.0, "r", "y", "c")
+    on_err = pid_state_space(gains, 1.0, "r", "y", "c", derivative_on="error")
+    on_meas = pid_state_space(gains, 1.0, "r", "y", "c")
     for x in w:
         s = 1j * x
         fe, fm = on_err(s), on_meas(s)  # (1, 2): columns r, y
@@ -130,10 +130,10 @@ def test_pid_block_matches_pid_transfer_functions(gains):
         assert abs(fe[0, 1] + ref_c) <= 1e-10 * abs(ref_c)
         assert abs(fm[0, 0] - complex(c_r(s))) <= 1e-10 * abs(complex(c_r(s)))
         assert abs(fm[0, 1] + complex(c_y(s))) <= 1e-10 * abs(complex(c_y(s)))
-    neg = loops.pid_controller(gains, -1.0, "r", "y", "c")
+    neg = pid_state_space(gains, -1.0, "r", "y", "c")
     assert np.allclose(neg(1j)[0], -on_meas(1j)[0])
 
 
 def test_improper_pid_is_refused():
     with pytest.raises(loops.LoopPlantError, match="improper"):
-        loops.pid_matrices(PIDGains(1.0, 1.0, 1.0, derivative_filter_s=0.0))
+        pid_matrices(PIDGains(1.0, 1.0, 1.0, derivative_filter_s=0.0))

@@ -21,7 +21,7 @@ from twddr_gen.controllers.pid import (
     default_tracking_time,
 )
 from twddr_gen.config.gains import TABLE1
-from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_transfer_function
+from twddr_gen.linear.pid import pid_2dof_transfer_functions, pid_transfer_function, sampled_pid
 
 PITCH_GAINS, VELOCITY_GAINS, YAW_RATE_GAINS = TABLE1.pitch, TABLE1.velocity, TABLE1.yaw_rate
 
@@ -223,6 +223,37 @@ def test_reset_is_bumpless():
     pid = PID(GAINS, output_limits=(-10.0, 10.0))
     pid.reset(measurement=0.2, output=4.0, setpoint=1.0)
     assert pid.update(1.0, 0.2) == pytest.approx(4.0, abs=1e-12)
+
+
+# ------------------------------------------------- the sampled linear model
+@pytest.mark.parametrize("gains, ts, sign", [(GAINS, 1e-3, 1.0), (PITCH_GAINS, 1e-3, -1.0),
+                                             (PIDGains(3.0, 0.0, 0.2, 0.0), 1e-2, 1.0),
+                                             (PIDGains(0.0, 4.0, 0.0), 5e-3, 1.0)])
+def test_sampled_linear_model_is_the_pid_that_runs(gains, ts, sign):
+    """linear.pid.sampled_pid stepped with control.forced_response equals PID.update, sample by
+    sample, for random set points and measurements (rtol 1e-12: only rounding differs)."""
+    rng = np.random.default_rng(7)
+    n = 300
+    r, y = rng.normal(size=n), rng.normal(size=n)
+    pid = PID(gains, sample_time=ts)
+    pid.reset(measurement=0.0)
+    ref = np.array([sign * pid.update(r[k], y[k]) for k in range(n)])
+    sysd = sampled_pid(gains, ts, sign)
+    assert sysd.dt == ts and sysd.input_labels == ["r", "y"]
+    got = control.forced_response(sysd, np.arange(n) * ts, np.vstack([r, y])).outputs
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_sampled_model_tends_to_the_continuous_one():
+    """At low frequency the sampled PID's frequency response approaches the continuous
+    C_r and -C_y of pid_2dof_transfer_functions (first order in T_s: 1 % at w T_s = 0.01)."""
+    c_r, c_y = pid_2dof_transfer_functions(GAINS)
+    ts = 1e-3
+    sysd = sampled_pid(GAINS, ts)
+    for w in (0.3, 3.0, 10.0):
+        fr = sysd(np.exp(1j * w * ts))
+        assert abs(fr[0, 0] - complex(c_r(1j * w))) <= 0.01 * abs(complex(c_r(1j * w)))
+        assert abs(fr[0, 1] + complex(c_y(1j * w))) <= 0.01 * abs(complex(c_y(1j * w)))
 
 
 # ------------------------------------------------------------------ validation

@@ -7,23 +7,17 @@ import math
 import control as ct
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from twddr_gen.linear import loops
 from twddr_gen.config.gains import TABLE1
 from twddr_gen.controllers.pid import PID, PIDGains
-from twddr_gen.linear.pid import pid_transfer_function
-from twddr_gen.linear.analysis import (
-    StepMetrics,
-    Zpk,
-    analyse_loop,
-    frequency_grid,
-    loop_margins,
-    modal_step,
-    pid_zpk,
-    sampled_closed_loop,
-    step_metrics,
-    zpk_from_ss,
-)
+from twddr_gen.linear.analysis import analyse_loop
+from twddr_gen.linear.margins import frequency_grid, loop_margins
+from twddr_gen.linear.pid import pid_transfer_function, sampled_pid
+from twddr_gen.linear.response import StepMetrics, modal_step, step_metrics
+from twddr_gen.linear.sampled import sampled_closed_loop, zoh_matrices
+from twddr_gen.linear.transfer import origin_order, transfer_function
 
 
 def _toy_loop(A, B, sign=1.0) -> loops.Loop:
@@ -34,7 +28,7 @@ def _toy_loop(A, B, sign=1.0) -> loops.Loop:
 def test_textbook_margins_agree_with_control():
     # L = 1/(s(s+1)(s+2)): GM = 6 (15.56 dB) at sqrt(2) rad/s (textbook); the rest against
     # control.stability_margins. Tolerance 1e-9 (both refine roots to machine precision).
-    L = Zpk.make([], [0.0, -1.0, -2.0], 1.0)
+    L = ct.tf([1.0], [1.0, 3.0, 2.0, 0.0])
     m = loop_margins(L)
     assert m.gm_up == pytest.approx(6.0, rel=1e-9)
     assert m.gm_up_db == pytest.approx(20 * math.log10(6.0), rel=1e-9)
@@ -98,14 +92,32 @@ def test_pitch_table1_nyquist_and_hidden_drift():
     a = analyse_loop(lp, TABLE1.pitch)
     assert a.stable and not a.internally_stable
     assert a.open_loop_rhp == 1 and a.nyquist_count == -1
-    assert a.L.origin_poles == 0 and a.L.origin_zeros == 0
+    assert origin_order(a.L) == 0 and np.min(np.abs(a.L.poles())) > 1.0 and np.min(np.abs(a.L.zeros())) > 1.0
     assert a.hidden_modes.size == 1 and abs(a.hidden_modes[0]) < 1e-9
     gm, *_ = ct.stability_margins(a.loop_tf, returnall=True)
     assert a.margins.gm_down == pytest.approx(gm[0], rel=1e-9)
     assert a.margins.w_gm_down == 0.0 and a.margins.gm_up == math.inf
-    # the naive product keeps the residue PITFALLS.md warns about: a pole at 0 next to a zero ~1e-13
+    # the naive product keeps the residue PITFALLS.md warns about: a pole at 0 next to a zero ~1e-12
     naive = pid_transfer_function(TABLE1.pitch) * ct.tf(lp.signed_plant)
     assert np.min(np.abs(ct.poles(naive))) == 0.0 and 0 < np.min(np.abs(ct.zeros(naive))) < 1e-9
+
+
+def test_python_control_minreal_keeps_the_origin_residue():
+    # Why linear.transfer exists: TransferFunction.minreal's tolerance near the origin is
+    # 1000 eps (absolute), so the pair survives, and stability_margins then puts the w = 0
+    # crossing of the pitch loop at a few micro-rad/s. On the exact transfer function of
+    # linear.transfer both python-control and linear.margins report it where it is.
+    lp = loops.pitch_loop()
+    naive = (pid_transfer_function(TABLE1.pitch) * ct.tf(lp.signed_plant)).minreal()
+    assert np.min(np.abs(ct.poles(naive))) == 0.0 and 0 < np.min(np.abs(ct.zeros(naive))) < 1e-9
+    _, _, _, wpc_naive, _, _ = ct.stability_margins(naive, returnall=True)
+    assert 0.0 < np.min(wpc_naive) < 1e-3
+    a = analyse_loop(lp, TABLE1.pitch)
+    gm, pm, sm, wpc, wgc, wms = ct.stability_margins(a.L, returnall=True)
+    assert np.min(wpc) == 0.0 and a.margins.w_gm_down == 0.0
+    assert a.margins.gm_down == pytest.approx(gm[np.argmin(wpc)], rel=1e-9)
+    assert a.margins.pm == pytest.approx(np.min(pm), rel=1e-9)
+    assert a.margins.ms == pytest.approx(1.0 / np.min(sm), rel=1e-7)
 
 
 def test_table1_velocity_unstable_and_yaw_sampled_unstable():
@@ -121,18 +133,10 @@ def test_velocity_loop_internal_stability_includes_the_drift():
     assert av.stable and av.internally_stable and av.hidden_modes.size == 0
 
 
-@pytest.mark.parametrize("g", [TABLE1.pitch, PIDGains(1.0, 0.0, 2.0), PIDGains(3.0, 7.0, 0.0), PIDGains(0.0, 4.0, 0.0)])
-def test_pid_zpk_equals_pid_transfer_function(g):
-    z, c = pid_zpk(g), pid_transfer_function(g)
-    for w in (1e-3, 0.5, 20.0, 3e3):
-        ref = complex(c(1j * w))
-        assert abs(complex(z(1j * w)) - ref) <= 1e-12 * abs(ref)
-
-
-def test_zpk_from_ss_matches_frequency_response():
+def test_transfer_function_matches_frequency_response():
     P = loops.velocity_loop(TABLE1.pitch).plant
-    Z = zpk_from_ss(P)
-    assert Z.origin_poles == 1  # the drift mode becomes the velocity plant's integrator
+    Z = transfer_function(P)
+    assert origin_order(Z) == 1  # the drift mode becomes the velocity plant's integrator
     for w in (1e-2, 1.0, 4.17, 300.0):
         s = 1j * w
         ref = (P.C @ np.linalg.solve(s * np.eye(P.nstates) - P.A, P.B))[0, 0]
@@ -152,12 +156,22 @@ def test_sampled_closed_loop_replays_pid_class():
             P = loop.plant
             meas = [P.C[0]]
         Phi, Gam = sampled_closed_loop(P.A, P.B, meas, chain, ts)
+        # the same loop joined by control.interconnect from the discrete systems (1e-12)
+        Pd = ct.sample_system(ct.ss(P.A, P.B, np.vstack(meas), 0, inputs=["u"],
+                                    outputs=[f"y{j}" for j in range(len(meas))], name="plant"), ts, "zoh")
+        names = ["r"] + [f"c{j}" for j in range(len(chain) - 1)] + ["u"]
+        blocks = [sampled_pid(g, ts, sign, names[j], f"y{j}", names[j + 1], name=f"pid{j}")
+                  for j, (g, sign) in enumerate(chain)]
+        cl = ct.interconnect([Pd, *blocks], inplist=["r"], outlist=["y0"], inputs=["r"], outputs=["y0"])
+        ref_eigs = np.sort_complex(np.linalg.eigvals(cl.A))
+        assert np.allclose(np.sort_complex(np.linalg.eigvals(Phi)), ref_eigs, atol=1e-9)
+        Ad_ref, _ = zoh_matrices(P.A, P.B, ts)
         n = P.nstates
         M = np.zeros((n + 1, n + 1))
         M[:n, :n], M[:n, n:] = P.A, P.B
-        from scipy.linalg import expm
         E = expm(M * ts)
         Ad, Bd = E[:n, :n], E[:n, n:]
+        assert np.allclose(Ad_ref, Ad, rtol=1e-12, atol=1e-14)
         pids = [PID(g, ts) for g, _ in chain]
         x = np.zeros(n)
         z = np.zeros(Phi.shape[0])

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import math
 
+import control as ct
+import numpy as np
 import pytest
 
+from twddr_gen import model
 from twddr_gen.config.gains import TABLE1
+from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
 from twddr_gen.params import DEFAULT, load_params
 from twddr_gen.config.targets import Targets
 from twddr_gen.linear.design import analyse_gains, design_gains
@@ -44,12 +48,81 @@ def test_perturbed_robot_meets_targets_or_says_which_not(tmp_path):
     targets = Targets()
     d = design_gains(params, targets, TABLE1)
     if d.met:
-        # independent re-check from the gains alone
-        _, checks = analyse_gains(d.gains, params, targets, "designed")
-        assert all(c.ok for c in checks), [c.text for c in checks if not c.ok]
+        # independent re-check: python-control alone on a Pade-delayed loop built in this
+        # file from model.linear_system(). Tolerances: PM 0.05 deg, GM and Ms 0.1 % (the
+        # 6th-order Pade approximant is exact to 1e-9 rad below pi/T_s; the slack is for
+        # the roots of the 10th-order polynomials stability_margins solves).
+        ref = _pade_margins(params, d.gains, targets)
+        for dl in d.loops:
+            pm, gm_up, gm_down, ms = ref[dl.loop]
+            m = dl.analysis.margins_sampled
+            assert m.pm == pytest.approx(pm, abs=0.05), dl.loop
+            assert m.ms == pytest.approx(ms, rel=1e-3), dl.loop
+            assert (m.gm_up == gm_up == math.inf) or m.gm_up == pytest.approx(gm_up, rel=1e-3), dl.loop
+            assert (m.gm_down is None and gm_down is None) or m.gm_down == pytest.approx(gm_down, rel=1e-3), dl.loop
+            # the targets hold on python-control's own numbers
+            assert pm >= targets.pm_deg and ms <= targets.ms, dl.loop
+            assert gm_up == math.inf or 20 * math.log10(gm_up) >= targets.gm_db, dl.loop
+            assert gm_down is None or 20 * math.log10(gm_down) <= -targets.gm_db, dl.loop
         assert d.velocity.analysis.internally_stable
     else:  # a clear statement of each failed target with its value
         for c in d.failures():
             assert c.text and any(ch.isdigit() for ch in c.text) and c.violation > 0
         pytest.fail("the design did not meet every target on the perturbed robot: "
                     + "; ".join(f"{c.loop} {c.text}" for c in d.failures()))
+
+
+# ------------------------------------------------------------ independent margin check
+def _pade_margins(params, gains, targets):
+    """Margins of the designed loops by python-control alone on a Pade-delayed loop.
+
+    Built here from ``model.linear_system()`` (not from linear/loops.py or linear/pid.py):
+    the balance states (alpha, v, alpha_dot) driven by u = tau_L + tau_R (tau_L = tau_R = u/2),
+    the yaw-rate state by phi = tau_R - tau_L, the PID of eq. (68) written out as transfer
+    functions, the half-sample delay as a 6th-order Pade approximant (phase error < 1e-9 rad
+    below the Nyquist frequency pi/T_s), and ``control.stability_margins`` for the margins.
+    Returns {loop: (pm_deg, gm_up, gm_down or None, ms)}; crossings above pi/T_s are left out
+    (the delay model of sampling ends there) and a crossing below 1e-3 rad/s counts as the
+    w = 0 crossing (the rounding residue of the pitch plant's zero at the origin).
+    """
+    sys = model.linear_system(params)
+    st, ins = list(sys.state_labels), list(sys.input_labels)
+    bal = [st.index(n) for n in ("alpha", "v", "alpha_dot")]
+    i_l, i_r = ins.index("tau_L"), ins.index("tau_R")
+    A = sys.A[np.ix_(bal, bal)]
+    b_u = 0.5 * (sys.B[bal, i_l] + sys.B[bal, i_r]).reshape(3, 1)
+    k = st.index("theta_dot")
+    a_y, b_y = sys.A[k:k + 1, k:k + 1], 0.5 * (sys.B[k, i_r] - sys.B[k, i_l]) * np.ones((1, 1))
+    pade = ct.tf(*ct.pade(targets.sample_time_s / 2.0, 6))
+
+    def pid(g):  # C(s) = Kp + Ki/s + Kd s/(Tf s + 1), and the set-point path Kp + Ki/s
+        s = ct.tf("s")
+        return g.kp + g.ki / s + g.kd * s / (g.derivative_filter_s * s + 1), g.kp + g.ki / s
+
+    def margins(L):
+        w_nyq = math.pi / targets.sample_time_s
+        gm, pm, sm, wpc, wgc, wms = (np.atleast_1d(x) for x in ct.stability_margins(L, returnall=True))
+        keep = wpc < w_nyq
+        gm, wpc = gm[keep], wpc[keep]
+        pm = pm[wgc < w_nyq]
+        up = gm[gm > 1.0]
+        down = gm[gm < 1.0]
+        return (float(np.min(pm)), float(np.min(up)) if up.size else math.inf,
+                float(np.max(down)) if down.size else None, float(1.0 / np.min(sm)))
+
+    out = {}
+    c_alpha, cr_alpha = pid(gains.pitch)
+    p_alpha = ct.ss(A, b_u, [[1.0, 0.0, 0.0]], [[0.0]])
+    out["pitch"] = margins(ct.minreal(PITCH_SIGN * c_alpha * ct.tf(p_alpha) * pade, verbose=False))
+    # v/alpha_ref with the pitch loop closed: u = sigma (Cr alpha_ref - C alpha)
+    p_bal = ct.ss(A, b_u, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[0.0], [0.0]], inputs=["u"], outputs=["alpha", "v"])
+    cy = ct.tf2ss(PITCH_SIGN * c_alpha, inputs="alpha", outputs="uy")
+    cr = ct.tf2ss(PITCH_SIGN * cr_alpha, inputs="alpha_ref", outputs="ur")
+    junction = ct.summing_junction(inputs=["ur", "-uy"], output="u")
+    g_v = ct.interconnect([p_bal, cy, cr, junction], inplist=["alpha_ref"], outlist=["v"])
+    c_v, _ = pid(gains.velocity)
+    out["velocity"] = margins(ct.minreal(VELOCITY_SIGN * c_v * ct.tf(ct.ss(g_v)) * pade, verbose=False))
+    c_y, _ = pid(gains.yaw_rate)
+    out["yaw_rate"] = margins(ct.minreal(YAW_RATE_SIGN * c_y * ct.tf(ct.ss(a_y, b_y, 1.0, 0.0)) * pade,
+                                         verbose=False))
+    return out

@@ -30,7 +30,8 @@ with :data:`PITCH_SIGN` = -1, :data:`VELOCITY_SIGN` = +1, :data:`YAW_RATE_SIGN` 
 The loop transfer function seen by a positive-gain PID is then :math:`L = C\,G` with
 the *signed plant* :math:`G = \sigma P` (:attr:`Loop.signed_plant`).
 
-PID form (paper eq. 68 with a derivative filter, as :class:`twddr_gen.pid.PID` runs it):
+PID form (paper eq. 68 with a derivative filter, as :class:`twddr_gen.controllers.pid.PID` runs it;
+the linear model is :mod:`twddr_gen.linear.pid`'s):
 
 .. math::
 
@@ -63,6 +64,7 @@ from .. import model
 from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
 from ..controllers.pid import PIDGains
 from ..params import Params
+from .pid import LoopPlantError, pid_matrices, pid_state_space
 
 __all__ = [
     "PITCH_SIGN",
@@ -75,8 +77,6 @@ __all__ = [
     "pitch_plant",
     "yaw_rate_plant",
     "velocity_plant",
-    "pid_controller",
-    "pid_matrices",
     "check_controllable",
     "check_stabilizable",
     "disturbance_column",
@@ -88,10 +88,6 @@ __all__ = [
 ]
 
 _BALANCE_STATES = ("alpha", "v", "alpha_dot")
-
-
-class LoopPlantError(ValueError):
-    """A loop plant cannot be built or designed for (uncontrollable, improper PID)."""
 
 
 @dataclass(frozen=True)
@@ -264,70 +260,6 @@ def yaw_rate_plant(params: Params | None = None) -> ct.StateSpace:
                  name="yaw_rate_plant")
 
 
-def pid_matrices(gains: PIDGains, sign: float = 1.0, derivative_on: str = "measurement"):
-    """State-space matrices of a PID with inputs ``(r, y)`` and output ``sign * c``.
-
-    States: the integral of ``e`` (present only if ``ki != 0``) and the derivative
-    filter state (only if ``kd != 0``)::
-
-        xi' = e,  xf' = (w - xf)/T_f,  c = K_P e + K_I xi + (K_D/T_f)(w - xf),
-        e = r - y,  w = -y ("measurement") or e ("error").
-
-    Returns
-    -------
-    A, B, C, D : ndarray
-        Shapes (n, n), (n, 2), (1, n), (1, 2) with n in {0, 1, 2}.
-    state_names : list of str
-        ``"integral"`` and/or ``"filter"``.
-
-    Raises
-    ------
-    LoopPlantError
-        ``kd != 0`` with ``derivative_filter_s == 0`` (improper), or a bad ``derivative_on``.
-    """
-    if derivative_on not in ("measurement", "error"):
-        raise LoopPlantError(f"derivative_on = {derivative_on!r}; use 'measurement' or 'error'")
-    kp, ki, kd, tf_ = gains.kp, gains.ki, gains.kd, gains.derivative_filter_s
-    if kd != 0.0 and not tf_ > 0.0:
-        raise LoopPlantError(
-            f"derivative_filter_s = {tf_!r} s with kd = {kd!r} makes the PID improper; "
-            "give derivative_filter_s > 0 (e.g. 0.005)"
-        )
-    e_row = np.array([1.0, -1.0])
-    w_row = np.array([0.0, -1.0]) if derivative_on == "measurement" else e_row
-    names: list[str] = []
-    n = int(ki != 0.0) + int(kd != 0.0)
-    A = np.zeros((n, n))
-    B = np.zeros((n, 2))
-    C = np.zeros((1, n))
-    D = (kp * e_row).reshape(1, 2)
-    k = 0
-    if ki != 0.0:
-        B[k] = e_row
-        C[0, k] = ki
-        names.append("integral")
-        k += 1
-    if kd != 0.0:
-        A[k, k] = -1.0 / tf_
-        B[k] = w_row / tf_
-        C[0, k] = -kd / tf_
-        D = D + (kd / tf_) * w_row
-        names.append("filter")
-    return A, B, sign * C, sign * D, names
-
-
-def pid_controller(gains: PIDGains, sign: float, setpoint: str, measurement: str, command: str,
-                   derivative_on: str = "measurement", name: str = "pid") -> ct.StateSpace:
-    """A PID as a python-control system: inputs ``[setpoint, measurement]``, output ``command``.
-
-    ``command = sign * (K_P e + K_I int e + K_D s/(T_f s + 1) w)``, see :func:`pid_matrices`.
-    State labels are ``<name>_integral`` and ``<name>_filter``.
-    """
-    A, B, C, D, names = pid_matrices(gains, sign, derivative_on)
-    return ct.ss(A, B, C, D, states=list(names) or 0, inputs=[setpoint, measurement],
-                 outputs=[command], name=name)
-
-
 def velocity_plant(pitch_gains: PIDGains, params: Params | None = None,
                    derivative_on: str = "measurement") -> ct.StateSpace:
     """Velocity loop plant ``v/alpha_ref`` [m/s / rad] with the pitch loop closed.
@@ -338,7 +270,7 @@ def velocity_plant(pitch_gains: PIDGains, params: Params | None = None,
     stabilizability (a PID zero may cancel a stable pole).
     """
     bp = balance_plant(params)
-    pid = pid_controller(pitch_gains, PITCH_SIGN, "alpha_ref", "alpha", "u", derivative_on, name="pitch")
+    pid = pid_state_space(pitch_gains, PITCH_SIGN, "alpha_ref", "alpha", "u", derivative_on, name="pitch")
     sys = ct.interconnect([bp, pid], inplist=["alpha_ref"], outlist=["v"], inputs=["alpha_ref"],
                           outputs=["v"], name="velocity_plant", check_unused=False)
     # interconnect prefixes state names with the subsystem name; keep the physical ones plain
@@ -409,8 +341,8 @@ def closed_loop(loop: Loop, gains: PIDGains, derivative_on: str = "measurement")
     Internal: every state of plant and PID is kept (no cancellation), so its poles are
     the true closed-loop eigenvalues, hidden modes included.
     """
-    pid = pid_controller(gains, loop.sign, loop.setpoint, loop.measurement, loop.command, derivative_on,
-                         name=f"{loop.name}_pid")
+    pid = pid_state_space(gains, loop.sign, loop.setpoint, loop.measurement, loop.command, derivative_on,
+                          name=f"{loop.name}_pid")
     plant = ct.ss(loop.plant.A, loop.plant.B, loop.plant.C, loop.plant.D,
                   states=list(loop.plant.state_labels), inputs=[loop.command], outputs=[loop.measurement],
                   name=f"{loop.name}_plant")

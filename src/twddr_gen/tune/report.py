@@ -25,7 +25,9 @@ from matplotlib.figure import Figure
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
-from ..linear.analysis import DISTURBANCE_PULSES, LoopAnalysis, frequency_grid
+from ..linear.analysis import DISTURBANCE_PULSES, LoopAnalysis
+from ..linear.margins import frequency_grid
+from ..linear.transfer import dc_limit
 from ..linear.design import Design, TargetCheck, Targets
 from ..params import Params
 from ..sim.metrics import compute_metrics
@@ -161,15 +163,16 @@ def _root_locus(ax, a: LoopAnalysis, zoom: float | None) -> None:
         ax.plot(loci.real, loci.imag, color="0.55", lw=0.9)
     except Exception:  # pragma: no cover - a locus that python-control cannot sort
         pass
-    ax.plot(a.L.poles.real, a.L.poles.imag, "x", color="k", ms=7, label="open-loop poles")
-    if a.L.zeros.size:
-        ax.plot(a.L.zeros.real, a.L.zeros.imag, "o", mfc="none", color="k", ms=7, label="open-loop zeros")
+    open_poles, open_zeros = a.L.poles(), a.L.zeros()
+    ax.plot(open_poles.real, open_poles.imag, "x", color="k", ms=7, label="open-loop poles")
+    if open_zeros.size:
+        ax.plot(open_zeros.real, open_zeros.imag, "o", mfc="none", color="k", ms=7, label="open-loop zeros")
     cl = a.poles
     ax.plot(cl.real, cl.imag, "s", color="tab:red" if not a.stable else "tab:blue", ms=6,
             label="closed-loop poles (current gains)")
     ax.axvline(0.0, color="k", lw=0.6)
     ax.axhline(0.0, color="k", lw=0.6)
-    pts = np.concatenate([cl, a.L.poles, a.L.zeros])
+    pts = np.concatenate([cl, open_poles, open_zeros])
     if zoom is None:
         r = float(np.max(np.abs(pts))) * 1.15 if pts.size else 1.0
     else:
@@ -240,8 +243,8 @@ def loop_figures(analyses: Sequence[LoopAnalysis], out_dir: Path, loop: str) -> 
             ax_m.annotate(f"GM {20 * math.log10(k):+.1f} dB\n@ {w180:.3g} rad/s", (w180, mag), fontsize=7,
                           color=color, xytext=(5, -20), textcoords="offset points")
         if m.gm_down is not None and m.w_gm_down == 0.0:
-            ax_m.annotate(f"{a.label}: GM down {m.gm_down_db:.1f} dB at w = 0 (L(0) = {L.dc():.3g})",
-                          (w[0], 20 * math.log10(abs(L.dc()))), fontsize=7, color=color,
+            ax_m.annotate(f"{a.label}: GM down {m.gm_down_db:.1f} dB at w = 0 (L(0) = {dc_limit(L):.3g})",
+                          (w[0], 20 * math.log10(abs(dc_limit(L)))), fontsize=7, color=color,
                           xytext=(5, 8), textcoords="offset points")
     ax_m.axhline(0.0, color="k", lw=0.6)
     ax_p.axhline(-180.0, color="k", lw=0.6)
