@@ -66,8 +66,8 @@ def check_targets(a: LoopAnalysis, targets: Targets, pitch: LoopAnalysis | None 
         ok = m.gm_up_db >= targets.gm_db
         out.append(TargetCheck(name, "gain margin up", ok, f"GM up{sfx} {_fmt(m.gm_up_db)} dB (target >= {_fmt(targets.gm_db)})",
                                max(0.0, (targets.gm_db - m.gm_up_db) / targets.gm_db)))
-    if m.gm_down is not None:
-        down = m.gm_down_db
+    down = m.gm_down_db
+    if down is not None:
         ok = down <= -targets.gm_db
         out.append(TargetCheck(name, "gain margin down", ok,
                                f"GM down{sfx} {_fmt(down)} dB (target <= {_fmt(-targets.gm_db)})",

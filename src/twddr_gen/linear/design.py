@@ -67,7 +67,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import control as ct
 import numpy as np
@@ -182,7 +182,7 @@ class _Evaluator:
         wy = min(cap, float(mags.min())) if mags.size else cap
         self.t_yaw = np.linspace(0.0, 25.0 / wy, 400)
 
-    def gains(self, log_gains: Sequence[float]) -> PIDGains:
+    def gains(self, log_gains: Sequence[float] | np.ndarray) -> PIDGains:
         """PID gains from log-gains ``(ln K_P, ln K_I, ln K_D)`` with the held filter."""
         k = np.exp(np.clip(np.asarray(log_gains, float), -40.0, 40.0))
         return PIDGains(float(k[0]), float(k[1]), float(k[2]), self.derivative_filter_s)
@@ -197,14 +197,15 @@ class _Evaluator:
         elif m.gain_crossovers:
             v["phase margin"] = max(0.0, (tg.pm_deg - m.pm) / tg.pm_deg)
         v["gain margin up"] = max(0.0, (tg.gm_db - m.gm_up_db) / tg.gm_db) if math.isfinite(m.gm_up) else 0.0
-        if m.gm_down is not None and m.gm_down > 0:
-            v["gain margin down"] = max(0.0, (tg.gm_db + m.gm_down_db) / tg.gm_db)
+        down_db = m.gm_down_db
+        if down_db is not None and m.gm_down is not None and m.gm_down > 0:
+            v["gain margin down"] = max(0.0, (tg.gm_db + down_db) / tg.gm_db)
         v["peak sensitivity"] = max(0.0, (m.ms - tg.ms) / (tg.ms - 1.0))
         wc = m.crossover
         v["crossover limit"] = max(0.0, math.log(wc / cap)) if math.isfinite(wc) else 0.0
         part.metrics.update(pm=m.pm, gm_up_db=m.gm_up_db, ms=m.ms, crossover=wc,
                             lowest_crossover=m.lowest_crossover,
-                            gm_down_db=m.gm_down_db if m.gm_down is not None else math.nan)
+                            gm_down_db=math.nan if down_db is None else down_db)
         part.margins = m
         return m
 
@@ -346,7 +347,7 @@ class Design:
     pitch: LoopDesign
     velocity: LoopDesign
     yaw_rate: LoopDesign
-    stage_gains: dict[str, LoopGains | PIDGains] = field(default_factory=dict)
+    stage_gains: Mapping[str, LoopGains | PIDGains] = field(default_factory=dict)
 
     @property
     def loops(self) -> tuple[LoopDesign, LoopDesign, LoopDesign]:

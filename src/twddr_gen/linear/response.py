@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -62,10 +63,11 @@ class StepMetrics:
                            info["SteadyStateValue"], info["Peak"])
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray, yfinal: float, threshold: float = 0.02,
+def step_metrics(t: np.ndarray, y: np.ndarray, yfinal: float | np.ndarray, threshold: float = 0.02,
                  rise_limits: tuple[float, float] = (0.1, 0.9)) -> StepMetrics:
     """Step metrics of a sampled response, exactly as ``control.step_info`` computes them."""
     y = np.asarray(y, dtype=float)
+    yfinal = float(yfinal)
     if not (math.isfinite(yfinal) and yfinal != 0.0):
         return StepMetrics(math.nan, math.nan, math.nan, math.nan, yfinal, float(np.max(np.abs(y))))
     sgn = math.copysign(1.0, yfinal)
@@ -94,6 +96,8 @@ class ModalResponse:
     def __init__(self, A: np.ndarray) -> None:
         self.A = np.atleast_2d(np.asarray(A, dtype=float))
         n = self.A.shape[0]
+        self.lam: np.ndarray
+        self.V: np.ndarray
         self.lam, self.V = np.linalg.eig(self.A) if n else (np.zeros(0, complex), np.zeros((0, 0)))
         self.diagonalizable = bool(n == 0 or np.linalg.cond(self.V) < MAX_EIGVEC_CONDITION)
         self.scale = max(1.0, float(np.max(np.abs(self.lam)))) if n else 1.0
@@ -107,7 +111,7 @@ class ModalResponse:
         return (C @ self.V) * np.linalg.solve(self.V, np.asarray(b, dtype=complex))
 
     def step(self, b: np.ndarray, C: np.ndarray, d: np.ndarray | float, t: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
+             ) -> tuple[np.ndarray, Any]:
         """Unit-step response from rest and its final value.
 
         Parameters

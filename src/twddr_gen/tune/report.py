@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
+from ..controllers.pid import PIDGains
 from ..linear.analysis import DISTURBANCE_PULSES, LoopAnalysis
 from ..linear.margins import frequency_grid
 from ..linear.transfer import dc_limit
@@ -328,6 +329,7 @@ def _summary(result: TuneResult) -> list[str]:
         if a.sampled_radius >= 1.0:
             extra = f"; **unstable when sampled at {a.sample_time_s * 1e3:g} ms** (|z| = {a.sampled_radius:.3g})"
         st = a.step
+        assert st is not None, "a stable loop has a step response"
         lines.append(f"- **{a.loop.name}**, {result.baseline_label} gains: stable, PM {_f(m.pm)} deg at "
                      f"{_f(m.w_pm)} rad/s, {', '.join(gm) or 'no finite GM'}, Ms {_f(m.ms)}; step: rise "
                      f"{_f(st.rise_time)} s, settling {_f(st.settling_time)} s, overshoot {_f(st.overshoot)} %"
@@ -441,7 +443,7 @@ def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
     if st:
         lines.append("Intermediate stages: " + "; ".join(
             f"{k}: ({_f(g.kp, 4)}, {_f(g.ki, 4)}, {_f(g.kd, 4)})" for k, g in st.items()
-            if hasattr(g, "kp")) + ".")
+            if isinstance(g, PIDGains)) + ".")
         lines.append("")
     if result.seconds:
         lines.append("Run time: " + ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items()) + ".")
