@@ -6,23 +6,25 @@ from pathlib import Path
 
 import pytest
 
-from twddr_gen.config.profiles import BUILTIN_PROFILES
-from twddr_gen.measured import BEGIN, END, closed_loop_rows, closed_loop_table, main, replace_block
+from twddr_gen.measured import main, markers, measured_blocks, replace_block
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_readme_table_comes_from_the_runs():
-    """Rerun both profiles' Section 7 (seed 0, about 3 s with the C fast path) and compare
-    the table cell by cell with the README's: a figure the code no longer gives fails here."""
+def test_readme_tables_come_from_the_runs():
+    """Rerun both profiles' Section 7 (seed 0) and the recommended profile's limits map
+    (about 6 s with the C fast path) and compare each table line by line with the
+    README's: a figure the code no longer gives fails here."""
     text = README.read_text(encoding="utf-8")
-    block = text.split(BEGIN, 1)[1].split(END, 1)[0].strip().splitlines()
-    fresh = closed_loop_table({name: closed_loop_rows(name) for name in BUILTIN_PROFILES})
-    assert block == fresh, "README.md's measured table is stale: run python -m twddr_gen.measured"
+    for name, fresh in measured_blocks().items():
+        begin, end = markers(name)
+        block = text.split(begin, 1)[1].split(end, 1)[0].strip().splitlines()
+        assert block == fresh, f"README.md's {name} table is stale: run python -m twddr_gen.measured"
 
 
 def test_replace_block_needs_the_markers(tmp_path, capsys):
-    assert replace_block(f"a\n{BEGIN}\nold\n{END}\nb\n", ["new"]) == f"a\n{BEGIN}\nnew\n{END}\nb\n"
+    begin, end = markers("x")
+    assert replace_block(f"a\n{begin}\nold\n{end}\nb\n", "x", ["new"]) == f"a\n{begin}\nnew\n{end}\nb\n"
     f = tmp_path / "R.md"
     f.write_text("no markers\n")
     assert main(["--readme", str(f)]) == 2

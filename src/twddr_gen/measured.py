@@ -1,17 +1,22 @@
 """``python -m twddr_gen.measured``: the README's measured tables, made from runs.
 
 The README quotes closed-loop results; a number typed by hand goes stale the moment the
-code changes. This command runs every Section 7 scenario with each shipped profile
-(seed 0 of each profile, as ``make demo``) and writes the table between the README's
-markers ``<!-- measured:closed-loop:begin -->`` and ``<!-- measured:closed-loop:end -->``.
-``tests/test_measured.py`` reruns the same runs and fails when the README's table differs,
-so the README cannot quote a number no run gave.
+code changes. This command makes the README's two measured tables from runs and writes
+each between its markers:
+
+* ``closed-loop``: every Section 7 scenario with each shipped profile (seed 0 of each
+  profile, as ``make demo``);
+* ``limits-map``: the limits map of the ``recommended`` profile at the torque limits
+  :data:`README_TORQUE_LIMITS_NM` (the map ``make demo`` draws).
+
+``tests/test_measured.py`` reruns the same runs and fails when a table differs, so the
+README cannot quote a number no run gave.
 
 Usage::
 
     python -m twddr_gen.measured [--readme README.md] [--check]
 
-``--check`` writes nothing and exits 1 when the README's table is stale.
+``--check`` writes nothing and exits 1 when a table of the README is stale.
 """
 
 from __future__ import annotations
@@ -22,14 +27,24 @@ from typing import Any, Sequence
 
 from ._cli import Parser, UsageError, fail
 from .config.profiles import BUILTIN_PROFILES, load_profile
+from .sim.impulse import CRITERIA, KINDS
+from .sim.limits import LimitsMap, limits_map
 from .sim.metrics import compute_metrics
 from .sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 
-__all__ = ["BEGIN", "END", "closed_loop_rows", "closed_loop_table", "replace_block", "main"]
+__all__ = ["README_TORQUE_LIMITS_NM", "markers", "closed_loop_rows", "closed_loop_table", "limits_table",
+           "measured_blocks", "replace_block", "main"]
 
 PROG = "python -m twddr_gen.measured"
-BEGIN = "<!-- measured:closed-loop:begin (python -m twddr_gen.measured; do not edit) -->"
-END = "<!-- measured:closed-loop:end -->"
+#: The torque limits of the README's limits map [N m per wheel] (None: no limit), as ``make demo``.
+README_TORQUE_LIMITS_NM: tuple[float | None, ...] = (2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, None)
+_CRITERION_TEXT = {"upright": "upright", "grounded": "upright, no wheel lifts", "grip": "no lift and no slip"}
+
+
+def markers(name: str) -> tuple[str, str]:
+    """The begin and end marker lines of the README block ``name``."""
+    return (f"<!-- measured:{name}:begin (python -m twddr_gen.measured; do not edit) -->",
+            f"<!-- measured:{name}:end -->")
 
 
 def _g(x: Any, digits: int = 3) -> str:
@@ -76,18 +91,40 @@ def closed_loop_table(results: dict[str, list[tuple[str, dict[str, Any]]]]) -> l
     return lines
 
 
-def replace_block(text: str, block: list[str]) -> str:
-    """``text`` with the lines between :data:`BEGIN` and :data:`END` replaced by ``block``."""
-    if BEGIN not in text or END not in text:
-        raise UsageError(f"the README has no block {BEGIN!r} ... {END!r}; add the two marker lines")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    return head + BEGIN + "\n" + "\n".join(block) + "\n" + END + tail
+def limits_table(result: LimitsMap) -> list[str]:
+    """Markdown: one column per torque limit, one row per impulse kind and survival criterion."""
+    heads = ["none" if lim is None else f"{lim:g}" for lim in result.torque_limits_Nm]
+    lines = ["| torque limit per wheel [N m] | " + " | ".join(heads) + " |",
+             "|---|" + "---|" * len(heads)]
+    for kind in KINDS:
+        what, unit = ("force impulse", "N") if kind == "force" else ("yaw-torque impulse", "N m")
+        for criterion in result.criteria:
+            cells = [s.text for s in result.searches[(kind, criterion)]]
+            lines.append(f"| {what}, {_CRITERION_TEXT[criterion]} [{unit}] | " + " | ".join(cells) + " |")
+    return lines
+
+
+def measured_blocks() -> dict[str, list[str]]:
+    """Every README block, from fresh runs."""
+    results = {name: closed_loop_rows(name) for name in BUILTIN_PROFILES}
+    settings = load_profile("recommended").settings
+    lmap = limits_map(README_TORQUE_LIMITS_NM, settings, criteria=CRITERIA)
+    return {"closed-loop": closed_loop_table(results), "limits-map": limits_table(lmap)}
+
+
+def replace_block(text: str, name: str, block: list[str]) -> str:
+    """``text`` with the lines between block ``name``'s markers replaced by ``block``."""
+    begin, end = markers(name)
+    if begin not in text or end not in text:
+        raise UsageError(f"the README has no block {begin!r} ... {end!r}; add the two marker lines")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return head + begin + "\n" + "\n".join(block) + "\n" + end + tail
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (0 done or current, 1 stale with --check, 2 bad input)."""
-    p = Parser(prog=PROG, description="Write the README's measured closed-loop table from fresh runs.")
+    p = Parser(prog=PROG, description="Write the README's measured tables from fresh runs.")
     p.add_argument("--readme", default="README.md", metavar="FILE", help="the README to update (default README.md)")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the table is stale")
     try:
@@ -97,22 +134,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise UsageError(f"--readme {path}: cannot read ({exc.strerror}); check the path") from None
-        replace_block(text, [])  # markers present?
+        for name in ("closed-loop", "limits-map"):
+            replace_block(text, name, [])  # markers present?
     except UsageError as exc:
         return fail(PROG, str(exc))
-    results = {name: closed_loop_rows(name) for name in BUILTIN_PROFILES}
-    new = replace_block(text, closed_loop_table(results))
+    new = text
+    for name, block in measured_blocks().items():
+        new = replace_block(new, name, block)
     if args.check:
         if new != text:
-            print(f"{PROG}: {path}'s measured table is stale; run: {PROG} --readme {path}", file=sys.stderr)
+            print(f"{PROG}: {path}'s measured tables are stale; run: {PROG} --readme {path}", file=sys.stderr)
             return 1
-        print(f"{path}: measured table is current")
+        print(f"{path}: measured tables are current")
         return 0
     if new != text:
         tmp = path.with_name(f".{path.name}.tmp")
         tmp.write_text(new, encoding="utf-8")
         tmp.replace(path)
-    print(f"wrote the measured table of {path} ({len(SCENARIO_IDS) * len(results)} runs)")
+    print(f"wrote the measured tables of {path}")
     return 0
 
 
