@@ -11,7 +11,8 @@
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
-#   make figures          make demo, then copy the README's figures to docs/figures/
+#   make figures          make demo, copy the README's figures to docs/figures/, rewrite its measured tables
+#   make docs             docs/CONFIGURATION.md from the setting declarations
 #   make clean            remove the venv, build files and out/
 
 PYTHON ?= python3
@@ -20,7 +21,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: venv derive check-generated check-install test lint typecheck contract bench bench-derive demo figures clean
+.PHONY: docs venv derive check-generated check-install test lint typecheck contract bench bench-derive demo figures clean
 
 venv: $(STAMP)
 
@@ -88,6 +89,10 @@ figures: demo
 	@mkdir -p docs/figures
 	@for f in $(FIGURES); do cp out/$$f docs/figures/$$(echo $$f | tr / _); done
 	@echo "copied $(words $(FIGURES)) figures to docs/figures/"
+	$(PY) -m twddr_gen.measured --readme README.md
+
+docs: $(STAMP)
+	$(PY) -m twddr_gen.config > docs/.CONFIGURATION.md.tmp && mv docs/.CONFIGURATION.md.tmp docs/CONFIGURATION.md
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache
