@@ -81,7 +81,7 @@ def test_code_gets_the_same_validation_as_files():
 def test_configuration_doc_is_generated_from_the_declarations():
     committed = (ROOT / "docs" / "CONFIGURATION.md").read_text(encoding="utf-8")
     assert committed == configuration_markdown(), \
-        "docs/CONFIGURATION.md is stale: run python -m twddr_gen.config > docs/CONFIGURATION.md"
+        "docs/CONFIGURATION.md is stale: run make docs"
     for key in ("`m`", "`pitch.kp`", "`planner.rho_x`", "`actuator.torque_limit_Nm`", "`simulation.seed`",
                 "`tune.pm_deg`", "`run_lengths.force_s`"):
         assert key in committed

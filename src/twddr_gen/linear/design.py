@@ -217,6 +217,28 @@ class _Evaluator:
         part.violations["sampled stability"] = max(0.0, (rho - (1.0 - 1e-7)) * 1e3)
         part.metrics["sampled_radius"] = rho
 
+    @staticmethod
+    def _time_costs(part: _Part, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, t: np.ndarray,
+                    disturbance_b: np.ndarray, impulse: bool = False
+                    ) -> tuple[ModalResponse, np.ndarray, float] | None:
+        """The set-point and disturbance ITAE costs of one closed loop, into ``part``.
+
+        The disturbance enters through ``disturbance_b`` (plant states; zeros on the PID's)
+        as a unit step, or as a unit impulse when ``impulse``. Returns the modal response,
+        the set-point step and its final value, or None (and ``part.unstable`` set) when
+        the step has no finite non-zero final value.
+        """
+        md = ModalResponse(A)
+        y, yf = md.step(B[:, 0], C[0], float(D[0, 0]), t)
+        if not (math.isfinite(yf) and yf != 0.0):
+            part.unstable = 1e3
+            return None
+        part.log_costs["setpoint"] = math.log(_itae(t, 1.0 - y / yf) / t[-1] ** 2)
+        bd = np.concatenate([disturbance_b, np.zeros(A.shape[0] - disturbance_b.size)])
+        yd = md.impulse(bd, C[0], t) if impulse else md.step(bd, C[0], 0.0, t)[0]
+        part.log_costs["disturbance"] = math.log(_itae(t, yd))
+        return md, y, yf
+
     # -- the three loops
     def pitch_part(self, ga: PIDGains, cap: float) -> _Part:
         part = _Part()
@@ -226,15 +248,11 @@ class _Evaluator:
             return part
         self._freq(part, L, cap)
         A, B, C, D = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
-        md = ModalResponse(A)
         t = self.t_pitch
-        y, yf = md.step(B[:, 0], C[0], float(D[0, 0]), t)
-        if not (math.isfinite(yf) and yf != 0.0):
-            part.unstable = 1e3
+        response = self._time_costs(part, A, B, C, D, t, self.force_column, impulse=True)
+        if response is None:
             return part
-        part.log_costs["setpoint"] = math.log(_itae(t, 1.0 - y / yf) / t[-1] ** 2)
-        bd = np.concatenate([self.force_column, np.zeros(A.shape[0] - self.force_column.size)])
-        part.log_costs["disturbance"] = math.log(_itae(t, md.impulse(bd, C[0], t)))
+        md, y, yf = response
         # a 1.8 % band in the search: settling time jumps where a ripple touches the band edge
         sm = step_metrics(t, y, yf, threshold=SEARCH_SETTLING_BAND)
         ts = sm.settling_time if math.isfinite(sm.settling_time) else 2.0 * t[-1]
@@ -261,16 +279,11 @@ class _Evaluator:
         lim = pitch_lowest_crossover / self.targets.crossover_ratio
         part.violations["crossover ratio"] = max(0.0, math.log(wc / lim)) if math.isfinite(wc) else 0.0
         A, B, C, D = closed_loop_matrices(Aa, Ba, cv, gv, VELOCITY_SIGN)
-        md = ModalResponse(A)
         t = self.t_vel
-        y, yf = md.step(B[:, 0], C[0], float(D[0, 0]), t)
-        if not (math.isfinite(yf) and yf != 0.0):
-            part.unstable = 1e3
+        response = self._time_costs(part, A, B, C, D, t, self.force_column)
+        if response is None:
             return part
-        part.log_costs["setpoint"] = math.log(_itae(t, 1.0 - y / yf) / t[-1] ** 2)
-        bd = np.concatenate([self.force_column, np.zeros(A.shape[0] - self.force_column.size)])
-        yd, _ = md.step(bd, C[0], 0.0, t)
-        part.log_costs["disturbance"] = math.log(_itae(t, yd))
+        md, y, yf = response
         part.metrics["settling"] = step_metrics(t, y, yf).settling_time
         self._sampled(part, self.pitch_sampled, self.cascade_measurements,
                       [(gv, VELOCITY_SIGN), (ga, PITCH_SIGN)], md.hidden_origin())
@@ -285,16 +298,11 @@ class _Evaluator:
         self._freq(part, L, self.targets.crossover_limit)
         p = self.yaw.plant
         A, B, C, D = closed_loop_matrices(p.A, p.B, p.C, gy, self.yaw.sign)
-        md = ModalResponse(A)
         t = self.t_yaw
-        y, yf = md.step(B[:, 0], C[0], float(D[0, 0]), t)
-        if not (math.isfinite(yf) and yf != 0.0):
-            part.unstable = 1e3
+        response = self._time_costs(part, A, B, C, D, t, np.asarray(self.yaw.disturbance_b, float))
+        if response is None:
             return part
-        part.log_costs["setpoint"] = math.log(_itae(t, 1.0 - y / yf) / t[-1] ** 2)
-        bd = np.concatenate([np.asarray(self.yaw.disturbance_b, float), np.zeros(A.shape[0] - 1)])
-        yd, _ = md.step(bd, C[0], 0.0, t)
-        part.log_costs["disturbance"] = math.log(_itae(t, yd))
+        md, y, yf = response
         part.metrics["settling"] = step_metrics(t, y, yf).settling_time
         self._sampled(part, self.yaw_sampled, self.yaw_sampled.measurements, [(gy, self.yaw.sign)],
                       md.hidden_origin())
