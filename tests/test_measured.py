@@ -34,11 +34,18 @@ def test_replace_block_needs_the_markers(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("stale", [True, False])
-def test_check_mode_writes_nothing(tmp_path, stale, capsys):
+def test_check_mode_writes_nothing(tmp_path, stale, monkeypatch):
+    import twddr_gen.measured as measured
+
+    blocks = {"closed-loop": ["| a |"], "limits-map": ["| b |"]}
+    monkeypatch.setattr(measured, "measured_blocks", lambda: blocks)  # the runs are tested above
+    text = "intro\n"
+    for name, lines in blocks.items():
+        begin, end = markers(name)
+        text += f"{begin}\n{'| old |' if stale else lines[0]}\n{end}\n"
     f = tmp_path / "R.md"
-    text = README.read_text(encoding="utf-8")
-    if stale:
-        text = text.replace("| 7.1 | recommended | upright |", "| 7.1 | recommended | FELL |")
     f.write_text(text)
     assert main(["--readme", str(f), "--check"]) == (1 if stale else 0)
     assert f.read_text() == text
+    assert main(["--readme", str(f)]) == 0
+    assert "| old |" not in f.read_text() and "| a |" in f.read_text()
