@@ -13,7 +13,7 @@ __all__ = ["Targets"]
 
 @dataclass(frozen=True)
 class Targets:
-    """Design targets (defaults: issue 4), all checked by :func:`check_targets`.
+    """Design targets of the tuner, all checked by :func:`check_targets`.
 
     Parameters
     ----------

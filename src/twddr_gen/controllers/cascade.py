@@ -17,7 +17,7 @@ Every loop forms :math:`e = r - y` and uses the positive gains of Table 1:
     u &= -\mathrm{PID}_\alpha(\alpha_{ref} - \alpha), \\
     \varphi &= +\mathrm{PID}_{\dot\theta}(\dot\theta_{ref} - \dot\theta), \\
     \tau_L &= (u - \varphi)/2, \qquad \tau_R = (u + \varphi)/2
-    \quad\text{(CONVENTIONS.md: } u = \tau_L + \tau_R,\ \varphi = \tau_R - \tau_L).
+    \quad\text{(so } u = \tau_L + \tau_R,\ \varphi = \tau_R - \tau_L).
 
 The minus sign on the pitch loop is physics, not a choice: :math:`\alpha > 0` leans the
 body forward, and the wheels must then be driven forward (:math:`u > 0`) to get back

@@ -387,9 +387,9 @@ class PID:
 
         Notes
         -----
-        About 0.3 us a sample: the constants are precomputed and the
-        :class:`PIDTerms` record is built only when :attr:`last_terms` is read, which is
-        what lets a closed loop in Python run hundreds of times faster than real time.
+        The constants are precomputed and the :class:`PIDTerms` record is built only
+        when :attr:`last_terms` is read, so that a closed loop in Python stays fast
+        (``make bench`` measures it).
         """
         r = float(setpoint)
         y = float(measurement)

@@ -1,7 +1,7 @@
 r"""The design targets checked on a full loop analysis, each as one line a reader can act on.
 
 :func:`check_targets` reads a :class:`twddr_gen.linear.analysis.LoopAnalysis` and the
-:class:`twddr_gen.config.targets.Targets` (defaults of issue 4: PM >= 45 deg, GM >= 6 dB
+:class:`twddr_gen.config.targets.Targets` (defaults: PM >= 45 deg, GM >= 6 dB
 both ways where they exist, Ms <= 2, crossover limit and ratio, pitch settling < 1 s,
 sampled stability) and returns one :class:`TargetCheck` per target that applies.
 """

@@ -53,7 +53,7 @@ zero, and the best velocity loop behind it crosses over at 0.035 rad/s (settling
 about 4 minutes). Holding the pitch crossover near :math:`r z` and refining both loops
 together gives a velocity crossover near 2 rad/s with every target met.
 
-Targets (:class:`Targets`, defaults of issue 4): phase margin >= 45 deg; gain margins
+Targets (:class:`Targets`, defaults): phase margin >= 45 deg; gain margins
 >= 6 dB both ways where they exist (upward, and downward for the open-loop unstable
 pitch plant); Ms <= 2; pitch crossover >= 5 x velocity crossover; pitch settling < 1 s;
 and three that make the continuous design hold for the sampled controller: PM, GM and Ms

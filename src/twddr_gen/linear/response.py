@@ -12,9 +12,8 @@ from rest of :math:`\dot x = A x + B u`, :math:`y = C x + D u`, by modal decompo
 with :math:`(e^{\lambda t}-1)/\lambda \to t` for an eigenvalue at the origin (within
 :data:`ORIGIN_EIG_RTOL` of the largest). Why not ``control.step_response``: the design
 search evaluates thousands of candidates with two or three responses each, and on the
-velocity closed loop (7 states, 500 points) ``control.step_response`` took about ten
-times as long as the modal form when this was written (measured on the development
-machine; not a promise); the modal form also gives the exact final value. The two agree
+velocity closed loop (7 states, 500 points) ``control.step_response`` is several times
+slower than the modal form, and the modal form also gives the exact final value. The two agree
 to 1e-9 (``tests/test_tune_analysis.py``). A defective :math:`A` (ill-conditioned
 eigenvectors) falls back to exact zero-order-hold stepping on the uniform grid.
 

@@ -1,4 +1,4 @@
-"""PID loop analysis and design for the three loops of paper Fig. 9 (issue 4).
+"""PID loop analysis and design for the three loops of paper Fig. 9.
 
 Modules
 -------
