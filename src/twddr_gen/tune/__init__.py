@@ -13,11 +13,11 @@ report
 __main__
     The CLI, ``python -m twddr_gen.tune``.
 
-Programmatic use::
+Programmatic use:
 
-    from twddr_gen.tune import run_tune, write_outputs, Section
-    result = run_tune()                              # Table 1 params and gains
-    write_outputs(result, "out/tune", extra_sections=[Section("Title", "markdown")])
+>>> from twddr_gen.tune import run_tune, write_outputs, Section
+>>> result = run_tune()                              # doctest: +SKIP (Table 1 params and gains)
+>>> write_outputs(result, "out/tune", extra_sections=[Section("Title", "markdown")])  # doctest: +SKIP
 """
 
 from __future__ import annotations
