@@ -36,7 +36,7 @@ twddr_gen.schema.SettingError: V_max = -1 V must be positive
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, Field, dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, Iterator, Mapping
 
 __all__ = [
@@ -326,6 +326,9 @@ def read(cls: type, data: Mapping[str, Any], *, table: str = "", complete: bool 
             continue
         tables = [f"[{prefix}{t}]" for t in (*other_tables, *sections, *([scalars_table] if scalars_table else []))]
         if isinstance(value, dict):
+            if not tables:
+                raise SettingError(f"[{prefix}{key}]", f"is an unknown table; [{table}] holds keys only: "
+                                   f"{', '.join(own)}")
             raise SettingError(f"[{prefix}{key}]", f"is an unknown table; valid tables are {', '.join(tables)}")
         if scalars_table or not own:
             raise SettingError(f"{prefix}{key}", f"= {_shown(value)} is not in a table; put it under the "
@@ -422,8 +425,3 @@ def _rows(cls: type, table: str, scalars_table: str | None = None) -> list[str]:
     for f, sub in sections_of(cls):
         out += _rows(sub, prefix + f.name)
     return out
-
-
-def is_settings_class(cls: Any) -> bool:
-    """True for a dataclass with at least one declared setting or section."""
-    return is_dataclass(cls) and any(True for _ in settings_of(cls)) or any(True for _ in sections_of(cls))
