@@ -46,7 +46,7 @@ THIRD_PARTY = {
     "config": {"numpy"},
     "sim": {"numpy", "scipy"},
     "linear": {"numpy", "scipy", "control"},
-    "commands": {"numpy", "scipy", "control", "matplotlib"},
+    "commands": {"numpy", "scipy", "control", "matplotlib", "distributed", "dask"},
 }
 FORBIDDEN_STDLIB = {
     "foundation": {"ctypes"},

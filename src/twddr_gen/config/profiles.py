@@ -15,7 +15,8 @@ and optional design targets for the tuner. Two ship with the package
 File layout: ``[profile]`` (``name``, ``description``), the sections of
 :class:`~twddr_gen.config.settings.SimSettings` as tables of their names (``[gains.pitch]``,
 ``[planner]``, ``[actuator]``, ...), its scalar settings under ``[simulation]``, and the
-tuner's targets under ``[tune]``. Every key, its type, unit, default and bounds are in
+tuner's targets under ``[tune]``, the robot's uncertainty for a robustness study under
+``[uncertainty]`` (:mod:`twddr_gen.config.uncertainty`). Every key, its type, unit, default and bounds are in
 docs/CONFIGURATION.md, generated from the declarations (``python -m twddr_gen.config``).
 A missing table or key takes the ``paper`` value; an unknown one is an error. Optional
 limits are off when their key is absent (TOML has no null). If ``[gains]`` is present it
@@ -38,6 +39,7 @@ from ..schema import SettingError, read, settings_of, toml_lines, toml_value
 from .gains import gains_toml_lines
 from .settings import SCALARS_TABLE, SimSettings
 from .targets import Targets
+from .uncertainty import Uncertainty, UncertaintyError, uncertainty_from_mapping
 
 __all__ = [
     "BUILTIN_PROFILES",
@@ -60,7 +62,7 @@ DEFAULT_PROFILE = "paper"
 TUNE_KEYS: tuple[str, ...] = tuple(f.name for f, spec in settings_of(Targets) if spec.in_files)
 
 #: Tables of a profile besides those of :class:`SimSettings`.
-META_TABLE, TUNE_TABLE = "profile", "tune"
+META_TABLE, TUNE_TABLE, UNCERTAINTY_TABLE = "profile", "tune", "uncertainty"
 
 
 class ProfileError(ValueError):
@@ -84,6 +86,9 @@ class Profile:
         only those the file gives (the rest take :class:`Targets`' defaults).
     source : str
         Where it was read from (not compared, not written).
+    uncertainty : Uncertainty or None
+        The robot's distributions for a robustness study (``[uncertainty]``,
+        :mod:`twddr_gen.config.uncertainty`); None: the study's defaults.
     """
 
     name: str
@@ -91,11 +96,12 @@ class Profile:
     description: str = ""
     tune: dict[str, float] = field(default_factory=dict)
     source: str = field(default="", compare=False)
+    uncertainty: Uncertainty | None = None
 
     def replace_settings(self, **changes: Any) -> "Profile":
         """A copy whose settings have some fields changed (``gains=...``, ``seed=...``)."""
         return Profile(self.name, self.settings.replace(**changes), self.description, dict(self.tune),
-                       self.source)
+                       self.source, self.uncertainty)
 
 
 def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name: str | None = None) -> Profile:
@@ -116,7 +122,16 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
     """
     meta = data.get(META_TABLE, {})
     tune = data.get(TUNE_TABLE, {})
-    rest = {k: v for k, v in data.items() if k not in (META_TABLE, TUNE_TABLE)}
+    rest = {k: v for k, v in data.items() if k not in (META_TABLE, TUNE_TABLE, UNCERTAINTY_TABLE)}
+    uncertainty = None
+    if UNCERTAINTY_TABLE in data:
+        body = data[UNCERTAINTY_TABLE]
+        if not isinstance(body, dict):
+            raise ProfileError(f"{source}: uncertainty = {body!r} must be a table [uncertainty]")
+        try:
+            uncertainty = uncertainty_from_mapping(body, source)
+        except UncertaintyError as exc:
+            raise ProfileError(str(exc)) from None
     try:
         for table, body, keys in ((META_TABLE, meta, ("name", "description")), (TUNE_TABLE, tune, TUNE_KEYS)):
             if not isinstance(body, dict):
@@ -125,7 +140,7 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
                 if key not in keys:
                     raise SettingError(f"{table}.{key}", f"is not a {table} key; valid keys are {', '.join(keys)}")
         settings: SimSettings = read(SimSettings, rest, scalars_table=SCALARS_TABLE,
-                                     other_tables=(META_TABLE, TUNE_TABLE))
+                                     other_tables=(META_TABLE, TUNE_TABLE, UNCERTAINTY_TABLE))
         targets = read(Targets, tune, table=TUNE_TABLE)
         given = {k: getattr(targets, k) for k in TUNE_KEYS if k in tune}
     except SettingError as exc:
@@ -136,7 +151,7 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
         raise ProfileError(f"{source}: profile.name = {pname!r} must be a non-empty string")
     if not isinstance(desc, str):
         raise ProfileError(f"{source}: profile.description = {desc!r} must be a string")
-    return Profile(pname, settings, desc, given, source)
+    return Profile(pname, settings, desc, given, source, uncertainty)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, str, str | None]:
@@ -194,6 +209,8 @@ def format_profile(profile: Profile, comment: str | None = None) -> str:
     if profile.tune:
         lines += ["", f"[{TUNE_TABLE}]  # design targets of python -m twddr_gen.tune --profile"]
         lines += [f"{key} = {toml_value(float(profile.tune[key]))}" for key in TUNE_KEYS if key in profile.tune]
+    if profile.uncertainty is not None:
+        lines += ["", "# distributions of the robot for python -m twddr_gen.robust"] + profile.uncertainty.toml_lines()
     return "\n".join(lines) + "\n"
 
 

@@ -1,0 +1,141 @@
+"""``python -m twddr_gen.robust``: the command line of a robustness study.
+
+Usage::
+
+    python -m twddr_gen.robust [SCENARIO ...|all] [--runs N] [--seed S] [--profile P]
+                               [--params F] [--uncertainty F|none] [--scheduler ADDRESS]
+                               [--workers N] [--out DIR] [--quiet]
+
+Runs every scenario ``--runs`` times (run ``i`` of every scenario shares its disturbance
+seed and its sampled robot), on a LocalCluster of ``--workers`` processes or on the
+cluster at ``--scheduler``, and writes runs.csv, summary.json, report.md and the PNGs
+into ``--out`` (default ``out/robust``) at once. The robot's uncertainty: ``--uncertainty
+FILE``, else the profile's ``[uncertainty]``, else
+:data:`twddr_gen.config.uncertainty.DEFAULT_UNCERTAINTY`; ``--uncertainty none`` studies
+the disturbance seeds alone.
+
+Exit codes: 0 done; 2 bad input (one line on stderr, nothing written); 130 interrupted
+(nothing written).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+from .._cli import Parser, UsageError, fail
+from .._output import OutputError, check_output_folder
+from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile
+from ..config.uncertainty import DEFAULT_UNCERTAINTY, NO_UNCERTAINTY, Uncertainty, UncertaintyError, load_uncertainty
+from ..params import DEFAULT, ParamsError, load_params
+from ..sim.scenarios import SCENARIO_IDS
+from ..sim.study import plan_runs, summarize
+from .execute import SchedulerError, execute
+from .outputs import write_study
+
+__all__ = ["PROG", "main"]
+
+PROG = "python -m twddr_gen.robust"
+
+
+def _parser() -> Parser:
+    p = Parser(prog=PROG, description="Robustness of a profile: Monte-Carlo over disturbance seeds and the "
+               "robot's parameters, on Dask.")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO", help=f"{', '.join(SCENARIO_IDS)} or all (default all)")
+    p.add_argument("--runs", type=int, default=100, metavar="N", help="runs per scenario (default 100)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="study seed (default 0)")
+    p.add_argument("--profile", default=DEFAULT_PROFILE, metavar="P", help="paper (default), recommended or a file")
+    p.add_argument("--params", metavar="F", help="nominal robot (TOML; default Table 1)")
+    p.add_argument("--uncertainty", metavar="F|none", help="uncertainty file, or none (default: the profile's "
+                   "[uncertainty], else masses and lengths +-20 %%, c 0.3-1.5, body moments +-20 %%)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, tcp://host:port "
+                   "(default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--out", default="out/robust", metavar="DIR", help="output folder (default out/robust)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def _scenarios(names: Sequence[str]) -> list[str]:
+    if not names or list(names) == ["all"]:
+        return list(SCENARIO_IDS)
+    for n in names:
+        if n not in SCENARIO_IDS:
+            raise UsageError(f"unknown scenario {n!r}; give {', '.join(SCENARIO_IDS)}, all or roa")
+    return list(dict.fromkeys(names))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command; returns the exit code (module docstring)."""
+    try:
+        args = _parser().parse_args(argv)
+        scenarios = _scenarios(args.scenarios)
+        if args.runs < 1:
+            raise UsageError(f"--runs {args.runs} must be at least 1")
+        if args.seed < 0:
+            raise UsageError(f"--seed {args.seed} must be an integer >= 0")
+        if args.workers < 1:
+            raise UsageError(f"--workers {args.workers} must be at least 1")
+        check_output_folder(args.out)
+        profile = load_profile(args.profile)
+        nominal = load_params(args.params)[0] if args.params else DEFAULT
+        uncertainty: Uncertainty
+        if args.uncertainty == "none":
+            uncertainty, unc_text = NO_UNCERTAINTY, "none (disturbance seeds alone)"
+        elif args.uncertainty:
+            uncertainty, unc_text = load_uncertainty(args.uncertainty), str(args.uncertainty)
+        elif profile.uncertainty is not None:
+            uncertainty, unc_text = profile.uncertainty, f"the profile's [uncertainty] ({profile.name})"
+        else:
+            uncertainty, unc_text = DEFAULT_UNCERTAINTY, "the defaults (masses and lengths +-20 %, c 0.3-1.5 N m s/rad, " \
+                "body second moments +-20 %)"
+        t_plan = time.perf_counter()
+        runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
+        plan_s = time.perf_counter() - t_plan
+    except (UsageError, OutputError, ProfileError, ParamsError, UncertaintyError) as exc:
+        return fail(PROG, str(exc))
+
+    last = [0.0]
+
+    def progress(done: int, total: int, elapsed: float) -> None:
+        now = time.perf_counter()
+        if args.quiet or (now - last[0] < 1.0 and done < total):
+            return
+        last[0] = now
+        left = elapsed / done * (total - done) if done else float("nan")
+        print(f"[{elapsed:6.1f} s] {done}/{total} runs, about {left:.0f} s left", file=sys.stderr, flush=True)
+
+    try:
+        result = execute(runs, profile.settings, workers=args.workers, scheduler=args.scheduler, progress=progress)
+    except SchedulerError as exc:
+        return fail(PROG, str(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
+        return 130
+    summary = summarize(result.rows)
+    summary["study"] = {"wall_s": round(plan_s + result.wall_s, 3), "runs": len(result.rows),
+                        "workers": result.workers, "scheduler": result.scheduler, "chunks": result.chunks,
+                        "seed": args.seed, "runs_per_scenario": args.runs, "profile": profile.name,
+                        "uncertainty": unc_text, "sampled": list(uncertainty.names)}
+    profile_arg = args.profile if args.profile in ("paper", "recommended") else str(Path(args.profile))
+    sampled = list(runs[0].sampled) if runs and runs[0].sampled else []
+    try:
+        written = write_study(args.out, runs, result.rows, summary, sampled=sampled, profile_arg=profile_arg,
+                              title=f"Robustness of the `{profile.name}` profile: {args.runs} runs per scenario")
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        for sc in scenarios:
+            e = summary[sc]
+            lo, hi = e["upright_ci95"]
+            print(f"{sc:7s} upright {100 * e['upright_rate']:5.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]  "
+                  f"valid {100 * e['valid_rate']:5.1f} %" +
+                  (f"  held {100 * e['held_rate']:5.1f} %" if "held_rate" in e else ""))
+        print(f"wrote {len(written)} files to {args.out}/ ({len(result.rows)} runs in "
+              f"{summary['study']['wall_s']:.2f} s on {result.workers} workers)")
+    return 0

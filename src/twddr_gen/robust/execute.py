@@ -1,0 +1,119 @@
+"""Run a planned study on Dask: chunks of runs as tasks, on a LocalCluster or any cluster.
+
+One task holds many runs (scheduling costs about 2 ms a task here, one run of 7.1 about
+20 ms): :func:`chunk_size` aims at a few tasks per worker, so that the cluster stays busy
+to the end while the overhead stays small. The rows come back in the order of the plan,
+whatever the worker that ran a chunk or the order in which chunks finished; a worker
+that dies is replaced by its nanny and its chunk is rerun by the scheduler, so no
+finished run is lost (``tests/test_robust.py`` kills one).
+
+``LocalCluster`` starts its workers by spawning processes: the code that calls
+:func:`execute` must run under ``if __name__ == "__main__":`` (``python -m
+twddr_gen.robust`` does).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from distributed import Client, LocalCluster, as_completed
+
+from ..config.settings import SimSettings
+from ..sim.study import Run, chunks, run_chunk
+
+__all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "execute"]
+
+#: How long ``--scheduler ADDRESS`` may take to answer before it is a bad address [s].
+CONNECT_TIMEOUT_S = 5.0
+
+
+class SchedulerError(OSError):
+    """The scheduler at ``--scheduler`` did not answer; the message says what to do."""
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """What :func:`execute` returns: the rows in plan order and how they were made."""
+
+    rows: list[dict[str, Any]]
+    wall_s: float  #: from submitting the first chunk to the last row gathered [s]
+    workers: int
+    scheduler: str  #: "LocalCluster" or the address
+    chunks: int
+
+
+def chunk_size(n_runs: int, workers: int, per_worker: int = 4, most: int = 200) -> int:
+    """Runs per task: about ``per_worker`` tasks per worker, at most ``most`` runs each."""
+    return max(1, min(most, math.ceil(n_runs / max(1, workers * per_worker))))
+
+
+def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, scheduler: str | None = None,
+            progress: Callable[[int, int, float], None] | None = None,
+            task: Callable[[Sequence[Run], SimSettings], list[dict[str, Any]]] = run_chunk,
+            size: int | None = None) -> StudyRun:
+    """Run every run of ``runs`` on Dask; return their rows in the order of ``runs``.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        From :func:`twddr_gen.sim.study.plan_runs`.
+    settings : SimSettings
+        The profile's settings (each run replaces the seed).
+    workers : int
+        Worker processes of the LocalCluster (one thread each); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:port``) instead of a LocalCluster.
+    progress : callable, optional
+        ``progress(done_runs, total_runs, elapsed_s)`` after each finished chunk.
+    task : callable
+        What a worker runs on one chunk (the default; tests pass one that kills its worker).
+    size : int, optional
+        Runs per chunk (default :func:`chunk_size`).
+
+    Raises
+    ------
+    SchedulerError
+        ``scheduler`` did not answer within :data:`CONNECT_TIMEOUT_S`.
+    """
+    cluster: LocalCluster | None = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except (OSError, TimeoutError) as exc:
+            raise SchedulerError(f"--scheduler {scheduler} did not answer within {CONNECT_TIMEOUT_S:g} s "
+                                 f"({type(exc).__name__}); start one (`dask scheduler`, then `dask worker "
+                                 f"{scheduler}`) or leave --scheduler out for a LocalCluster") from None
+        label = scheduler
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
+        client = Client(cluster)
+        label = "LocalCluster"
+    try:
+        n_workers = len(client.scheduler_info()["workers"]) or workers
+        parts = chunks(runs, size or chunk_size(len(runs), n_workers))
+        settings_future = client.scatter(settings, broadcast=True)
+        t0 = time.perf_counter()
+        futures = client.map(task, parts, settings=settings_future, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[list[dict[str, Any]] | None] = [None] * len(parts)
+        done = 0
+        for future in as_completed(futures):
+            i = index[future.key]
+            results[i] = future.result()
+            done += len(parts[i])
+            if progress is not None:
+                progress(done, len(runs), time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    rows = [row for part in results if part is not None for row in part]
+    if len(rows) != len(runs):  # pragma: no cover - as_completed yields every future
+        raise RuntimeError(f"{len(runs) - len(rows)} runs came back without a result")
+    return StudyRun(rows, wall, n_workers, label, len(parts))
