@@ -11,6 +11,7 @@
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
+#   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster
 #   make figures          make demo, copy the README's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations
 #   make clean            remove the venv, build files and out/
@@ -21,7 +22,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: docs venv derive check-generated check-install test lint typecheck contract bench bench-derive demo figures clean
+.PHONY: docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
 
 venv: $(STAMP)
 
@@ -72,6 +73,9 @@ bench: $(STAMP)
 
 bench-derive: $(STAMP)
 	$(PY) -m derive.bench
+
+bench-robust: $(STAMP)
+	$(PY) -m twddr_gen.robust.bench
 
 # Both profiles side by side (out/paper, out/recommended, out/metrics.md), the tuning
 # reports (Table 1 vs designed; the recommended profile's design) and the limits map.

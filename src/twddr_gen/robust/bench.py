@@ -1,0 +1,58 @@
+"""``python -m twddr_gen.robust.bench`` (``make bench-robust``): the study's speed.
+
+1000 runs of 7.1 (10 s simulated each) with the ``recommended`` profile at nominal
+parameters through a LocalCluster of one worker per core: the study's own wall time
+(``summary.json``'s ``study.wall_s``: planning, running, gathering; not the cluster's
+start-up), the cost of one run in a worker, and the scheduling overhead (the wall time
+beyond the runs' own time divided over the workers). The README's table quotes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from typing import Sequence
+
+from ..config.profiles import load_profile
+from ..config.uncertainty import NO_UNCERTAINTY
+from ..params import DEFAULT
+from ..sim.study import plan_runs, run_chunk
+from .execute import execute
+
+__all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; prints the figures; returns 0."""
+    ap = argparse.ArgumentParser(prog="python -m twddr_gen.robust.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=1000, help="runs of 7.1 (default 1000)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="LocalCluster workers")
+    ap.add_argument("--repeat", type=int, default=3, help="studies timed (default 3)")
+    args = ap.parse_args(argv)
+    settings = load_profile("recommended").settings
+    t0 = time.perf_counter()
+    runs = plan_runs(["7.1"], args.runs, 0, NO_UNCERTAINTY, DEFAULT)
+    plan_s = time.perf_counter() - t0
+    one = run_chunk(runs[:20], settings)
+    per_run = statistics.median(r["wall_s"] for r in one)
+    walls, busy = [], []
+    for _ in range(max(1, args.repeat)):
+        res = execute(runs, settings, workers=args.workers)
+        walls.append(plan_s + res.wall_s)
+        busy.append(sum(r["wall_s"] for r in res.rows))
+    best = min(walls)
+    i = walls.index(best)
+    overhead = best - busy[i] / res.workers
+    print(f"{args.runs} runs of 7.1 (recommended profile, nominal robot) on {res.workers} workers "
+          f"({res.chunks} chunks): study wall {best:.2f} s best, {statistics.median(walls):.2f} s median of "
+          f"{len(walls)} (target <= 10 s)")
+    print(f"one run in a worker: {1e3 * busy[i] / len(res.rows):.1f} ms (in this process alone: "
+          f"{1e3 * per_run:.1f} ms); planning {1e3 * plan_s:.0f} ms; wall beyond the runs' own time per "
+          f"worker: {overhead:.2f} s ({1e3 * overhead / res.chunks:.1f} ms per chunk)")
+    return 0
+
+
+if __name__ == "__main__":  # LocalCluster spawns its workers: the guard is required
+    raise SystemExit(main())
