@@ -203,7 +203,7 @@ def recovered(traj: Trajectory, criteria: RecoveryCriteria) -> bool:
 
 @dataclass(frozen=True)
 class RunPoint:
-    """The outcome of one grid point's run (a few flags instead of the whole record).
+    r"""The outcome of one grid point's run (a few flags instead of the whole record).
 
     Attributes
     ----------
