@@ -220,3 +220,10 @@ def test_a_scheduler_that_does_not_answer_is_bad_input_within_seconds(tmp_path):
     assert res.returncode == 2, res.stderr
     assert "did not answer within" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert time.perf_counter() - t0 < 20.0
+
+
+def test_roa_is_a_subcommand(tmp_path, capsys):
+    out = tmp_path / "roa"
+    assert main(["roa", "--profile", "recommended", "--grid", "5", "--out", str(out), "--quiet"]) == 0
+    data = json.loads((out / "roa.json").read_text())
+    assert len(data["alpha0_rad"]) == 5 and data["recovered"][2][2] is True  # upright rest recovers

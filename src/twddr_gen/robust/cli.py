@@ -5,6 +5,7 @@ Usage::
     python -m twddr_gen.robust [SCENARIO ...|all] [--runs N] [--seed S] [--profile P]
                                [--params F] [--uncertainty F|none] [--scheduler ADDRESS]
                                [--workers N] [--out DIR] [--quiet]
+    python -m twddr_gen.robust roa [--profile P] [--params F] [--out DIR] [--grid N]
 
 Runs every scenario ``--runs`` times (run ``i`` of every scenario shares its disturbance
 seed and its sampled robot), on a LocalCluster of ``--workers`` processes or on the
@@ -35,6 +36,7 @@ from ..sim.scenarios import SCENARIO_IDS
 from ..sim.study import plan_runs, summarize
 from .execute import SchedulerError, execute
 from .outputs import write_study
+from .roa_output import roa_main
 
 __all__ = ["PROG", "main"]
 
@@ -71,6 +73,9 @@ def _scenarios(names: Sequence[str]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; returns the exit code (module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["roa"]:
+        return roa_main(argv[1:])
     try:
         args = _parser().parse_args(argv)
         scenarios = _scenarios(args.scenarios)
