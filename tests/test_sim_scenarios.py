@@ -126,3 +126,21 @@ def test_scenario_ids_and_groups():
     sc = build_scenario("7.5", STABLE)
     assert sc.force is not None and sc.torque is not None and sc.duration_s == 41.0
     assert build_scenario("7.2").duration_s == 4.5 and len(build_scenario("7.2").torque.amplitudes) == 4
+
+
+def test_velocity_loop_in_disturbance_runs_holds_the_robot_in_place():
+    """[disturbances] velocity_loop: off (the paper) 7.1/7.2 leave the speed free; on, they
+    close it at v_ref = 0, and the drift a 50 N pulse train leaves is taken out."""
+    from twddr_gen.config.settings import DisturbanceSettings
+
+    on = STABLE.replace(disturbances=DisturbanceSettings(velocity_loop=True))
+    for rid in ("7.1", "7.2"):
+        assert build_scenario(rid, STABLE).velocity_loop is False
+        assert build_scenario(rid, on).velocity_loop is True
+    for rid in ("7.3a", "7.4ccw", "7.5"):  # the navigation runs are not affected
+        assert build_scenario(rid, on) == build_scenario(rid, STABLE)
+    _, free, _ = _run("7.1")
+    _, held, m = _run("7.1", on)
+    assert not m["fell"]
+    assert abs(held["v"][-1]) < 0.5 * abs(free["v"][-1])
+    assert abs(held["x"][-1]) < abs(free["x"][-1])

@@ -51,6 +51,9 @@ class DisturbanceSettings:
 
     Force magnitudes are uniform in [-force_max_N, force_max_N], yaw-torque magnitudes in
     [-torque_max_Nm, torque_max_Nm] (paper: 50 N, 20 N m; period 1 s, width 5 %).
+    ``velocity_loop`` closes the forward-velocity loop at ``v_ref = 0`` in 7.1 and 7.2, as
+    a real robot standing still under pushes would run; the paper leaves the forward speed
+    uncontrolled there (the default, False).
     """
 
     period_s: float = setting(1.0, "s", "impulse period", gt=0)
@@ -58,6 +61,8 @@ class DisturbanceSettings:
     first_pulse_s: float = setting(0.5, "s", "start of the first pulse (the paper does not say)", ge=0)
     force_max_N: float = setting(50.0, "N", "largest force impulse F_d (7.1)", ge=0)
     torque_max_Nm: float = setting(20.0, "N m", "largest yaw-torque impulse tau_d (7.2)", ge=0)
+    velocity_loop: bool = setting(False, doc="close the velocity loop at v_ref = 0 in 7.1 and 7.2 (false: forward "
+                                  "speed uncontrolled, as the paper)")
 
     def __post_init__(self) -> None:
         check(self)

@@ -2,7 +2,9 @@
 
 One task holds many runs (scheduling costs about 2 ms a task here, one run of 7.1 about
 20 ms): :func:`chunk_size` aims at a few tasks per worker, so that the cluster stays busy
-to the end while the overhead stays small. The rows come back in the order of the plan,
+to the end while the overhead stays small. Chunks interleave the scenarios (run 0 of
+each, then run 1 of each, ...), so that every chunk costs about the same and the time
+left that the progress line gives is honest. The rows come back in the order of the plan,
 whatever the worker that ran a chunk or the order in which chunks finished; a worker
 that dies is replaced by its nanny and its chunk is rerun by the scheduler, so no
 finished run is lost (``tests/test_robust.py`` kills one).
@@ -95,7 +97,8 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         label = "LocalCluster"
     try:
         n_workers = len(client.scheduler_info()["workers"]) or workers
-        parts = chunks(runs, size or chunk_size(len(runs), n_workers))
+        order = sorted(range(len(runs)), key=lambda k: (runs[k].run, k))  # interleave the scenarios
+        parts = chunks([runs[k] for k in order], size or chunk_size(len(runs), n_workers))
         settings_future = client.scatter(settings, broadcast=True)
         t0 = time.perf_counter()
         futures = client.map(task, parts, settings=settings_future, pure=False)
@@ -113,7 +116,10 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         client.close()
         if cluster is not None:
             cluster.close()
-    rows = [row for part in results if part is not None for row in part]
-    if len(rows) != len(runs):  # pragma: no cover - as_completed yields every future
-        raise RuntimeError(f"{len(runs) - len(rows)} runs came back without a result")
+    flat = [row for part in results if part is not None for row in part]
+    if len(flat) != len(runs):  # pragma: no cover - as_completed yields every future
+        raise RuntimeError(f"{len(runs) - len(flat)} runs came back without a result")
+    rows: list[dict[str, Any]] = [{}] * len(runs)
+    for position, row in zip(order, flat):
+        rows[position] = row
     return StudyRun(rows, wall, n_workers, label, len(parts))

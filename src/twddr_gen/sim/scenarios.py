@@ -16,7 +16,10 @@ uncontrolled"): in 7.1 only the pitch PID runs; the velocity loop is off
 (:math:`\alpha_{ref} = 0`, so the robot balances and may drift) and the yaw-rate loop is
 off (:math:`\varphi = 0`; F_d acts along the heading and excites no yaw). In 7.2 the
 yaw-rate PID runs with set point 0 (Fig. 11 plots the yaw-rate error and the paper says
-the error is driven to 0), the velocity loop stays off as in 7.1. 7.3-7.5 run the whole
+the error is driven to 0), the velocity loop stays off as in 7.1. With
+``[disturbances] velocity_loop = true`` (a profile's choice, not the paper's) 7.1 and 7.2
+close the velocity loop at :math:`v_{ref} = 0` instead, as a real robot holding its place
+under pushes would; the yaw-rate loop stays as above. 7.3-7.5 run the whole
 cascade with the planner's set points. Every run starts at rest, upright, at the origin,
 heading along +x (the light-blue "T" of Fig. 12 sits at the origin).
 
@@ -119,11 +122,11 @@ def build_scenario(run_id: str, settings: SimSettings | None = None) -> Scenario
     if run_id == "7.1":
         T = rl.force_s
         return Scenario("7.1", f"force impulses F_d in [-{d.force_max_N:g}, {d.force_max_N:g}] N",
-                        "force", "Fig. 10", T, False, False, force=_force(s, T))
+                        "force", "Fig. 10", T, d.velocity_loop, False, force=_force(s, T))
     if run_id == "7.2":
         T = rl.torque_s
         return Scenario("7.2", f"yaw-torque impulses tau_d in [-{d.torque_max_Nm:g}, {d.torque_max_Nm:g}] N m",
-                        "torque", "Fig. 11", T, False, True, torque=_torque(s, T))
+                        "torque", "Fig. 11", T, d.velocity_loop, True, torque=_torque(s, T))
     if run_id in STATIONARY_TARGETS:
         x, y = STATIONARY_TARGETS[run_id]
         panel = run_id[-1]
