@@ -227,3 +227,17 @@ def test_roa_is_a_subcommand(tmp_path, capsys):
     assert main(["roa", "--profile", "recommended", "--grid", "5", "--out", str(out), "--quiet"]) == 0
     data = json.loads((out / "roa.json").read_text())
     assert len(data["alpha0_rad"]) == 5 and data["recovered"][2][2] is True  # upright rest recovers
+
+
+def test_the_profile_uncertainty_applies_unless_a_file_or_none_is_given(tmp_path):
+    prof = tmp_path / "p.toml"
+    prof.write_text('[profile]\nname = "u"\n\n[uncertainty]\nc = { low = 0.5, high = 0.6 }\n')
+    out = tmp_path / "o"
+    assert main(["7.1", "--runs", "3", "--profile", str(prof), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    study = json.loads((out / "summary.json").read_text())["study"]
+    assert study["sampled"] == ["c"] and "profile's [uncertainty]" in study["uncertainty"]
+    with open(out / "runs.csv", newline="") as f:
+        assert all(0.5 <= float(r["c"]) <= 0.6 for r in csv.DictReader(f))
+    assert main(["7.1", "--runs", "2", "--profile", str(prof), "--uncertainty", "none", "--workers", "1",
+                 "--out", str(out), "--quiet"]) == 0
+    assert json.loads((out / "summary.json").read_text())["study"]["sampled"] == []

@@ -91,7 +91,7 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
                                  f"{scheduler}`) or leave --scheduler out for a LocalCluster") from None
         label = scheduler
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
         client = Client(cluster)
         label = "LocalCluster"
