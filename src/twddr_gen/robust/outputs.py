@@ -164,7 +164,8 @@ def _replay(row: dict[str, Any], profile_arg: str, params_file: str | None) -> s
 
 def _worst(rows: Sequence[dict[str, Any]], sc: str) -> list[dict[str, Any]]:
     rs = [r for r in rows if r["scenario"] == sc]
-    return sorted(rs, key=lambda r: (not r["fell"], -(r.get("max_abs_alpha_rad") or 0.0), r["run"]))[:WORST]
+    return sorted(rs, key=lambda r: (not r["fell"], r["held"] is not False, not (r["wheel_lifted"] or r["wheel_slipped"]),
+                                     -(r.get("max_abs_alpha_rad") or 0.0), r["run"]))[:WORST]
 
 
 def write_study(out_dir: str | Path, runs: Sequence[Run], rows: Sequence[dict[str, Any]],
@@ -195,7 +196,8 @@ def write_study(out_dir: str | Path, runs: Sequence[Run], rows: Sequence[dict[st
             pa = e["percentiles"].get("max_abs_alpha_rad", {})
             lines.append(f"| {sc} | {e['runs']} | {_fmt_rate(e, 'upright_rate')} | {_fmt_rate(e, 'valid_rate')} | "
                          f"{_fmt_rate(e, 'held_rate')} | {pa.get('p50', '-')} / {pa.get('p95', '-')} |")
-        lines += ["", "## Worst runs (falls first, then the largest lean)", ""]
+        lines += ["", "## Worst runs (falls first, then targets not held, then runs with a wheel lifting or "
+                  "slipping, then the largest lean)", ""]
         (tmp / "params").mkdir()
         for sc in SCENARIO_IDS:
             if sc not in summary:
@@ -206,8 +208,9 @@ def write_study(out_dir: str | Path, runs: Sequence[Run], rows: Sequence[dict[st
                 if run.sampled:
                     params_file = f"params/{sc}_{row['run']}.toml"
                     (tmp / params_file).write_text(_params_toml(run.params), encoding="utf-8")
-                what = f"fell ({row.get('max_abs_alpha_rad')} rad)" if row["fell"] else \
-                    f"upright, max abs alpha {row.get('max_abs_alpha_rad')} rad"
+                what = ("fell" if row["fell"] else "target not held" if row["held"] is False else
+                        "a wheel lifts or slips" if row["wheel_lifted"] or row["wheel_slipped"] else "upright")
+                what += f", max abs alpha {row.get('max_abs_alpha_rad')} rad"
                 lines.append(f"- {sc} run {row['run']}: {what}: `{_replay(row, profile_arg, params_file)}`")
         lines += ["", "## Figures", "", "![rates](rates.png)", ""]
         _rates_png(summary, tmp / "rates.png")
