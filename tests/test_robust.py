@@ -241,3 +241,14 @@ def test_the_profile_uncertainty_applies_unless_a_file_or_none_is_given(tmp_path
     assert main(["7.1", "--runs", "2", "--profile", str(prof), "--uncertainty", "none", "--workers", "1",
                  "--out", str(out), "--quiet"]) == 0
     assert json.loads((out / "summary.json").read_text())["study"]["sampled"] == []
+
+
+def test_the_candidate_profile_holds_7_1_where_the_recommended_one_falls():
+    """A short study (60 disturbance seeds of 7.1, nominal robot, serial): the candidate
+    revision closes the velocity loop in 7.1 and keeps every run upright; the shipped
+    `recommended` profile, whose forward speed drifts to its torque ceiling, falls in some
+    (about one in eight over 1000 seeds; README)."""
+    candidate = load_profile(Path(__file__).resolve().parents[1] / "src/twddr_gen/data/profiles/recommended_candidate.toml")
+    runs = plan_runs(["7.1"], 60, 0, NO_UNCERTAINTY, DEFAULT)
+    assert not any(r["fell"] for r in run_chunk(runs, candidate.settings))
+    assert any(r["fell"] for r in run_chunk(runs, RECOMMENDED))
