@@ -78,19 +78,20 @@ bench-derive: $(STAMP)
 bench-robust: $(STAMP)
 	$(PY) -m twddr_gen.robust.bench
 
-# Both profiles side by side (out/paper, out/recommended, out/metrics.md), the tuning
-# reports (Table 1 vs designed; the recommended profile's design), the limits map, a short
-# study of each profile (20 runs per scenario, default uncertainty; for the recommended profile the
-# scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and 7.4ccw for this
-# left-right symmetric robot) and the region of attraction.
+# A short study of each profile (20 runs per scenario, default uncertainty; for the recommended
+# profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and
+# 7.4ccw for this left-right symmetric robot) and the region of attraction first, so that
+# out/metrics.md shows their rates beside the single runs; then both profiles side by side
+# (out/paper, out/recommended, out/metrics.md), the tuning reports (Table 1 vs designed; the
+# recommended profile's design) and the limits map.
 demo: $(STAMP)
+	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --out out/robust/recommended --quiet
+	$(PY) -m twddr_gen.robust all --runs 20 --profile paper --out out/robust/paper --quiet
+	$(PY) -m twddr_gen.robust roa --profile recommended --out out/robust/recommended --quiet
 	$(PY) -m twddr_gen.report --out out
 	$(PY) -m twddr_gen.tune --out out/tune
 	$(PY) -m twddr_gen.tune --profile recommended --out out/tune-recommended
 	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
-	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --out out/robust/recommended --quiet
-	$(PY) -m twddr_gen.robust all --runs 20 --profile paper --out out/robust/paper --quiet
-	$(PY) -m twddr_gen.robust roa --profile recommended --out out/robust/recommended --quiet
 
 # The README's figures: a copy of a few of demo's plots (committed, docs/figures/).
 FIGURES := paper/7.1.png paper/7.2.png recommended/7.1.png recommended/7.2.png recommended/7.3b.png \

@@ -100,3 +100,22 @@ def test_the_summary_ends_in_full_sentences(tmp_path, monkeypatch):
     bullets = [b.strip() for b in summary.split("\n- ") if b.strip()]
     assert len(bullets) >= 4
     assert all(b.endswith(".") for b in bullets), [b[-60:] for b in bullets if not b.endswith(".")]
+
+
+def test_study_rates_appear_beside_the_single_runs(tmp_path, monkeypatch):
+    """With a study's summary.json under out/robust/<profile>/ (make demo writes one), metrics.md
+    gives its rates with their intervals; without one it says how to get them."""
+    out = tmp_path / "out"
+    monkeypatch.setattr(report, "run_experiments", _stub([]))
+    assert report.main(["--out", str(out), "--quiet"]) == 0
+    assert "python -m twddr_gen.robust --out out/robust/<profile>" in (out / "metrics.md").read_text()
+    study = out / "robust" / "recommended"
+    study.mkdir(parents=True)
+    (study / "summary.json").write_text(json.dumps({
+        "7.1": {"runs": 20, "upright_rate": 0.85, "upright_ci95": [0.64, 0.95], "valid_rate": 0.8,
+                "valid_ci95": [0.58, 0.92], "percentiles": {}},
+        "study": {"runs_per_scenario": 20, "seed": 0, "uncertainty": "the defaults"}}))
+    assert report.main(["--out", str(out), "--quiet"]) == 0
+    text = (out / "metrics.md").read_text()
+    assert "| 7.1 | upright 85 % [64, 95]; valid 80 % [58, 92] of 20 |" in text
+    assert (study / "summary.json").is_file(), "the study folder is kept"

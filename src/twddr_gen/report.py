@@ -166,8 +166,54 @@ def _summary(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]], para
     return lines
 
 
+#: Where ``make demo`` puts each profile's short study (``out/robust/<profile>/summary.json``).
+STUDY_FOLDER = "robust"
+
+
+def read_studies(out_dir: str | Path) -> dict[str, dict[str, Any]]:
+    """The study summaries found under ``out_dir/robust/<profile>/summary.json``."""
+    found = {}
+    for name in PROFILES:
+        f = Path(out_dir) / STUDY_FOLDER / name / "summary.json"
+        if f.is_file():
+            found[name] = json.loads(f.read_text(encoding="utf-8"))
+    return found
+
+
+def _study_cell(summary: dict[str, Any] | None, rid: str) -> str:
+    if summary is None or rid not in summary:
+        return "-"
+    e = summary[rid]
+    parts = []
+    for key, label in (("upright_rate", "upright"), ("valid_rate", "valid"), ("held_rate", "held")):
+        if key in e:
+            lo, hi = e[key.replace("_rate", "_ci95")]
+            parts.append(f"{label} {100 * e[key]:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]")
+    return f"{'; '.join(parts)} of {e['runs']}"
+
+
+def _rates_section(studies: dict[str, dict[str, Any]], order: list[str]) -> list[str]:
+    if not studies:
+        return ["", "## Rates over many runs", "",
+                "One seed is not a result: `python -m twddr_gen.robust --out out/robust/<profile>` (as `make demo` "
+                "does) gives the rates, and this report shows them beside the single runs.", ""]
+    lines = ["", "## Rates over many runs (`python -m twddr_gen.robust`)", "",
+             "The single runs above are seed 0 at the nominal robot. Over many disturbance seeds and sampled "
+             "robots, with 95 % Wilson intervals (`valid`: no wheel lifts or slips anywhere in the run):", "",
+             "| run | " + " | ".join(f"`{n}` profile" for n in studies) + " |",
+             "|---|" + "---|" * len(studies)]
+    for rid in order:
+        lines.append(f"| {rid} | " + " | ".join(_study_cell(s, rid) for s in studies.values()) + " |")
+    for name, s in studies.items():
+        st = s.get("study", {})
+        lines.append("")
+        lines.append(f"`{name}`: {st.get('runs_per_scenario', '?')} runs per scenario, study seed {st.get('seed', '?')}, "
+                     f"uncertainty: {st.get('uncertainty', '?')} (`{STUDY_FOLDER}/{name}/report.md`).")
+    return lines + [""]
+
+
 def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]],
-                        params: Params = DEFAULT) -> str:
+                        params: Params = DEFAULT, studies: dict[str, dict[str, Any]] | None = None) -> str:
     """The text of ``out/metrics.md`` (module docstring)."""
     paper = results["paper"][1]
     rec = results["recommended"][1]
@@ -192,6 +238,7 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
               "pulse's peak held until the next pulse; a stationary target is held when the run ends within "
               "0.1 m of it at <= 0.05 m/s; a wheel slips where the horizontal force it needs exceeds mu times "
               "its derived normal load, and lifts where that load is below zero.", ""]
+    lines += _rates_section(studies or {}, order)
     return "\n".join(lines)
 
 
@@ -214,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, str(exc))
     with output_folder(out, keep_others=True) as tmp:
         results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet, write_dir=tmp)
-        (tmp / "metrics.md").write_text(format_side_by_side(results, params), encoding="utf-8")
+        (tmp / "metrics.md").write_text(format_side_by_side(results, params, read_studies(out)), encoding="utf-8")
     print(f"wrote {out / 'metrics.md'}, {out / 'paper'}/ and {out / 'recommended'}/")
     return 0
 
