@@ -83,8 +83,8 @@ bench-robust: $(STAMP)
 # profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and
 # 7.4ccw for this left-right symmetric robot) and the region of attraction first, so that
 # out/metrics.md shows their rates beside the single runs; the runs with contacts (MuJoCo, --plant
-# mujoco: all of the paper profile's, which fall at once, and those of the recommended profile's that
-# differ), which out/metrics.md shows beside the rolling model's; then the three profiles side by
+# mujoco: all of the paper profile's, which fall at once, and those of the recommended and realistic
+# profiles' that differ: about 20 s each), which out/metrics.md shows beside the rolling model's; then the three profiles side by
 # side (out/paper, out/recommended, out/realistic: its Section 7 runs on the motor-driven robot it
 # names, about 4 s; no study or design of it here, to keep demo near 3 minutes; out/metrics.md),
 # the tuning reports (Table 1 vs designed; the recommended profile's design) and the limits map.
@@ -101,6 +101,7 @@ demo-runs: $(STAMP)
 	$(PY) -m twddr_gen.robust roa --profile recommended --out out/robust/recommended --quiet
 	$(PY) -m twddr_gen.simulate all --profile paper --plant mujoco --out out/mujoco/paper --quiet
 	$(PY) -m twddr_gen.simulate 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --profile recommended --plant mujoco --out out/mujoco/recommended --quiet
+	$(PY) -m twddr_gen.simulate 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --profile realistic --plant mujoco --out out/mujoco/realistic --quiet
 	$(PY) -m twddr_gen.tune --out out/tune --quiet
 	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
 

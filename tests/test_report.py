@@ -143,3 +143,25 @@ def test_contact_columns_show_where_the_verdict_changes(tmp_path, monkeypatch):
     summary = next(ln for ln in text.splitlines() if ln.startswith("- **With contacts**"))
     assert "`recommended`: changes in 7.5 (yes -> no, fell at t = 0.84 s, max slip 2.5 m/s); the same in 7.1" in summary
     assert (out / "mujoco" / "recommended" / "metrics.json").is_file()  # kept
+
+
+def test_the_realistic_profile_has_its_own_contact_column(tmp_path, monkeypatch):
+    """out/mujoco/realistic/metrics.json fills the last column ("`realistic` with contacts"),
+    not the recommended profile's; its changed verdict is named in the summary."""
+    out = tmp_path / "out"
+    monkeypatch.setattr(report, "run_experiments", _stub([]))
+    contact = {"7.2": {**_entry(fell=True), "verdict": "no: fell at t = 0.91 s",
+                       "message": "fell at t = 0.91 s (rolled over: |roll| > pi/3)"}}
+    contact["7.2"]["metrics"] = {**contact["7.2"]["metrics"], "max_slip_speed_m_s": 3.2, "wheel_slipped": True}
+    (out / "mujoco" / "realistic").mkdir(parents=True)
+    (out / "mujoco" / "realistic" / "metrics.json").write_text(json.dumps(contact))
+    assert report.main(["--out", str(out), "--quiet"]) == 0
+    text = (out / "metrics.md").read_text()
+    header = next(ln for ln in text.splitlines() if ln.startswith("| run |"))
+    assert header.rstrip(" |").endswith("`realistic` with contacts (MuJoCo)")
+    row = next(ln for ln in text.splitlines() if ln.startswith("| 7.2 |")).split(" | ")
+    assert len(row) == len(header.split(" | "))
+    assert row[-1].startswith("**changes**: no: fell at t = 0.91 s; max slip 3.2 m/s (skids)")
+    assert row[8] == "not run with contacts"  # the recommended profile's contact column
+    summary = next(ln for ln in text.splitlines() if ln.startswith("- **With contacts**"))
+    assert "`realistic`: changes in 7.2 (yes -> no, fell at t = 0.91 s" in summary

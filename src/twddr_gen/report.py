@@ -20,11 +20,10 @@ folder's other entries (``tune/``, ``limits/`` of ``make demo``) are kept; on an
 
 Beside each profile's column, a column "with contacts (MuJoCo)" shows the same run on the
 robot with contacts (``--plant mujoco``), read from ``DIR/mujoco/<profile>/metrics.json``
-where it exists (``make demo`` writes it for all of the ``paper`` profile's runs and a
-subset of the ``recommended`` profile's; the other cells say "not run with contacts"),
+where it exists (``make demo`` writes it for all of the ``paper`` and ``realistic`` profiles' runs and
+the ``recommended`` profile's that are not mirror images; the other cells say "not run with contacts"),
 and the summary says which verdicts change with contacts. ``--params`` gives every profile
 the same robot; without it each profile runs on its own (``[profile] robot``, else Table 1).
-The ``realistic`` profile has no column with contacts yet (``make demo`` runs it on the rolling plant only).
 """
 
 from __future__ import annotations
@@ -335,7 +334,7 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
     rec = results["recommended"][1]
     real = results["realistic"][1] if "realistic" in results else {}
     contacts = contacts or {}
-    c_paper, c_rec = contacts.get("paper", {}), contacts.get("recommended", {})
+    c_paper, c_rec, c_real = contacts.get("paper", {}), contacts.get("recommended", {}), contacts.get("realistic", {})
     lines = ["# Section 7: the paper's claims, the `paper`, `recommended` and `realistic` profiles", "",
              "Each profile's own report, plots and metrics.json: [paper/metrics.md](paper/metrics.md), "
              "[recommended/metrics.md](recommended/metrics.md), [realistic/metrics.md](realistic/metrics.md). "
@@ -349,8 +348,8 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
     lines += ["", "## Per run", "",
               "| run | paper's figure | paper's claim | `paper` profile | agrees? | `paper` with contacts (MuJoCo) | "
               "`recommended` profile | agrees? | `recommended` with contacts (MuJoCo) | `realistic` profile "
-              "(motor-driven) | agrees? |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "(motor-driven) | agrees? | `realistic` with contacts (MuJoCo) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     order = list(dict.fromkeys(list(paper) + list(rec)))
     for rid in order:
         e_p, e_r = paper.get(rid), rec.get(rid)
@@ -359,7 +358,8 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
         lines.append(f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {_cell(e_p)} | "
                      f"{e_p['verdict'] if e_p else '-'} | {_contact_cell(c_paper.get(rid), e_p)} | {_cell(e_r)} | "
                      f"{e_r['verdict'] if e_r else '-'} | {_contact_cell(c_rec.get(rid), e_r)} | "
-                     f"{_cell(real.get(rid))} | {real[rid]['verdict'] if rid in real else '-'} |")
+                     f"{_cell(real.get(rid))} | {real[rid]['verdict'] if rid in real else '-'} | "
+                     f"{_contact_cell(c_real.get(rid), real.get(rid)) if rid in real else '-'} |")
     lines += ["", "Definitions as in `twddr_gen.sim.metrics`: settling and recovery use a 2 % band of each "
               "pulse's peak held until the next pulse; a stationary target is held when the run ends within "
               "0.1 m of it at <= 0.05 m/s; a wheel slips where the horizontal force it needs exceeds mu times "
