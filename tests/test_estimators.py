@@ -56,7 +56,7 @@ def test_complementary_filter_tracks_the_true_angle_with_perfect_sensors_and_rej
 
 def test_steady_kalman_with_python_controls_gain_converges_on_a_noisy_double_integrator():
     """A position/velocity model sampled at 10 ms, position measured with noise: the filter run
-    with control.dlqe's gain estimates the velocity to within 4 sigma of its steady-state
+    with the filter gain of control.dlqe's solution estimates the velocity to within 4 sigma of its steady-state
     error variance (from dlqe's own P), over 20 000 samples."""
     ts = 0.01
     A = np.array([[1.0, ts], [0.0, 1.0]])
@@ -65,7 +65,9 @@ def test_steady_kalman_with_python_controls_gain_converges_on_a_noisy_double_int
     D = np.zeros((1, 1))
     G = B
     q, r = 1.0, 1e-4
-    L, P, _ = ct.dlqe(A, G, C, q, r)
+    Lp, P, _ = ct.dlqe(A, G, C, q, r)  # the predictor's gain; P the a-priori covariance
+    L = P @ C.T @ np.linalg.inv(C @ P @ C.T + r)  # the filter's gain SteadyKalman runs
+    assert np.allclose(A @ L, Lp, rtol=1e-12, atol=0)
     kf = SteadyKalman(A, B, C, D, L)
     rng = np.random.default_rng(0)
     x = np.zeros(2)
@@ -82,6 +84,6 @@ def test_steady_kalman_with_python_controls_gain_converges_on_a_noisy_double_int
     # P from dlqe is the a-priori covariance; the a-posteriori one is (I - L C) P
     post = (np.eye(2) - L @ C) @ P
     for i in range(2):
-        assert np.std(errs[:, i]) == pytest.approx(math.sqrt(post[i, i]), rel=0.05)
+        assert np.std(errs[:, i]) == pytest.approx(math.sqrt(post[i, i]), rel=0.03)
     with pytest.raises(ValueError, match="shapes"):
         SteadyKalman(A, B, C, D, L.T)

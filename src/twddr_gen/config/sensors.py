@@ -98,7 +98,7 @@ ENCODER_16_1 = EncoderSettings()
 
 
 #: What the loops can read (:class:`EstimatorSettings`).
-ESTIMATORS: tuple[str, ...] = ("none", "complementary")
+ESTIMATORS: tuple[str, ...] = ("none", "complementary", "kalman")
 
 
 @dataclass(frozen=True)
@@ -116,14 +116,28 @@ class EstimatorSettings:
     brakes. ``acceleration_filter_s`` > 0 takes the forward acceleration off the
     accelerometer first, ``v'`` from the encoders' speed through a filtered derivative of
     that time constant.
+
+    ``kalman``: a steady-state Kalman filter on the derived linear model
+    (:mod:`twddr_gen.linear.estimation` designs it with ``control.dlqe`` from the sensor
+    noise figures and the two process-noise figures here; the firmware side runs it,
+    :class:`twddr_gen.controllers.estimators.SteadyKalman`): pitch, pitch rate, forward
+    speed, yaw rate and the gyro's pitch-rate bias from the gyro's pitch rate, the
+    accelerometer's forward reading (its dependence on the robot's own acceleration is in the
+    model, so nothing is taken off by hand) and the two encoders' wheel rates. The unknown
+    disturbances are its process noise: a force on the body and a yaw torque, white, with
+    the standard deviations ``process_force_N`` and ``process_torque_Nm`` per sample.
     """
 
-    kind: str = setting("none", doc="what the loops read: none (the exact states) or complementary",
+    kind: str = setting("none", doc="what the loops read: none (the exact states), complementary or kalman",
                         choices=ESTIMATORS)
     pitch_time_constant_s: float = setting(1.0, "s", "time constant of the complementary filter for pitch",
                                            gt=0)
     acceleration_filter_s: float = setting(0.02, "s", "time constant of the forward acceleration from the "
                                            "encoders' speed, taken off the accelerometer (0: not compensated)", ge=0)
+    process_force_N: float = setting(5.0, "N", "kalman: standard deviation of the unknown force on the body per "
+                                     "sample (process noise)", gt=0)
+    process_torque_Nm: float = setting(1.0, "N m", "kalman: standard deviation of the unknown yaw torque per "
+                                       "sample (process noise)", gt=0)
 
     def __post_init__(self) -> None:
         check(self)

@@ -28,17 +28,48 @@ Steady-state Kalman filter
 
 with the matrices and the gain :math:`L` computed elsewhere
 (:mod:`twddr_gen.linear.estimation` designs them with python-control from the sensor noise
-figures); this module has no python-control (the firmware's side).
+figures and hands them over as a :class:`KalmanGain`, plain numbers); this module has no
+python-control (the firmware's side). :math:`L` here is the *filter* gain
+:math:`P C^T (C P C^T + R)^{-1}` (:math:`P` the a-priori covariance); ``control.dlqe``
+returns the *predictor* gain, which is :math:`A L`.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-__all__ = ["ComplementaryFilter", "accel_pitch", "SteadyKalman"]
+__all__ = ["ComplementaryFilter", "accel_pitch", "SteadyKalman", "KalmanGain"]
+
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class KalmanGain:
+    """A designed steady-state Kalman filter, as plain numbers a firmware can hold.
+
+    ``A`` (n, n), ``B`` (n, m), ``C`` (p, n), ``D`` (p, m): the discrete model at
+    ``sample_time_s`` (``x+ = A x + B u``, ``y = C x + D u_prev``); ``L`` (n, p): the filter
+    gain (:class:`SteadyKalman`); ``states``, ``inputs``, ``outputs``: their labels.
+    """
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    L: Matrix
+    sample_time_s: float
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def filter(self) -> "SteadyKalman":
+        """A fresh :class:`SteadyKalman` running this design."""
+        return SteadyKalman(self.A, self.B, self.C, self.D, self.L)
 
 
 def accel_pitch(accel_x: float, accel_z: float) -> float:

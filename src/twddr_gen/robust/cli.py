@@ -35,6 +35,7 @@ from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profi
 from ..config.uncertainty import UncertaintyError, choose_uncertainty
 from ..params import DEFAULT, ParamsError, load_robot
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
+from ..linear.estimation import kalman_for
 from ..sim.scenarios import SCENARIO_IDS
 from ..sim.study import plan_runs, run_chunk, summarize
 from .execute import SchedulerError, execute
@@ -105,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as exc:
                 raise UsageError(f"--plant mujoco: {args.params or 'the robot'}: {exc}") from None
         t_plan = time.perf_counter()
+        kalman = kalman_for(profile.settings, nominal, motor)  # the firmware's filter, on the nominal robot
         runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
         plan_s = time.perf_counter() - t_plan
     except (UsageError, OutputError, ProfileError, ParamsError, UncertaintyError) as exc:
@@ -122,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         result = execute(runs, profile.settings, workers=args.workers, scheduler=args.scheduler, progress=progress,
-                         task=functools.partial(run_chunk, plant=args.plant, motor=motor))
+                         task=functools.partial(run_chunk, plant=args.plant, motor=motor, kalman=kalman))
     except SchedulerError as exc:
         return fail(PROG, str(exc))
     except KeyboardInterrupt:

@@ -87,6 +87,7 @@ from .. import mjcf, model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
+from ..controllers.estimators import KalmanGain
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
@@ -364,6 +365,7 @@ def simulate_contact(
     sensors: SensorSettings | None = None,
     estimator: EstimatorSettings | None = None,
     sensor_seed: int = 0,
+    kalman: KalmanGain | None = None,
 ) -> Trajectory:
     r"""Run the closed loop on the MuJoCo model; the same arguments as :func:`.engine.simulate`.
 
@@ -471,7 +473,7 @@ def simulate_contact(
     wl, wr = float(qvel[iwl]), float(qvel[iwr])
     sin, cos, atan2, asin = math.sin, math.cos, math.atan2, math.asin
     late = CommandDelay(delay_samples, 4) if delay_samples else None
-    sensed = SensedLoop(sensor_set, estimator, plant.params, ts, n, sensor_seed, motor) \
+    sensed = SensedLoop(sensor_set, estimator, plant.params, ts, n, sensor_seed, motor, kalman) \
         if sensing and estimator is not None else None
     forward = mj.mj_forward
     try:
@@ -480,7 +482,7 @@ def simulate_contact(
                 forward(mm, d)  # accelerations at this state under the controls held so far
                 sd = d.sensordata
                 al_c, v_c, w_c, wl_c, wr_c = sensed.estimate(k, (sd[0], sd[1], sd[2], sd[3], sd[4], sd[5]),
-                                                             (sd[6], sd[7]))
+                                                             (sd[6], sd[7]), (uctl[0], uctl[1]))
                 if k == 0:
                     cascade.reset(alpha=al_c, v=v_c, theta_dot=w_c)
             else:

@@ -62,6 +62,7 @@ from .. import model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
+from ..controllers.estimators import KalmanGain
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
@@ -390,6 +391,7 @@ def simulate(
     sensors: SensorSettings | None = None,
     estimator: EstimatorSettings | None = None,
     sensor_seed: int = 0,
+    kalman: KalmanGain | None = None,
 ) -> Trajectory:
     r"""Run the closed loop on the nonlinear generated model.
 
@@ -556,7 +558,7 @@ def simulate(
     late = CommandDelay(delay_samples, 4) if delay_samples else None
     sensed = None
     if estimator is not None and estimator.kind != "none":
-        sensed = SensedLoop(sensors or SensorSettings(), estimator, params, ts, n, sensor_seed, motor)
+        sensed = SensedLoop(sensors or SensorSettings(), estimator, params, ts, n, sensor_seed, motor, kalman)
     read = None if sensed is None else sensed.read
     no_input = [0.0] * _NU
     try:

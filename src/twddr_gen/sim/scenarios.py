@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import Cascade
+from ..controllers.estimators import KalmanGain
 from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Target
 from ..params import Motor, Params
 from .contact import PLANTS, simulate_contact
@@ -157,6 +158,7 @@ def run_scenario(
     progress_every_s: float = 10.0,
     motor: Motor | None = None,
     plant: str = "rolling",
+    kalman: KalmanGain | None = None,
 ) -> Trajectory:
     """Simulate one scenario: cascade and planner from ``settings``, robot from ``params``
     (driven through ``motor`` when given: :func:`~twddr_gen.sim.engine.simulate`).
@@ -164,7 +166,9 @@ def run_scenario(
     ``plant`` is one of :data:`~.contact.PLANTS`: ``"rolling"`` (the derived model,
     :func:`.engine.simulate`, the default) or ``"mujoco"`` (the robot with contacts,
     :func:`.contact.simulate_contact`; ``use_c`` and ``max_step_s`` do not apply to it); a
-    ``motor`` drives the wheels on either plant.
+    ``motor`` drives the wheels on either plant. ``kalman``: the designed filter of an
+    estimator ``"kalman"`` (:func:`twddr_gen.linear.estimation.kalman_for`; designed on the
+    nominal robot, so a sampled robot runs the firmware's filter).
 
     Raises
     ------
@@ -190,7 +194,7 @@ def run_scenario(
         motor=motor,
         delay_samples=s.delay_samples,
     )
-    common.update(sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed)
+    common.update(sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed, kalman=kalman)
     if plant == "mujoco":
         return simulate_contact(cascade, scenario.duration_s, params, **common)
     return simulate(cascade, scenario.duration_s, params, max_step_s=s.max_step_s, use_c=use_c, **common)

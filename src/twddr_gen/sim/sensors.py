@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from .. import model
 from ..config.sensors import G0, EncoderSettings, EstimatorSettings, ImuSettings, SensorSettings
-from ..controllers.estimators import ComplementaryFilter, accel_pitch
+from ..controllers.estimators import ComplementaryFilter, KalmanGain, accel_pitch
 from ..params import Motor, Params
 from .disturbances import rng_for
 
@@ -125,12 +125,22 @@ class SensedLoop:
     controller knows ``r`` and ``d`` of the robot it runs on. Not modelled: odometry (a
     planner reads the exact pose).
 
-    Logs, one entry per sample: ``alpha_hat``, ``v_hat``, ``theta_dot_hat`` and the
+    With ``estimator.kind = "kalman"`` the estimates come instead from the steady-state
+    Kalman filter ``kalman`` (designed on the nominal robot by
+    :func:`twddr_gen.linear.estimation.kalman_design`): each sample it predicts with the
+    wheel commands held over the sample before (what the firmware applied, after its
+    delay; the disturbances are its process noise, unknown to it), then corrects with the
+    gyro's pitch rate, the accelerometer's forward reading and the encoders' two wheel
+    rates; it starts from the accelerometer's tilt and the encoders' speeds.
+
+    Logs, one entry per sample: ``alpha_hat``, ``v_hat``, ``theta_dot_hat``,
+    ``alpha_dot_hat`` (the Kalman filter's; the gyro's pitch rate otherwise) and the
     readings ``imu`` (n, 6) and ``counts`` (n, 2).
     """
 
     def __init__(self, sensors: SensorSettings, estimator: EstimatorSettings, params: Params,
-                 sample_time_s: float, n: int, seed: int, motor: Motor | None = None) -> None:
+                 sample_time_s: float, n: int, seed: int, motor: Motor | None = None,
+                 kalman: KalmanGain | None = None) -> None:
         imu = sensors.imu
         if abs(imu.rate_hz * sample_time_s - 1.0) > 1e-9:
             raise ValueError(f"sensors.imu.rate_hz = {imu.rate_hz:g} Hz must be the controller's rate "
@@ -151,6 +161,15 @@ class SensedLoop:
         self._h = [imu.height_m]
         self.r, self.d = float(params.r), float(params.d)
         self.filter = ComplementaryFilter(estimator.pitch_time_constant_s, sample_time_s)
+        self._kf = None
+        if estimator.kind == "kalman":
+            if kalman is None:
+                raise ValueError("estimator kind = 'kalman' needs its designed filter: pass "
+                                 "kalman=twddr_gen.linear.estimation.kalman_for(settings, params, motor)")
+            if abs(kalman.sample_time_s - sample_time_s) > 1e-12:
+                raise ValueError(f"the Kalman filter was designed at {kalman.sample_time_s:g} s, the loop runs at "
+                                 f"{sample_time_s:g} s; design it at the loop's sample time")
+            self._kf = kalman.filter()
         self._tau_a = float(estimator.acceleration_filter_s)
         self._v_lp: float | None = None
         self.gb, self.gn = self.errors.gyro_bias.tolist(), self.errors.gyro_noise.tolist()
@@ -158,6 +177,7 @@ class SensedLoop:
         self.alpha_hat = [math.nan] * n
         self.v_hat = [math.nan] * n
         self.theta_dot_hat = [math.nan] * n
+        self.alpha_dot_hat = [math.nan] * n
         self.imu_log: list[tuple[float, ...]] = [(0.0,) * 6] * n
         self.counts = [(0, 0)] * n
         self._phi = [0.0, 0.0]
@@ -166,20 +186,24 @@ class SensedLoop:
 
     def logs(self, end: int) -> dict[str, NDArray[Any]]:
         """The first ``end`` samples' estimates and readings as arrays, for a trajectory's
-        ``extras``: ``alpha_hat``, ``v_hat``, ``theta_dot_hat`` (end,), ``imu`` (end, 6),
-        ``encoder_counts`` (end, 2)."""
+        ``extras``: ``alpha_hat``, ``v_hat``, ``theta_dot_hat``, ``alpha_dot_hat`` (end,),
+        ``imu`` (end, 6), ``encoder_counts`` (end, 2)."""
         return {"alpha_hat": np.array(self.alpha_hat[:end], dtype=float),
                 "v_hat": np.array(self.v_hat[:end], dtype=float),
                 "theta_dot_hat": np.array(self.theta_dot_hat[:end], dtype=float),
+                "alpha_dot_hat": np.array(self.alpha_dot_hat[:end], dtype=float),
                 "imu": np.array(self.imu_log[:end], dtype=float).reshape(end, 6),
                 "encoder_counts": np.array(self.counts[:end], dtype=np.int64).reshape(end, 2)}
 
     def read(self, k: int, state: Iterable[float], inputs_before: Iterable[float]
              ) -> tuple[float, float, float, float, float]:
         """Sample ``k``: ``(alpha_hat, v_hat, theta_dot_hat, w_L, w_R)`` [rad, m/s, rad/s, rad/s, rad/s]
-        (``w``: the encoders' wheel rates relative to the body, for a motor driver)."""
+        (``w``: the encoders' wheel rates relative to the body, for a motor driver).
+        ``inputs_before``: the plant's inputs held over the sample before (its first two,
+        the wheel commands, are what a Kalman filter predicts with)."""
         x = list(state)
-        xd = self._rhs(x, list(inputs_before))
+        u = list(inputs_before)
+        xd = self._rhs(x, u)
         true = self._imu_fn(x, xd, self._p, self._h)
         gl, gr = self._rates((x[4], x[5]), self._p)
         phid = (gl - x[6], gr - x[6])
@@ -188,13 +212,14 @@ class SensedLoop:
             self._phi[0] += h * (self._phid[0] + phid[0])
             self._phi[1] += h * (self._phid[1] + phid[1])
         self._phid = phid
-        return self.estimate(k, true, self._phi)
+        return self.estimate(k, true, self._phi, (u[0], u[1]))
 
-    def estimate(self, k: int, true: Sequence[float], relative_angles: Sequence[float]
-                 ) -> tuple[float, float, float, float, float]:
+    def estimate(self, k: int, true: Sequence[float], relative_angles: Sequence[float],
+                 controls_before: Sequence[float] = (0.0, 0.0)) -> tuple[float, float, float, float, float]:
         """Sample ``k`` from the true IMU readings (6) and the wheels' true angles relative to
         the body (2) [rad], however a plant computed them (the MuJoCo plant reads its own
-        sensors); returns as :meth:`read`."""
+        sensors), and the wheel commands held over the sample before (torques or voltages;
+        the Kalman filter's input); returns as :meth:`read`."""
         s, gb, gn, ab, an = self.imu, self.gb[k], self.gn[k], self.ab, self.an[k]
         gyro = [_quantize1(true[i] + gb[i] + gn[i], s.gyro_lsb, s.gyro_full_scale) for i in range(3)]
         accel = [_quantize1(true[3 + i] + ab[i] + an[i], s.accel_lsb, s.accel_full_scale) for i in range(3)]
@@ -205,6 +230,8 @@ class SensedLoop:
         wl = (counts[0] - self._prev_counts[0]) * c / self.ts
         wr = (counts[1] - self._prev_counts[1]) * c / self.ts
         self._prev_counts = counts
+        if self._kf is not None:
+            return self._kalman(k, gyro, accel, counts, wl, wr, controls_before)
         v_hat = self.r * (0.5 * (wl + wr) + gyro[1])
         ax, az = accel[0], accel[2]
         if self._tau_a > 0.0:  # the forward acceleration off the accelerometer (EstimatorSettings)
@@ -221,6 +248,26 @@ class SensedLoop:
         alpha_hat = self.filter.update(gyro[1], ax, az)
         w_hat = self.r * (wr - wl) / self.d
         self.alpha_hat[k], self.v_hat[k], self.theta_dot_hat[k] = alpha_hat, v_hat, w_hat
+        self.alpha_dot_hat[k] = gyro[1]
+        self.imu_log[k] = tuple(gyro + accel)
+        self.counts[k] = counts
+        return alpha_hat, v_hat, w_hat, wl, wr
+
+    def _kalman(self, k: int, gyro: list[float], accel: list[float], counts: tuple[int, int], wl: float,
+                wr: float, controls_before: Sequence[float]) -> tuple[float, float, float, float, float]:
+        """The Kalman filter's sample ``k`` (class docstring)."""
+        kf = self._kf
+        assert kf is not None
+        if k == 0:
+            g_read = math.hypot(accel[0], accel[2])
+            tilt = accel_pitch(accel[0], accel[2]) if 0.8 * G0 < g_read < 1.2 * G0 else 0.0
+            kf.reset([tilt, gyro[1], self.r * (0.5 * (wl + wr) + gyro[1]), self.r * (wr - wl) / self.d, 0.0])
+        else:
+            kf.predict((controls_before[0], controls_before[1]))
+        est = kf.update((gyro[1], accel[0], wl, wr))
+        alpha_hat, alpha_dot_hat, v_hat, w_hat = float(est[0]), float(est[1]), float(est[2]), float(est[3])
+        self.alpha_hat[k], self.v_hat[k], self.theta_dot_hat[k] = alpha_hat, v_hat, w_hat
+        self.alpha_dot_hat[k] = alpha_dot_hat
         self.imu_log[k] = tuple(gyro + accel)
         self.counts[k] = counts
         return alpha_hat, v_hat, w_hat, wl, wr

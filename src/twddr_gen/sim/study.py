@@ -24,6 +24,7 @@ import numpy as np
 
 from ..config.settings import SimSettings
 from ..config.uncertainty import MOMENT_NAMES, Uncertainty
+from ..controllers.estimators import KalmanGain
 from ..params import PARAM_NAMES, Motor, Params
 from .metrics import compute_metrics
 from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario
@@ -92,18 +93,21 @@ def plan_runs(scenarios: Sequence[str], n_runs: int, study_seed: int, uncertaint
     return [Run(sc, i, seed, params, sampled) for sc in scenarios for i, (seed, params, sampled) in enumerate(draws)]
 
 
-def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Motor | None = None) -> dict[str, Any]:
+def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Motor | None = None,
+            kalman: KalmanGain | None = None) -> dict[str, Any]:
     """Simulate one run; its row: identity, sampled values, outcome, metrics, timing.
 
     The metrics are those of ``metrics.json`` (:func:`~twddr_gen.sim.metrics.compute_metrics`),
     under the same names and rounded the same way. ``plant``: ``"rolling"`` (the derived
     model) or ``"mujoco"`` (contacts, :mod:`.contact`); ``motor``: the wheels driven through
-    these DC motors (the robot file's ``[motor]`` table; the uncertainty samples the body only).
+    these DC motors (the robot file's ``[motor]`` table; the uncertainty samples the body only);
+    ``kalman``: the filter of an estimator ``"kalman"``, designed on the nominal robot (every
+    sampled robot runs the same firmware).
     """
     s = settings.replace(seed=run.seed)
     sc = build_scenario(run.scenario, s)
     t0 = time.perf_counter()
-    traj = run_scenario(sc, s, run.params, plant=plant, motor=motor)
+    traj = run_scenario(sc, s, run.params, plant=plant, motor=motor, kalman=kalman)
     entry = compute_metrics(sc, traj, s)
     m = entry["metrics"]
     row: dict[str, Any] = {"scenario": run.scenario, "run": run.run, "seed": run.seed}
@@ -123,10 +127,10 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
 
 
 def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling",
-              motor: Motor | None = None) -> list[dict[str, Any]]:
+              motor: Motor | None = None, kalman: KalmanGain | None = None) -> list[dict[str, Any]]:
     """The rows of a chunk of runs, in order (what one task on a worker does), on ``plant``,
-    driven through ``motor`` when given."""
-    return [run_one(r, settings, plant, motor) for r in runs]
+    driven through ``motor`` when given, ``kalman`` as :func:`run_one`."""
+    return [run_one(r, settings, plant, motor, kalman) for r in runs]
 
 
 def chunks(runs: Sequence[Run], size: int) -> list[list[Run]]:

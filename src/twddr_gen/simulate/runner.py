@@ -18,6 +18,7 @@ from .._output import output_folder
 from ..config.gains import TABLE1
 from ..config.settings import SimSettings
 from ..params import DEFAULT, Motor, Params
+from ..linear.estimation import kalman_for
 from ..mjcf import TIMESTEP_S
 from ..sim.engine import substeps
 from ..sim.metrics import compute_metrics, format_metrics_md, write_metrics_json
@@ -144,6 +145,7 @@ def run_experiments(
     if gains_source is None:
         gains_source = "Table 1" if s.gains == TABLE1 else "custom"
     scenarios = [build_scenario(r, s) for r in run_ids]
+    kalman = kalman_for(s, p, motor)  # the filter of an estimator "kalman", designed on this robot
 
     with output_folder(out, keep_others=True) as tmp:
         entries: dict[str, dict[str, Any]] = {}
@@ -151,7 +153,7 @@ def run_experiments(
         path_used = "c"
         for sc in scenarios:
             cb = None if progress is None else functools.partial(progress, sc.run_id)
-            traj = run_scenario(sc, s, p, use_c=use_c, progress=cb, motor=motor, plant=plant)
+            traj = run_scenario(sc, s, p, use_c=use_c, progress=cb, motor=motor, plant=plant, kalman=kalman)
             path_used = traj.path
             entry = compute_metrics(sc, traj, s)
             entry["config"] = {"profile": profile_name, "gains": gains_source, "params": params_source,
