@@ -138,6 +138,9 @@ class EstimatorSettings:
                                      "sample (process noise)", gt=0)
     process_torque_Nm: float = setting(1.0, "N m", "kalman: standard deviation of the unknown yaw torque per "
                                        "sample (process noise)", gt=0)
+    process_wheel_torque_Nm: float = setting(1.0, "N m", "kalman: standard deviation of each wheel's torque "
+                                             "error per sample (process noise at the plant input; a motor "
+                                             "robot's as the voltage of that stall torque)", ge=0)
 
     def __post_init__(self) -> None:
         check(self)

@@ -48,7 +48,8 @@ from ..config.settings import SimSettings
 from ..controllers.estimators import KalmanGain
 from ..params import Motor, Params
 
-__all__ = ["KALMAN_STATES", "KALMAN_OUTPUTS", "KalmanDesign", "kalman_design", "kalman_for", "imu_linearization"]
+__all__ = ["KALMAN_STATES", "KALMAN_OUTPUTS", "KalmanDesign", "kalman_design", "kalman_for", "imu_linearization",
+           "plant_matrices", "measurement_model", "measurement_noise"]
 
 #: The filter's states (the plant's by their contract names, then the gyro bias).
 KALMAN_STATES: tuple[str, ...] = ("alpha", "alpha_dot", "v", "theta_dot", "gyro_bias_y")
@@ -97,6 +98,69 @@ def imu_linearization(params: Params | None, imu_height_m: float, step: float = 
     return jx, jxd
 
 
+def _linear(params: Params | None, motor: Motor | None, driven: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    if motor is None:
+        return model.linear_matrices(params)
+    if driven:
+        return model.driven_linear_matrices(params, motor)
+    return model.motor_linear_matrices(params, motor)
+
+
+def plant_matrices(params: Params | None = None, motor: Motor | None = None, driven: bool = False
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], tuple[str, ...]]:
+    """The continuous linear model over the filter's plant states (:data:`KALMAN_STATES` but the
+    bias): ``A`` (4, 4), the wheel commands' ``B`` (4, 2), the disturbances' ``W`` (4, 2: ``F_d``,
+    ``tau_d``) and the commands' labels; the torque model, or the motor-driven one (voltages;
+    ``driven``: torques through the inverted motor law, :func:`twddr_gen.model.driven_linear_matrices`).
+
+    Raises
+    ------
+    ValueError
+        The rows depend on the pose (they do not for the derived model; a guard).
+    """
+    A7, B7 = _linear(params, motor, driven)
+    inputs = model.MOTOR_INPUTS[:2] if motor is not None and not driven else model.INPUTS[:2]
+    rows = _PLANT_ROWS
+    if np.abs(A7[np.ix_(rows, _POSE)]).max() > 0.0:
+        raise ValueError("the linear model's balance rows depend on the pose; the filter's state cannot leave it out")
+    return A7[np.ix_(rows, rows)], B7[rows, :2], B7[rows, 2:4], inputs
+
+
+def measurement_model(params: Params | None = None, motor: Motor | None = None, imu_height_m: float = 0.0,
+                      driven: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The sensors linearized about upright rest over the plant states of :func:`plant_matrices`:
+    ``y = C x + D u + E w`` for :data:`KALMAN_OUTPUTS` (``C`` (4, 4), ``D`` (4, 2) the commands
+    held over the sample before, ``E`` (2,): the accelerometer row's response to ``F_d`` and
+    ``tau_d``; module docstring; ``driven`` as :func:`plant_matrices`). The gyro bias is not part
+    of it."""
+    A7, B7 = _linear(params, motor, driven)
+    rows = _PLANT_ROWS
+    jx, jxd = imu_linearization(params, imu_height_m)
+    C = np.zeros((4, 4))
+    D = np.zeros((4, 2))
+    C[0, KALMAN_STATES.index("alpha_dot")] = 1.0
+    acc_x = jx[_ACCEL_X] + jxd[_ACCEL_X] @ A7  # the derivative through x' = A x + B u
+    C[1] = acc_x[rows]
+    D[1] = jxd[_ACCEL_X] @ B7[:, :2]
+    kin = np.array([model.wheel_rates(*e, params) for e in ((1.0, 0.0), (0.0, 1.0))]).T  # (2 wheels, v/theta_dot)
+    for w in range(2):
+        C[2 + w, KALMAN_STATES.index("v")] = kin[w, 0]
+        C[2 + w, KALMAN_STATES.index("theta_dot")] = kin[w, 1]
+        C[2 + w, KALMAN_STATES.index("alpha_dot")] = -1.0
+    return C, D, jxd[_ACCEL_X] @ B7[:, 2:4]
+
+
+def measurement_noise(sensors: SensorSettings, sample_time_s: float) -> NDArray[np.float64]:
+    """Variances per sample of :data:`KALMAN_OUTPUTS`' noise, a diagonal (4, 4) (module docstring):
+    white noise ``N^2 f`` plus ``LSB^2 / 12`` for the gyro and the accelerometer, ``count^2 /
+    (6 T_s^2)`` for each encoder's rate."""
+    imu = sensors.imu
+    f, ts, count = imu.rate_hz, float(sample_time_s), sensors.encoder.count_rad
+    return np.diag([imu.gyro_noise_density ** 2 * f + imu.gyro_lsb ** 2 / 12.0,
+                    imu.accel_noise_density ** 2 * f + imu.accel_lsb ** 2 / 12.0,
+                    count ** 2 / (6.0 * ts ** 2), count ** 2 / (6.0 * ts ** 2)])
+
+
 def kalman_design(sensors: SensorSettings, estimator: EstimatorSettings, sample_time_s: float,
                   params: Params | None = None, motor: Motor | None = None) -> KalmanDesign:
     """Design the steady-state filter (module docstring) for this robot and its sensors.
@@ -113,57 +177,41 @@ def kalman_design(sensors: SensorSettings, estimator: EstimatorSettings, sample_
     ts = float(sample_time_s)
     if not (math.isfinite(ts) and ts > 0):
         raise ValueError(f"sample_time_s = {sample_time_s!r} must be a positive number of seconds")
-    if motor is None:
-        A7, B7 = model.linear_matrices(params)
-        inputs: tuple[str, ...] = model.INPUTS[:2]
-    else:
-        A7, B7 = model.motor_linear_matrices(params, motor)
-        inputs = model.MOTOR_INPUTS[:2]
-    rows = _PLANT_ROWS
-    if np.abs(A7[np.ix_(rows, _POSE)]).max() > 0.0:
-        raise ValueError("the linear model's balance rows depend on the pose; the filter's state cannot leave it out")
+    A4, B4, W4, inputs = plant_matrices(params, motor)
     n = 5
     A = np.zeros((n, n))
-    A[:4, :4] = A7[np.ix_(rows, rows)]
+    A[:4, :4] = A4
     B = np.zeros((n, 2))
-    B[:4] = B7[rows, :2]
+    B[:4] = B4
     W = np.zeros((n, 2))
-    W[:4] = B7[rows, 2:4]
+    W[:4] = W4
     disc = ct.sample_system(ct.ss(A, np.hstack([B, W]), np.eye(n), np.zeros((n, 4))), ts, method="zoh")
     Ad = np.asarray(disc.A, dtype=float)
     Bd = np.asarray(disc.B, dtype=float)[:, :2]
-    G = np.hstack([np.asarray(disc.B, dtype=float)[:, 2:], np.eye(n)[:, [4]]])
+    # process noise: the disturbances, the wheel commands' own error (what makes the loop
+    # robust at the plant input: module docstring), the bias walk
+    G = np.hstack([np.asarray(disc.B, dtype=float)[:, 2:], Bd, np.eye(n)[:, [4]]])
     imu = sensors.imu
     # measurements: gyro_y, accel_x, the encoders' two wheel rates relative to the body
-    jx, jxd = imu_linearization(params, imu.height_m)
+    Cm, Dm, d_w = measurement_model(params, motor, imu.height_m)
     C = np.zeros((4, n))
-    D = np.zeros((4, 2))
-    C[0, KALMAN_STATES.index("alpha_dot")] = 1.0
+    C[:, :4] = Cm
     C[0, KALMAN_STATES.index("gyro_bias_y")] = 1.0
-    acc_x = jx[_ACCEL_X] + jxd[_ACCEL_X] @ A7  # the derivative through x' = A x + B u
-    C[1, :4] = acc_x[rows]
-    D[1] = jxd[_ACCEL_X] @ B7[:, :2]
-    kin = np.array([model.wheel_rates(*e, params) for e in ((1.0, 0.0), (0.0, 1.0))]).T  # (2 wheels, v/theta_dot)
-    for w in range(2):
-        C[2 + w, KALMAN_STATES.index("v")] = kin[w, 0]
-        C[2 + w, KALMAN_STATES.index("theta_dot")] = kin[w, 1]
-        C[2 + w, KALMAN_STATES.index("alpha_dot")] = -1.0
-    f = imu.rate_hz
-    count = sensors.encoder.count_rad
-    # the accelerometer sees the disturbances directly too (through x'): counted as white noise
-    # of its own (module docstring), so that a push is not read as a tilt
-    d_w = jxd[_ACCEL_X] @ B7[:, 2:4]
-    seen = (d_w[0] * estimator.process_force_N) ** 2 + (d_w[1] * estimator.process_torque_Nm) ** 2
-    R = np.diag([imu.gyro_noise_density ** 2 * f + imu.gyro_lsb ** 2 / 12.0,
-                 imu.accel_noise_density ** 2 * f + imu.accel_lsb ** 2 / 12.0 + seen,
-                 count ** 2 / (6.0 * ts ** 2), count ** 2 / (6.0 * ts ** 2)])
+    D = Dm
+    R = measurement_noise(sensors, ts)
     for name, var in zip(("gyro_y (sensors.imu.gyro_noise_density, gyro_lsb)",
                           "accel_x (sensors.imu.accel_noise_density, accel_lsb)"), np.diag(R)[:2]):
         if not var > 0.0:
             raise ValueError(f"kalman: the measurement {name} has no noise; give it a noise density or an LSB, "
                              "or use estimator kind = complementary")
-    Q = np.diag([estimator.process_force_N ** 2, estimator.process_torque_Nm ** 2,
-                 max(imu.gyro_bias_random_walk ** 2 * ts, 1e-30)])
+    # the accelerometer sees the disturbances directly too (through x'): counted as white noise
+    # of its own (module docstring), so that a push is not read as a tilt
+    R[1, 1] += (d_w[0] * estimator.process_force_N) ** 2 + (d_w[1] * estimator.process_torque_Nm) ** 2
+    per_command = estimator.process_wheel_torque_Nm
+    if motor is not None:  # the same torque error as a voltage (stall torque per volt)
+        per_command /= motor.n_g * motor.K_t / motor.R_a
+    Q = np.diag([estimator.process_force_N ** 2, estimator.process_torque_Nm ** 2, per_command ** 2,
+                 per_command ** 2, max(imu.gyro_bias_random_walk ** 2 * ts, 1e-30)])
     Lp, P, E = ct.dlqe(Ad, G, C, Q, R)
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
     gain = KalmanGain(A=_tuples(Ad), B=_tuples(Bd), C=_tuples(C), D=_tuples(D), L=_tuples(L),

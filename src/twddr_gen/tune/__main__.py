@@ -73,6 +73,7 @@ from ..linear.design import check_models
 from ..linear.loops import LoopPlantError
 from ..params import DEFAULT, Motor, Params, ParamsError, load_robot
 from . import run_tune, write_outputs
+from .input_loop_report import input_loop_section
 from .report import Section, closed_loop_71_section, robust_section
 
 EXIT_OK = 0
@@ -285,6 +286,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         section = closed_loop_71_section([(label, result.baseline_gains), ("designed", result.design.gains)],
                                          params, sim, profile.name, motor)
         say("7.1 closed-loop check with both gain sets done")
+        extra.append(input_loop_section(result.design.gains, sim, params, motor))
+        say("loops at the plant input with the delay and the estimators done")
         designed_profile = profile.replace_settings(gains=result.design.gains)
         try:
             write_outputs(result, out, extra_sections=extra + [section], command=command,

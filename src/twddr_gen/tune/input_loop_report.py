@@ -1,0 +1,106 @@
+"""The tuner report's section "At the plant input": the designed gains with the computation
+delay, each estimator and the sensors' noise (:mod:`twddr_gen.linear.input_loop`)."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from ..config.sensors import EstimatorSettings
+from ..config.settings import SimSettings
+from ..controllers.cascade import LoopGains
+from ..linear.estimation import KALMAN_OUTPUTS, kalman_design
+from ..linear.input_loop import CHANNELS, InputLoopResult, InputLoopSetup, analyse_input_loop
+from ..params import Motor, Params
+from .report import Section
+
+__all__ = ["input_loop_rows", "input_loop_section"]
+
+_SENSOR_NAMES = {"gyro_y": "gyro", "accel_x": "accelerometer", "wheel_rate_L": "left encoder",
+                 "wheel_rate_R": "right encoder"}
+
+
+def input_loop_rows(gains: LoopGains, settings: SimSettings, params: Params, motor: Motor | None = None
+                    ) -> list[tuple[str, InputLoopResult]]:
+    """The configurations the section shows, each analysed: exact states without delay (the
+    design's own loop; for a motor-driven robot also broken at the torques the driver is asked
+    for, the loop the tuner designs), exact states with the profile's delay (one sample where it has none),
+    and with that delay each estimator on the profile's sensors (the Kalman filter designed
+    from the profile's estimator settings)."""
+    ts = settings.sample_time_s
+    delay = settings.delay_samples or 1
+    es = settings.estimator
+    kalman = kalman_design(settings.sensors, es if es.kind == "kalman" else EstimatorSettings(
+        "kalman", process_force_N=es.process_force_N, process_torque_Nm=es.process_torque_Nm,
+        process_wheel_torque_Nm=es.process_wheel_torque_Nm), ts, params, motor).gain
+    rows = []
+    if motor is not None:
+        rows.append(("exact states, no delay, broken at the torques the driver is asked for (the tuner's loop)",
+                     analyse_input_loop(InputLoopSetup(gains, ts, params, motor, 0, "none", settings.sensors, es,
+                                                       at_torque=True))))
+    for label, d, est in (("exact states, no delay", 0, "none"),
+                          (f"exact states, {delay} sample{'s' if delay > 1 else ''} delay", delay, "none"),
+                          (f"complementary filter, {delay} sample delay", delay, "complementary"),
+                          (f"Kalman filter, {delay} sample delay", delay, "kalman")):
+        setup = InputLoopSetup(gains, ts, params, motor, d, est, settings.sensors, es,
+                               kalman if est == "kalman" else None)
+        rows.append((label + (" (the profile's)" if est == es.kind and d == settings.delay_samples else ""),
+                     analyse_input_loop(setup)))
+    return rows
+
+
+def _db(x: float | None) -> str:
+    if x is None:
+        return "none"
+    return "inf" if not math.isfinite(x) else f"{20 * math.log10(x):+.1f}"
+
+
+def _n(x: float) -> str:
+    return "0" if abs(x) < 1e-9 else f"{x:.3g}"
+
+
+def _row(label: str, r: InputLoopResult) -> str:
+    cells = [label]
+    for ch in CHANNELS:
+        m = r.margins[ch]
+        cells += [f"{_db(m.gm_up)} / {_db(m.gm_down)}", f"{m.pm_deg:.1f} at {m.crossover_rad_s:.3g}", f"{m.ms:.2f}"]
+    cells.append(f"{r.spectral_radius:.6f}" + ("" if r.spectral_radius < 1 else " **unstable**"))
+    return "| " + " | ".join(cells) + " |"
+
+
+def input_loop_section(gains: LoopGains, settings: SimSettings, params: Params, motor: Motor | None = None,
+                       rows: Sequence[tuple[str, InputLoopResult]] | None = None) -> Section:
+    """The section (module docstring): margins per channel, the closed loop's spectral radius,
+    and the command noise each sensor causes."""
+    rows = list(rows) if rows is not None else input_loop_rows(gains, settings, params, motor)
+    unit = rows[-1][1].unit
+    what = "voltages" if motor is not None else "torques"
+    lines = [
+        "The designed gains as the firmware runs them: one discrete-time linear model at the sample time "
+        f"({settings.sample_time_s * 1e3:g} ms) of the zero-order-hold plant, the sensors' linear model, the "
+        "estimator, the three PIDs exactly as they run, "
+        + ("the motor driver (inverted motor law with the encoders' back-EMF), " if motor is not None else "")
+        + "and the computation delay (`twddr_gen.linear.input_loop`). The loop is broken at the plant input "
+        f"(the wheel {what}) in the balance channel (the sum of the two wheels' commands) and in the yaw "
+        "channel (their difference), the other closed; gain margins up / down in dB, the smallest phase "
+        "margin [deg] at its crossover [rad/s], the peak sensitivity; stability from the closed loop's "
+        "spectral radius (< 1). An estimator's model input is what the controller itself applied, so a "
+        "model-based estimator (the Kalman filter) is not told of an error injected at the plant input: "
+        "its margins there are what a wrong motor constant or a sagging supply would meet.", "",
+        "| configuration | balance: GM up / down [dB] | PM [deg] at [rad/s] | Ms | yaw: GM up / down [dB] "
+        "| PM [deg] at [rad/s] | Ms | closed-loop spectral radius |",
+        "|---|---|---|---|---|---|---|---|"]
+    lines += [_row(label, r) for label, r in rows]
+    lines += ["", f"Command noise from sensor noise alone (standard deviation [{unit}], white sensor noise of the "
+              "profile's sensors: white noise density and quantization of the gyro and the accelerometer, "
+              "each encoder's count over a sample as white noise, which it is only while the wheels turn; "
+              "`control.dlyap` on the closed loop):", "",
+              "| configuration | sensor | balance (sum) | yaw (difference) | one wheel |", "|---|---|---|---|---|"]
+    for label, r in rows:
+        if label.startswith("exact"):
+            continue
+        for sensor in (*KALMAN_OUTPUTS, "all"):
+            n = r.noise[sensor]
+            lines.append(f"| {label} | {_SENSOR_NAMES.get(sensor, 'all together')} | {_n(n['balance'])} | "
+                         f"{_n(n['yaw'])} | {_n(n['wheel'])} |")
+    return Section("At the plant input: delay, estimators and command noise", "\n".join(lines) + "\n")
