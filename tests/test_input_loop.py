@@ -29,14 +29,14 @@ def _nonzero_eigs(A):
     return np.sort_complex(z[np.abs(z) > 1e-9])
 
 
-@pytest.mark.parametrize("robot", ["table1", "motor"])
-def test_exact_states_without_delay_close_the_tuners_sampled_loops(robot):
-    """Exact states, no delay: the closed loop's nonzero eigenvalues are those of the tuner's
-    sampled velocity cascade and sampled yaw loop together (linear.sampled, tested against
-    stepping the runtime PIDs), 1e-8. For the motor robot broken at the driver's torques (the
-    driven plant the tuner designs on)."""
+@pytest.mark.parametrize("robot,delay", [("table1", 0), ("motor", 0), ("table1", 2), ("motor", 1)])
+def test_exact_states_close_the_tuners_sampled_loops(robot, delay):
+    """Exact states: the closed loop's nonzero eigenvalues are those of the tuner's sampled
+    velocity cascade and sampled yaw loop together (linear.sampled, tested against stepping the
+    runtime PIDs; with the same computation delay, its shift register), 1e-8. For the motor
+    robot broken at the driver's torques (the driven plant the tuner designs on)."""
     s, params, motor = (REC, DEFAULT, None) if robot == "table1" else (REAL.settings, REAL_PARAMS, REAL_MOTOR)
-    closed = input_loop(InputLoopSetup(s.gains, s.sample_time_s, params, motor, 0, "none",
+    closed = input_loop(InputLoopSetup(s.gains, s.sample_time_s, params, motor, delay, "none",
                                        at_torque=motor is not None), None)
     mine = _nonzero_eigs(closed.A)
     theirs = []
@@ -44,7 +44,7 @@ def test_exact_states_without_delay_close_the_tuners_sampled_loops(robot):
                         (yaw_rate_loop(params, motor), s.gains.yaw_rate)):
         st = sampled_setup(loop, s.sample_time_s)
         Phi, _ = sampled_closed_loop(st.plant_a, st.plant_b, st.measurements, st.chain(gains), s.sample_time_s,
-                                     zoh=st.zoh)
+                                     zoh=st.zoh, delay_samples=delay)
         theirs.append(np.linalg.eigvals(Phi))
     theirs = np.concatenate(theirs)
     theirs = np.sort_complex(theirs[np.abs(theirs) > 1e-9])

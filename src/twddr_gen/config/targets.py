@@ -36,6 +36,10 @@ class Targets:
     sample_delay : bool
         Check PM, GM and Ms on the loop with the half-sample delay ``exp(-s T_s/2)``
         of the zero-order hold (default), so that they hold for the sampled PID too.
+    delay_samples : int
+        The computation delay [samples] (the profile's ``[simulation] delay_samples``, set by
+        the tuner): the margins are checked with ``exp(-s (T_s/2 + n T_s))`` and the sampled
+        closed loop with the command ``n`` samples late.
     yaw_rate_max_crossover_rad_s : float or None
         Highest allowed crossover of the yaw-rate loop [rad/s]; None: as the others.
         A fast yaw loop gives yaw accelerations whose roll moment
@@ -69,6 +73,8 @@ class Targets:
                                          "derivative filter time constant of designed gains", gt=0, lt=10)
     sample_delay: bool = setting(True, doc="check margins with the zero-order hold's half-sample delay",
                                  in_files=False)
+    delay_samples: int = setting(0, "", "computation delay the design holds its margins with (the profile's "
+                                 "[simulation] delay_samples)", ge=0, le=1000, in_files=False)
     yaw_rate_max_crossover_rad_s: float | None = setting(None, "rad/s", "highest allowed crossover of the "
                                                          "yaw-rate loop (off: as max_crossover_rad_s)", gt=0)
     pitch_derivative_filter_s: float | None = setting(None, "s", "derivative filter of the designed pitch PID "
@@ -84,6 +90,12 @@ class Targets:
 
     def __post_init__(self) -> None:
         check(self)
+
+    @property
+    def loop_delay_s(self) -> float:
+        """The pure delay the margins are checked with [s]: half a sample for the hold (where
+        ``sample_delay``) and the computation delay."""
+        return (0.5 * self.sample_time_s if self.sample_delay else 0.0) + self.delay_samples * self.sample_time_s
 
     @property
     def crossover_limit(self) -> float:

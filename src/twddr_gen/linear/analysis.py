@@ -99,7 +99,8 @@ class LoopAnalysis:
         Of the continuous loop (what ``control.stability_margins`` reports).
     margins_sampled : Margins
         Of the loop with the half-sample delay ``exp(-s T_s/2)`` of the zero-order hold,
-        the usual first-order model of sampling; the design targets use these.
+        the usual first-order model of sampling, and the computation delay where there is
+        one (``exp(-s (T_s/2 + n T_s))``); the design targets use these.
     step : StepMetrics or None
         From ``control.step_info`` (None when unstable).
     step_time, step_output : ndarray
@@ -158,7 +159,7 @@ def _stability_tol(values: np.ndarray) -> float:
 
 def analyse_loop(loop: Loop, gains: PIDGains, label: str = "", sample_time_s: float = DEFAULT_SAMPLE_TIME_S,
                  derivative_on: str = "measurement", plant_tf: ct.TransferFunction | None = None,
-                 step_horizon_s: float | None = None) -> LoopAnalysis:
+                 step_horizon_s: float | None = None, delay_samples: int = 0) -> LoopAnalysis:
     """Analyse one loop under one set of gains (stability, margins, Ms, step, sampled check).
 
     Parameters
@@ -177,6 +178,10 @@ def analyse_loop(loop: Loop, gains: PIDGains, label: str = "", sample_time_s: fl
         Precomputed :func:`.transfer.transfer_function` of ``loop.signed_plant``.
     step_horizon_s : float, optional
         Length of the plotted step response [s]; default: 1.5 times the settling time.
+    delay_samples : int
+        Computation delay [samples]: the sampled margins use the delay ``T_s/2 + n T_s``
+        (hold and computation) up to the Nyquist frequency ``pi/T_s``, and the sampled check
+        the command ``n`` samples late.
 
     Returns
     -------
@@ -221,8 +226,8 @@ def analyse_loop(loop: Loop, gains: PIDGains, label: str = "", sample_time_s: fl
     stable = io_stable and hidden_ok and nyquist_ok
 
     margins = loop_margins(L, grid)
-    delay = sample_time_s / 2.0
-    margins_sampled = loop_margins(L, frequency_grid(L, delay=delay), delay=delay)
+    delay = sample_time_s / 2.0 + delay_samples * sample_time_s
+    margins_sampled = loop_margins(L, frequency_grid(L, delay=delay, nyquist=math.pi / sample_time_s), delay=delay)
 
     # closed loop set point -> measurement, minimal
     Lr = cancel_origin(pid_setpoint_transfer_function(gains, derivative_on) * G)
@@ -266,7 +271,7 @@ def analyse_loop(loop: Loop, gains: PIDGains, label: str = "", sample_time_s: fl
         pulse = amp * (yd - np.where(tp > width, yd_late, 0.0))
         dpeak = float(np.max(np.abs(pulse)))
     radius = sampled_spectral_radius(loop, gains, sample_time_s,
-                                     hidden_at_origin=int(np.sum(np.abs(hidden) <= tol)))
+                                     hidden_at_origin=int(np.sum(np.abs(hidden) <= tol)), delay_samples=delay_samples)
     if stable and radius >= 1.0:
         notes.append(f"unstable when sampled at {sample_time_s * 1e3:g} ms (|z| = {radius:.4f})")
     return LoopAnalysis(loop, gains, label, L, closed_tf, poles, hidden, open_rhp, n_count, stable,

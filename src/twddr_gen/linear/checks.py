@@ -45,7 +45,8 @@ def check_targets(a: LoopAnalysis, targets: Targets, pitch: LoopAnalysis | None 
     name = a.loop.name
     out: list[TargetCheck] = []
     m = a.margins_sampled if targets.sample_delay else a.margins
-    sfx = " (with T_s/2 delay)" if targets.sample_delay else ""
+    nd = targets.delay_samples
+    sfx = (f" (with T_s/2{f' + {nd} T_s' if nd else ''} delay)" if targets.sample_delay else "")
     need_internal = name == "velocity"
     stable = a.stable and (a.internally_stable or not need_internal)
     what = "closed-loop poles, Nyquist N = -P" + (", every internal mode" if need_internal else "")

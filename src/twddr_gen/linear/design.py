@@ -169,7 +169,8 @@ class _Evaluator:
         self.params = params
         self.motor = motor
         self.targets = targets
-        self.delay = targets.sample_time_s / 2.0 if targets.sample_delay else 0.0
+        self.delay = targets.loop_delay_s
+        self.nyquist = math.pi / targets.sample_time_s
         ts = targets.sample_time_s
         # pitch: alpha/u, and the balance plant the pitch and velocity PIDs run on
         self.pitch = pitch_loop(params, motor)
@@ -209,7 +210,7 @@ class _Evaluator:
     # -- shared frequency-domain checks
     def _freq(self, part: _Part, L: ct.TransferFunction, cap: float) -> Margins:
         tg = self.targets
-        w = frequency_grid(L, 40, delay=self.delay)
+        w = frequency_grid(L, 40, delay=self.delay, nyquist=self.nyquist)
         m = loop_margins(L, w, refine=False, delay=self.delay)
         v = part.violations
         if not m.valid:
@@ -238,7 +239,8 @@ class _Evaluator:
     def _sampled(self, part: _Part, setup: SampledSetup, measurements: Sequence[np.ndarray],
                  chain: Sequence[tuple[PIDGains, float]], hidden: int) -> None:
         Phi, _ = sampled_closed_loop(setup.plant_a, setup.plant_b, measurements, chain,
-                                     self.targets.sample_time_s, zoh=setup.zoh)
+                                     self.targets.sample_time_s, zoh=setup.zoh,
+                                     delay_samples=self.targets.delay_samples)
         rho = spectral_radius(Phi, hidden)  # equilibrium families (s = 0) map to z = 1 exactly
         part.violations["sampled stability"] = max(0.0, (rho - (1.0 - 1e-7)) * 1e3)
         part.metrics["sampled_radius"] = rho
@@ -714,9 +716,11 @@ def design_gains(params: Params | None = None, targets: Targets | None = None,
             f"velocity ({velocity.kp:.4g}, {velocity.ki:.4g}, {velocity.kd:.4g}), "
             f"yaw rate ({yaw.kp:.4g}, {yaw.ki:.4g}, {yaw.kd:.4g})")
 
-    a_p = analyse_loop(pitch_loop(params, motor), pitch, "designed", sample_time_s=ts)
-    a_v = analyse_loop(velocity_loop(pitch, params, motor=motor), velocity, "designed", sample_time_s=ts)
-    a_y = analyse_loop(yaw_rate_loop(params, motor), yaw, "designed", sample_time_s=ts)
+    nd = targets.delay_samples
+    a_p = analyse_loop(pitch_loop(params, motor), pitch, "designed", sample_time_s=ts, delay_samples=nd)
+    a_v = analyse_loop(velocity_loop(pitch, params, motor=motor), velocity, "designed", sample_time_s=ts,
+                       delay_samples=nd)
+    a_y = analyse_loop(yaw_rate_loop(params, motor), yaw, "designed", sample_time_s=ts, delay_samples=nd)
     dp = LoopDesign("pitch", pitch, a_p, tuple(check_targets(a_p, targets)), evaluations["pitch"], t_cascade,
                     nominal_ev.pitch_part(pitch, cap).metrics)
     dv = LoopDesign("velocity", velocity, a_v, tuple(check_targets(a_v, targets, a_p)), evaluations["velocity"],
@@ -761,8 +765,10 @@ def analyse_gains(gains: LoopGains, params: Params | None = None, targets: Targe
     """
     targets = targets or Targets()
     ts = targets.sample_time_s
-    ap = analyse_loop(pitch_loop(params, motor), gains.pitch, label, sample_time_s=ts)
-    av = analyse_loop(velocity_loop(gains.pitch, params, motor=motor), gains.velocity, label, sample_time_s=ts)
-    ay = analyse_loop(yaw_rate_loop(params, motor), gains.yaw_rate, label, sample_time_s=ts)
+    nd = targets.delay_samples
+    ap = analyse_loop(pitch_loop(params, motor), gains.pitch, label, sample_time_s=ts, delay_samples=nd)
+    av = analyse_loop(velocity_loop(gains.pitch, params, motor=motor), gains.velocity, label, sample_time_s=ts,
+                      delay_samples=nd)
+    ay = analyse_loop(yaw_rate_loop(params, motor), gains.yaw_rate, label, sample_time_s=ts, delay_samples=nd)
     checks = check_targets(ap, targets) + check_targets(av, targets, ap) + check_targets(ay, targets)
     return (ap, av, ay), tuple(checks)

@@ -91,13 +91,15 @@ class Margins:
         return min(self.gain_crossovers) if self.gain_crossovers else math.nan
 
 
-def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: float = 0.0) -> np.ndarray:
+def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: float = 0.0,
+                   nyquist: float | None = None) -> np.ndarray:
     """Log grid [rad/s] covering every root of ``L`` and every crossover.
 
     From 1/100 of the smallest nonzero root magnitude to 100 times the largest, extended
     by decades until ``|L| < 0.01`` at the top (so that a crossover above the last root,
     from a large high-frequency gain, is inside the grid). With a delay ``tau`` (the
-    half-sample delay ``T_s/2``) the grid stops at ``pi/(2 tau)``, the Nyquist frequency.
+    half-sample delay ``T_s/2``) the grid stops at ``pi/(2 tau)``, the Nyquist frequency, or at
+    ``nyquist`` [rad/s] where given (a delay that also holds a computation delay).
     """
     mags = np.abs(np.concatenate([zeros(L), poles(L)]))
     mags = mags[mags > 0]
@@ -108,7 +110,7 @@ def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: f
     while hi < 1e9 and rel > 0 and abs(complex(L(1j * hi))) > 1e-2:
         hi *= 10.0
     if delay > 0:  # a half-sample delay models a sampled loop only below the Nyquist frequency
-        hi = min(hi, math.pi / (2.0 * delay))
+        hi = min(hi, math.pi / (2.0 * delay) if nyquist is None else nyquist)
         lo = min(lo, hi / 100.0)
     n = max(50, int(points_per_decade * math.log10(hi / lo)))
     return np.logspace(math.log10(lo), math.log10(hi), n)

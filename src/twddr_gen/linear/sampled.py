@@ -38,7 +38,7 @@ def zoh_matrices(A: np.ndarray, B: np.ndarray, sample_time_s: float) -> tuple[np
 
 def sampled_closed_loop(plant_a: np.ndarray, plant_b: np.ndarray, measurements: Sequence[np.ndarray],
                         chain: Sequence[tuple[PIDGains, float]], sample_time_s: float,
-                        zoh: tuple[np.ndarray, np.ndarray] | None = None
+                        zoh: tuple[np.ndarray, np.ndarray] | None = None, delay_samples: int = 0
                         ) -> tuple[np.ndarray, np.ndarray]:
     r"""Sampled-data closed loop of a PID cascade (module docstring).
 
@@ -53,6 +53,10 @@ def sampled_closed_loop(plant_a: np.ndarray, plant_b: np.ndarray, measurements: 
     sample_time_s : float
     zoh : (Phi_p, Gamma_p), optional
         Precomputed :func:`zoh_matrices` of the plant at ``sample_time_s``.
+    delay_samples : int
+        Computation delay: the command acts ``delay_samples`` samples after it is computed
+        (:class:`twddr_gen.controllers.delay.CommandDelay`; a shift register of that many
+        states after the PIDs' in ``z``).
 
     Returns
     -------
@@ -64,7 +68,8 @@ def sampled_closed_loop(plant_a: np.ndarray, plant_b: np.ndarray, measurements: 
     if zoh is None:
         zoh = zoh_matrices(A, np.asarray(plant_b, float).reshape(n, 1), sample_time_s)
     Phi_p, Gam_p = zoh
-    N = n + 3 * len(chain)
+    d = int(delay_samples)
+    N = n + 3 * len(chain) + d
     # every signal as a row over (state z, external set point r): signal = row @ (z, r)
     eye = np.eye(N + 1)
     rows = np.zeros((N, N + 1))
@@ -78,7 +83,14 @@ def sampled_closed_loop(plant_a: np.ndarray, plant_b: np.ndarray, measurements: 
         rows[base:base + 3] = pid.A @ z + np.outer(pid.B[:, 0], command) + np.outer(pid.B[:, 1], y)
         command = pid.C[0] @ z + pid.D[0, 0] * command + pid.D[0, 1] * y
     rows[:n, :n] = Phi_p
-    rows[:n] += np.asarray(Gam_p).reshape(n, 1) @ command[None, :]
+    applied = command
+    if d:  # stage 1 takes the new command, each stage the one before's; the plant the last
+        first = n + 3 * len(chain)
+        rows[first] = command
+        for i in range(1, d):
+            rows[first + i] = eye[first + i - 1]
+        applied = eye[first + d - 1]
+    rows[:n] += np.asarray(Gam_p).reshape(n, 1) @ applied[None, :]
     return rows[:, :N], rows[:, N]
 
 
@@ -128,16 +140,18 @@ def spectral_radius(Phi: np.ndarray, hidden_at_origin: int = 0) -> float:
 
 
 def sampled_spectral_radius(loop: Loop, gains: PIDGains, sample_time_s: float = DEFAULT_SAMPLE_TIME_S,
-                            hidden_at_origin: int = 0, setup: SampledSetup | None = None) -> float:
+                            hidden_at_origin: int = 0, setup: SampledSetup | None = None,
+                            delay_samples: int = 0) -> float:
     """Largest ``|z|`` of the sampled closed loop (< 1: stable when sampled at ``T_s``).
 
     For the velocity loop the whole cascade is sampled (balance plant, pitch PID and
     velocity PID at the same rate, outer first, as ``controllers.cascade`` runs them).
     ``hidden_at_origin`` eigenvalues nearest ``z = 1`` are left out: the continuous
     loop's hidden modes at ``s = 0`` (equilibrium families such as the speed drift of
-    the pitch loop alone), which map to ``z = 1`` exactly.
+    the pitch loop alone), which map to ``z = 1`` exactly. ``delay_samples``: the computation
+    delay (:func:`sampled_closed_loop`).
     """
     st = setup if setup is not None else sampled_setup(loop, sample_time_s)
     Phi, _ = sampled_closed_loop(st.plant_a, st.plant_b, st.measurements, st.chain(gains), sample_time_s,
-                                 zoh=st.zoh)
+                                 zoh=st.zoh, delay_samples=delay_samples)
     return spectral_radius(Phi, hidden_at_origin)

@@ -203,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         tt.update({k: v for k, v in given.items() if v is not None})
         sample_time = args.sample_time or (profile.settings.sample_time_s if args.profile else DEFAULT_SAMPLE_TIME_S)
         try:
-            targets = Targets(**tt, sample_time_s=sample_time)
+            targets = Targets(**tt, sample_time_s=sample_time,
+                              delay_samples=profile.settings.delay_samples if args.profile else 0)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
         try:

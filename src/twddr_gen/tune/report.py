@@ -384,7 +384,10 @@ def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
               f"- Targets: PM >= {tg.pm_deg:g} deg, GM >= {tg.gm_db:g} dB both ways where they exist, "
               f"Ms <= {tg.ms:g}, pitch crossover >= {tg.crossover_ratio:g} x velocity crossover, pitch settling "
               f"< {tg.pitch_settling_s:g} s; for the sampled controller: PM, GM and Ms with the half-sample "
-              f"delay exp(-s T_s/2){'' if tg.sample_delay else ' (off)'}, every crossover <= "
+              f"delay exp(-s T_s/2){'' if tg.sample_delay else ' (off)'}"
+              + (f" and the computation delay of {tg.delay_samples} sample{'s' if tg.delay_samples > 1 else ''} "
+                 f"(exp(-s {tg.delay_samples} T_s); the sampled closed loop with it too)" if tg.delay_samples else "")
+              + ", every crossover <= "
               f"{_f(tg.crossover_limit)} rad/s"
               + (f" (yaw rate <= {_f(tg.crossover_limit_for('yaw_rate'))} rad/s)"
                  if tg.yaw_rate_max_crossover_rad_s is not None else "")
@@ -402,8 +405,9 @@ def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
               "|" + "---|" * (_HEADER.replace("\\|", "").count("|") - 1)]
     for b, dl in zip(result.baseline, d.loops):
         lines += [_row(b), _row(dl.analysis)]
-    lines += ["", "Margins with the half-sample delay exp(-s T_s/2) of the zero-order hold (what the "
-              "design targets use):", "",
+    lines += ["", "Margins with the half-sample delay exp(-s T_s/2) of the zero-order hold"
+              + (f" and the computation delay exp(-s {tg.delay_samples} T_s)" if tg.delay_samples else "")
+              + " (what the design targets use):", "",
               "| loop | gains | GM up [dB @ rad/s] | GM down [dB @ rad/s] | PM [deg @ rad/s] | crossovers "
               "[rad/s] | Ms | disturbance pulse peak |", "|---|---|---|---|---|---|---|---|"]
     for b, dl in zip(result.baseline, d.loops):
