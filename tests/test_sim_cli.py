@@ -139,3 +139,17 @@ def test_out_that_is_a_file_or_the_current_directory(tmp_path, capsys, monkeypat
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0] and "--out" in err[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_a_run_on_estimates_plots_them_against_the_truth(tmp_path, capsys):
+    """The realistic profile (MPU-6050, encoders, complementary estimator, one-sample delay),
+    7.1 for 2 s: beside 7.1.png a figure of the estimates against the truth; metrics.json has
+    the estimate's errors and the command noise in volts (a motor-driven run), both positive."""
+    out = tmp_path / "out"
+    assert main(["7.1", "--profile", "realistic", "--duration", "2", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.glob("*.png")) == ["7.1.png", "7.1_estimates.png"]
+    assert (out / "7.1_estimates.png").stat().st_size > 10_000
+    m = json.loads((out / "metrics.json").read_text())["7.1"]["metrics"]
+    assert m["pitch_estimate_rms_error_rad"] > 0 and m["command_noise_rms_V"] > 0
+    assert "command_noise_rms_Nm" not in m
+    assert "of the estimates against the truth" in capsys.readouterr().out

@@ -97,7 +97,9 @@ def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool 
     return results
 
 
-def _cell(e: dict[str, Any] | None) -> str:
+def _cell(e: dict[str, Any] | None, plot: str | None = None) -> str:
+    """One profile's cell of a run; ``plot``: the link to the run's estimates figure, shown
+    where the loops read estimates."""
     if e is None:
         return "not run"
     m = e["metrics"]
@@ -105,13 +107,16 @@ def _cell(e: dict[str, Any] | None) -> str:
     keys = ("max_abs_alpha_rad", "settling_time_s", "max_abs_yaw_rate_error_rad_s", "recovery_time_s",
             "arrival_time_s", "final_distance_m", "final_speed_m_s", "mean_distance_m",
             "yaw_setpoint_crossings", "yaw_setpoint_continuous", "max_torque_Nm", "min_normal_load_N",
-            "max_current_A", "max_voltage_V")
+            "max_current_A", "max_voltage_V", "pitch_estimate_rms_error_rad", "max_abs_pitch_estimate_error_rad",
+            "speed_estimate_rms_error_m_s", "command_noise_rms_Nm", "command_noise_rms_V")
     for k in keys:
         if k in m and m[k] is not None:
             v = m[k]
             parts.append(f"{k} {('yes' if v else 'no') if isinstance(v, bool) else f'{v:.4g}'}")
     flags = [w for w, k in (("a wheel slips", "wheel_slipped"), ("a wheel lifts", "wheel_lifted")) if m.get(k)]
     parts.append("; ".join(flags) if flags else "no wheel slips or lifts")
+    if "pitch_estimate_rms_error_rad" in m and plot is not None:
+        parts.append(f"[estimates against the truth]({plot})")
     return "; ".join(parts).replace("|", "\\|")
 
 
@@ -358,7 +363,8 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
         lines.append(f"| {rid} | {e['paper_figure'] or '-'} | {e['paper_claim']} | {_cell(e_p)} | "
                      f"{e_p['verdict'] if e_p else '-'} | {_contact_cell(c_paper.get(rid), e_p)} | {_cell(e_r)} | "
                      f"{e_r['verdict'] if e_r else '-'} | {_contact_cell(c_rec.get(rid), e_r)} | "
-                     f"{_cell(real.get(rid))} | {real[rid]['verdict'] if rid in real else '-'} | "
+                     f"{_cell(real.get(rid), f'realistic/{rid}_estimates.png')} | "
+                     f"{real[rid]['verdict'] if rid in real else '-'} | "
                      f"{_contact_cell(c_real.get(rid), real.get(rid)) if rid in real else '-'} |")
     lines += ["", "Definitions as in `twddr_gen.sim.metrics`: settling and recovery use a 2 % band of each "
               "pulse's peak held until the next pulse; a stationary target is held when the run ends within "

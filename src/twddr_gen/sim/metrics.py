@@ -46,6 +46,12 @@ Definitions (every key carries its unit):
 ``pitch_estimate_rms_error_rad``, ``max_abs_pitch_estimate_error_rad``, ``speed_estimate_rms_error_m_s``
     Runs whose loops read estimates (an estimator other than ``none``): the pitch
     estimate's RMS and largest error against the true pitch, the speed estimate's RMS error.
+``command_noise_rms_Nm`` (``command_noise_rms_V`` for a motor-driven run)
+    Runs on estimates: the RMS over both wheels of the command's fast part, the command
+    minus its centred 10 ms moving mean: what lies above about 50 Hz, far above every loop's
+    crossover (<= 60 rad/s), which sensor noise feeds and the loops' own motion hardly
+    reaches (a pulse's edge adds a little). The tuner's report gives the linear prediction of
+    the whole command noise from each sensor (section "At the plant input").
 ``max_slip_speed_m_s``, ``max_abs_roll_rad``, ``max_tyre_lift_m`` (the MuJoCo plant only)
     Largest measured slip of either wheel (its contact point's speed over the ground),
     largest :math:`|\varphi|` (the axle's tilt out of the horizontal) and the largest
@@ -204,6 +210,13 @@ def compute_metrics(scenario: Scenario, traj: Trajectory, settings: SimSettings)
         m["pitch_estimate_rms_error_rad"] = _r(float(np.sqrt(np.mean(err ** 2))))
         m["max_abs_pitch_estimate_error_rad"] = _r(float(np.max(np.abs(err))))
         m["speed_estimate_rms_error_m_s"] = _r(float(np.sqrt(np.mean((traj.extras["v_hat"] - traj["v"][:n]) ** 2))))
+        cmd = traj.extras["voltages"] if "voltages" in traj.extras else traj.inputs[:, :2]
+        w = max(1, int(round(0.01 / traj.sample_time_s)))
+        if len(cmd) > 2 * w:
+            kernel = np.ones(w) / w
+            fast = np.column_stack([c - np.convolve(c, kernel, mode="same") for c in cmd.T])[w:-w]
+            key = "command_noise_rms_V" if "voltages" in traj.extras else "command_noise_rms_Nm"
+            m[key] = _r(float(np.sqrt(np.mean(fast ** 2))))
     end_s = traj.duration_s
     kind = scenario.kind
 

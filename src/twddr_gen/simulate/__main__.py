@@ -153,7 +153,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     run_experiments(run_ids, out, settings, params, gains_source=gains_source,
                     params_source=params_source, use_c=use_c, progress=progress, profile_name=profile.name,
                     motor=motor, plant=args.plant)
-    print(f"wrote {len(run_ids)} plot(s), metrics.json and metrics.md to {out}/")
+    extra = (f" (and {len(run_ids)} of the estimates against the truth)"
+             if settings.estimator.kind != "none" else "")
+    print(f"wrote {len(run_ids)} plot(s){extra}, metrics.json and metrics.md to {out}/")
     return 0
 
 

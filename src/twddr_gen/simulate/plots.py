@@ -5,7 +5,9 @@ r"""Figures of the Section 7 runs, in the manner of the paper's Fig. 10-14.
 * targets (Fig. 12-14): the x-y path (green), the target (red circle) or its path (pink),
   the start pose (light-blue "T") and the end pose (dark-blue "T"); axes in metres,
   equal scale;
-* 7.5: the path beside pitch/force and yaw-rate error/torque.
+* 7.5: the path beside pitch/force and yaw-rate error/torque;
+* a run whose loops read estimates: ``<run>_estimates.png``, the pitch and forward speed
+  estimates against the truth and the pitch estimate's error (:func:`plot_estimates`).
 
 A "T" is the axle (the bar, through the axle midpoint) and the heading (the stem).
 Figures are drawn with matplotlib's object API on an Agg canvas: no pyplot state and no
@@ -25,7 +27,7 @@ from matplotlib.figure import Figure
 from ..sim.engine import Trajectory
 from ..sim.scenarios import Scenario
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "plot_estimates"]
 
 _PATH = "tab:green"
 _TARGET = "tab:red"
@@ -139,6 +141,44 @@ def plot_run(scenario: Scenario, traj: Trajectory, path: str | Path, subtitle: s
         for a in (a1, a2, a3):
             a.set_xlabel("")
     fig.suptitle(title + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
+    fig.tight_layout()
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_estimates(scenario: Scenario, traj: Trajectory, path: str | Path, subtitle: str = "") -> Path | None:
+    """A run on estimates (``traj.extras["alpha_hat"]``): the pitch and the forward speed the loops
+    read against the true ones, and the pitch estimate's error, as PNG at ``path``; None (nothing
+    written) for a run on exact states."""
+    if "alpha_hat" not in traj.extras:
+        return None
+    path = Path(path)
+    n = min(len(traj.extras["alpha_hat"]), len(traj.inputs))
+    t = traj.t[:n]
+    fig = Figure(figsize=(8, 7))
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    alpha = traj.alpha[:n]
+    alpha_hat = traj.extras["alpha_hat"][:n]
+    ax1.plot(t, alpha, lw=1.0, color="tab:blue", label=r"true $\alpha$")
+    ax1.plot(t, alpha_hat, lw=0.8, color="tab:orange", alpha=0.8, label=r"estimate $\hat\alpha$")
+    ax1.set_ylabel("pitch [rad]")
+    ax1.legend(loc="best", fontsize=7)
+    err = alpha_hat - alpha
+    rms = float(np.sqrt(np.mean(err ** 2))) if n else math.nan
+    ax2.plot(t, err, lw=0.8, color="tab:red")
+    ax2.set_ylabel(r"$\hat\alpha - \alpha$ [rad]")
+    ax2.text(0.01, 0.95, f"RMS {rms:.3g} rad", transform=ax2.transAxes, va="top", fontsize=8,
+             bbox=dict(facecolor="white", alpha=0.8, lw=0))
+    ax3.plot(t, traj["v"][:n], lw=1.0, color="tab:blue", label="true $v$")
+    ax3.plot(t, traj.extras["v_hat"][:n], lw=0.8, color="tab:orange", alpha=0.8, label=r"estimate $\hat v$")
+    ax3.set_ylabel("forward speed [m/s]")
+    ax3.set_xlabel("time t [s]")
+    ax3.legend(loc="best", fontsize=7)
+    for a in (ax1, ax2, ax3):
+        a.grid(True, alpha=0.3)
+    _fell_marker(ax1, traj)
+    fig.suptitle(f"{scenario.run_id}: what the loops read" + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
     fig.tight_layout()
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=110)

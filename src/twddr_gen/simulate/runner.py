@@ -24,7 +24,7 @@ from ..sim.engine import substeps
 from ..sim.metrics import compute_metrics, format_metrics_md, write_metrics_json
 from ..sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from .diagnostics import describe_loop_checks, loop_checks
-from .plots import plot_run
+from .plots import plot_estimates, plot_run
 
 __all__ = ["expand_scenarios", "run_experiments"]
 
@@ -163,6 +163,8 @@ def run_experiments(
             kinds[sc.run_id] = sc.kind
             plot_run(sc, traj, tmp / f"{sc.run_id}.png",
                      subtitle=f"gains: {gains_source}; {traj.message}")
+            plot_estimates(sc, traj, tmp / f"{sc.run_id}_estimates.png",
+                           subtitle=f"estimator {s.estimator.kind}, {s.delay_samples} sample(s) of delay")
             print(f"{sc.run_id:7s} {sc.title}: {traj.message}; {entry['verdict']} "
                   f"[{traj.wall_s:.2f} s wall, {traj.realtime_factor:.0f}x real time]", file=log, flush=True)
 
