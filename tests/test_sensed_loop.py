@@ -73,10 +73,14 @@ def test_the_contact_plant_reads_its_own_sensors():
     height), perfect sensors, 7.3a where nothing slips: the gyro equals
     twddr_gen.model.imu_readings at MuJoCo's own (mapped) state to 1e-4 rad/s (measured 5e-6:
     MuJoCo's body may roll, the map drops it); at rest at the end the accelerometer reads g
-    along the body axis to 1e-3 m/s^2. Its accelerometer is not compared along the run: it
-    differs from the derived specific force by up to 0.22 m/s^2 on x_B while the robot
-    accelerates (README, "Sensors, delay and estimation": not yet explained). With the
-    MPU-6050 the contact plant holds the target on its estimates."""
+    along the body axis to 1e-3 m/s^2. Along the run its accelerometer equals the derived
+    specific force at MuJoCo's state *with MuJoCo's own accelerations* (the mean over each
+    sample: its next state minus one RK4 step of the rolling model from this one, added to
+    the rolling model's) to 0.03 m/s^2 (measured 0.015: the mean over a sample against the
+    instant), while with the rolling model's accelerations it differs by more than 0.05
+    m/s^2 (measured 0.11): the sensor models agree; the two plants' accelerations differ
+    (README, "Sensors, delay and estimation"). With the MPU-6050 the contact plant holds
+    the target on its estimates."""
     pytest.importorskip("mujoco")
     s = S.replace(estimator=ON, sensors=dataclasses.replace(PERFECT, imu=dataclasses.replace(PERFECT.imu,
                                                                                             height_m=0.1)))
@@ -87,6 +91,16 @@ def test_the_contact_plant_reads_its_own_sensors():
     ref = model.imu_readings(X, np.zeros_like(X), None, 0.1)
     got = mj.extras["imu"]
     assert np.max(np.abs(got[:, :3] - ref[:, :3])) < 1e-4
+    h, ts, n = 0.1, mj.sample_time_s, len(got)
+    rolling = np.array([model.rhs(X[k], mj.inputs[k - 1]) for k in range(1, n)])
+    step = np.array([model.rk4_step(X[k - 1], mj.inputs[k - 1], None, ts, 1) for k in range(1, n)])
+    own = rolling.copy()
+    own[:, 4:7] += (mj.states[1:n, 4:7] - step[:, 4:7]) / ts
+    with_own = model.imu_readings(X[1:n], own, None, h)
+    with_rolling = model.imu_readings(X[1:n], rolling, None, h)
+    skip = 50  # the first samples: the tyres settle onto the ground
+    assert np.max(np.abs(got[1:n, 3:] - with_own[:, 3:])[skip:]) < 0.03
+    assert np.max(np.abs(got[1:n, 3] - with_rolling[:, 3])[skip:]) > 0.05
     end = got[-1]
     alpha = X[-1, 3]
     assert abs(end[3] + 9.81 * np.sin(alpha)) < 1e-3 and abs(end[5] - 9.81 * np.cos(alpha)) < 1e-3
