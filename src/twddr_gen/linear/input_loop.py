@@ -36,7 +36,8 @@ down (an unstable plant has a lower one), the smallest phase margin, the peak se
 
 **Command noise**: with both channels closed, the steady-state covariance of the commands
 from white sensor noise of the variances of :func:`.estimation.measurement_noise`
-(``control.dlyap``), per sensor and together: the standard deviation of the balance and yaw
+(``scipy.linalg.solve_discrete_lyapunov``, the direct method: ``control.dlyap``'s route warns of
+eigenvalue pairs near the unit circle's reciprocal on these loops), per sensor and together: the standard deviation of the balance and yaw
 commands and of each wheel's command (torque, or a motor robot's voltage) that sensor noise
 alone causes. The encoders' quantization is counted as white noise, which it is only while
 the wheels turn (at rest a count does not change); the gyro's bias walk and the turn-on
@@ -50,6 +51,7 @@ from dataclasses import dataclass
 
 import control as ct
 import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
 
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
@@ -333,7 +335,7 @@ def analyse_input_loop(setup: InputLoopSetup) -> InputLoopResult:
     else:
         for i, name in enumerate((*KALMAN_OUTPUTS, "all")):
             Ri = R if name == "all" else np.diag(np.where(np.arange(4) == i, np.diag(R), 0.0))
-            X = ct.dlyap(A, B @ Ri @ B.T) if A.size else np.zeros((0, 0))
+            X = solve_discrete_lyapunov(A, B @ Ri @ B.T, method="direct") if A.size else np.zeros((0, 0))
             cov = C @ X @ C.T + D @ Ri @ D.T
             sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
             noise[name] = {"balance": float(sd[2]), "yaw": float(sd[3]), "wheel": float(max(sd[0], sd[1]))}

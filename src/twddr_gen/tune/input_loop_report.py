@@ -94,7 +94,7 @@ def input_loop_section(gains: LoopGains, settings: SimSettings, params: Params, 
     lines += ["", f"Command noise from sensor noise alone (standard deviation [{unit}], white sensor noise of the "
               "profile's sensors: white noise density and quantization of the gyro and the accelerometer, "
               "each encoder's count over a sample as white noise, which it is only while the wheels turn; "
-              "`control.dlyap` on the closed loop):", "",
+              "the discrete Lyapunov equation of the closed loop):", "",
               "| configuration | sensor | balance (sum) | yaw (difference) | one wheel |", "|---|---|---|---|---|"]
     for label, r in rows:
         if label.startswith("exact"):
