@@ -53,7 +53,7 @@ __all__ = [
     "markdown_table",
 ]
 
-_KINDS = ("float", "int", "bool", "str")
+_KINDS = ("float", "int", "bool", "str", "matrix")
 
 
 class SettingError(ValueError):
@@ -110,7 +110,8 @@ class Spec:
 
     def type_text(self) -> str:
         """The TOML type in words, for the documentation table."""
-        base = {"float": "number", "int": "integer", "bool": "true/false", "str": "string"}[self.kind]
+        base = {"float": "number", "int": "integer", "bool": "true/false", "str": "string",
+                "matrix": "array of arrays of numbers"}[self.kind]
         if self.or_bool:
             base += " or true/false"
         return base + (" (optional)" if self.optional else "")
@@ -131,8 +132,11 @@ def setting(default: Any, unit: str = "", doc: str = "", *, kind: str | None = N
         SI unit, written in messages, files and the documentation (``""``: none).
     doc : str
         One line: what the setting is.
-    kind : {"float", "int", "bool", "str"}, optional
+    kind : {"float", "int", "bool", "str", "matrix"}, optional
         Inferred from ``default`` when not given (``None`` defaults mean ``"float"``).
+        ``"matrix"`` (never inferred): a TOML array of equally long arrays of finite numbers,
+        held as a tuple of tuples of floats (``()``: none given); its shape is the class's
+        check.
     gt, ge, lt, le : float, optional
         Bounds: greater than, greater or equal, less than, less or equal.
     choices : tuple of str
@@ -227,6 +231,8 @@ def coerce(name: str, value: Any, spec: Spec) -> Any:
         if not isinstance(value, bool):
             raise _fail(name, value, spec, "must be true or false")
         return value
+    if spec.kind == "matrix":
+        return _matrix(name, value, spec)
     if spec.kind == "str":
         if not isinstance(value, str):
             raise _fail(name, value, spec, f"must be a string: {spec.bounds_text()}")
@@ -252,6 +258,24 @@ def coerce(name: str, value: Any, spec: Spec) -> Any:
     if not _within(v, spec):
         raise _fail(name, value, spec, f"must be {spec.bounds_text()}")
     return v
+
+
+def _matrix(name: str, value: Any, spec: Spec) -> tuple[tuple[float, ...], ...]:
+    """A ``"matrix"`` setting's value: rows of finite numbers, all of one length."""
+    rows = value.tolist() if hasattr(value, "tolist") else value
+    if not isinstance(rows, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in rows):
+        raise SettingError(name, f"= {_shown(value)} must be an array of arrays of numbers, e.g. [[1.0, 2.0], "
+                           "[3.0, 4.0]]")
+    out = []
+    for i, row in enumerate(rows):
+        if len(row) != len(rows[0]):
+            raise SettingError(name, f"row {i} has {len(row)} numbers and row 0 {len(rows[0])}; give rows of "
+                               "one length")
+        for j, x in enumerate(row):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+                raise SettingError(name, f"[{i}][{j}] = {x!r} is not a finite number; give finite numbers")
+        out.append(tuple(float(x) for x in row))
+    return tuple(out)
 
 
 def _within(v: float, spec: Spec) -> bool:
@@ -378,6 +402,8 @@ def toml_value(value: Any) -> str:
         return str(value)
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(toml_value(x) for x in value) + "]"
     if isinstance(value, str):
         if "\n" in value:
             return '"""\n' + value.replace("\\", "\\\\").replace('"""', '\\"""') + '"""'

@@ -40,8 +40,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..controllers.cascade import LOOP_NAMES, LoopGains
+from ..controllers.lqr import LQR_INPUTS, LQR_STATES, LQRGains
 from ..controllers.pid import PIDGains
-from ..schema import SettingError, read, toml_value
+from ..schema import SettingError, read, toml_lines, toml_value
 
 __all__ = [
     "LOOP_UNITS",
@@ -50,7 +51,12 @@ __all__ = [
     "TABLE1_RESOURCE",
     "gains_from_mapping",
     "gains_toml_lines",
+    "lqr_toml_lines",
     "load_gains",
+    "load_gain_file",
+    "lqr_from_mapping",
+    "format_lqr_gains",
+    "write_lqr_gains",
     "format_gains",
     "write_gains",
 ]
@@ -62,6 +68,9 @@ LOOP_UNITS: dict[str, tuple[str, str, str]] = {
     "velocity": ("rad s/m", "rad/m", "rad s^2/m"),
     "yaw_rate": ("N m s/rad", "N m/rad", "N m s^2/rad"),
 }
+
+#: The table of a gain file (and of a profile) that holds the LQR (:class:`~twddr_gen.controllers.lqr.LQRGains`).
+LQR_TABLE = "lqr"
 
 #: Package resource holding Table 1's gains (``twddr_gen/data/gains_table1.toml``).
 TABLE1_RESOURCE: tuple[str, str] = ("twddr_gen", "data/gains_table1.toml")
@@ -80,11 +89,66 @@ def gains_from_mapping(data: Mapping[str, Any], source: str = "gains") -> LoopGa
         One line: ``source: table.key ...`` for an unknown or missing table or key, a
         value that is not a number, not finite, or negative.
     """
+    data = {k: v for k, v in data.items() if k != LQR_TABLE}  # an [lqr] table is read by lqr_from_mapping
+    if not data:
+        raise GainsError(f"{source}: holds an [lqr] table only, no PID gains; give a file with [pitch], "
+                         "[velocity] and [yaw_rate] (or run the LQR: --controller lqr)")
     try:
         gains: LoopGains = read(LoopGains, data, complete=True, what="gain")
     except SettingError as exc:
         raise GainsError(f"{source}: {exc}") from None
     return gains
+
+
+def lqr_from_mapping(data: Mapping[str, Any], source: str = "gains") -> LQRGains | None:
+    """The ``[lqr]`` table of a parsed gain file as :class:`LQRGains`, or None when it has none.
+
+    Raises
+    ------
+    GainsError
+        One line naming ``lqr.key``: an unknown key, a value out of range, a ``K`` of the wrong shape.
+    """
+    body = data.get(LQR_TABLE)
+    if body is None:
+        return None
+    if not isinstance(body, dict):
+        raise GainsError(f"{source}: lqr = {body!r} must be a table [lqr]")
+    try:
+        lqr: LQRGains = read(LQRGains, body, table=LQR_TABLE)
+    except SettingError as exc:
+        raise GainsError(f"{source}: {exc}") from None
+    return lqr
+
+
+def load_gain_file(path: str | Path) -> tuple[LoopGains | None, LQRGains | None]:
+    """A gain file's PID gains (None when it has no PID tables) and its ``[lqr]`` (None when absent).
+
+    What ``python -m twddr_gen.simulate --gains F`` reads: a file of ``python -m twddr_gen.tune``
+    (the three PID tables) or of ``python -m twddr_gen.tune --method lqr`` (``[lqr]``), or both.
+
+    Raises
+    ------
+    GainsError
+        Unreadable, not TOML, an invalid table, or neither kind of gains (one line).
+    """
+    path = Path(path)
+    data = _read_toml(path)
+    lqr = lqr_from_mapping(data, str(path))
+    pid = gains_from_mapping(data, str(path)) if set(data) - {LQR_TABLE} or lqr is None else None
+    return pid, lqr
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise GainsError(f"{path}: cannot read gain file ({exc.strerror}); check the path") from None
+    except UnicodeDecodeError:
+        raise GainsError(f"{path}: not a UTF-8 text file; give a TOML gain file") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise GainsError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
 
 
 def load_gains(path: str | Path) -> LoopGains:
@@ -132,6 +196,39 @@ def gains_toml_lines(gains: LoopGains, prefix: str = "") -> list[str]:
         if g.setpoint_weight != 1.0:  # eq. (68) when left out; files from before it stay as they were
             lines.append(f"setpoint_weight = {toml_value(float(g.setpoint_weight))}  # [b of K_P (b r - y)]")
     return lines
+
+
+def lqr_toml_lines(lqr: LQRGains, prefix: str = "") -> list[str]:
+    """The ``[lqr]`` table (and ``[lqr.limits]``) as TOML lines, ``K`` one row per line with its labels."""
+    lines = ["", f"[{prefix}{LQR_TABLE}]  # u = -K x: rows {', '.join(LQR_INPUTS[lqr.inputs])}; "
+             f"columns {', '.join(LQR_STATES)}"]
+    lines.append(f"inputs = {toml_value(lqr.inputs)}")
+    lines.append(f"sample_time_s = {toml_value(lqr.sample_time_s)}  # [s]")
+    if lqr.K:
+        lines.append("K = [")
+        lines += [f"    {toml_value(row)},  # {name}" for row, name in zip(lqr.K, LQR_INPUTS[lqr.inputs])]
+        lines.append("]")
+    lines += [""] + toml_lines(lqr.limits, f"{prefix}{LQR_TABLE}.limits", "Bryson limits of the design")
+    return lines
+
+
+def format_lqr_gains(lqr: LQRGains, comment: str | None = None) -> str:
+    """The text of a gain file holding ``[lqr]``, with ``comment`` as ``#`` lines at the top."""
+    lines = ["# twddr-gen gains: an LQR with integral action (twddr_gen.controllers.lqr)"]
+    if comment:
+        lines += [("# " + c).rstrip() for c in str(comment).splitlines()]
+    return "\n".join(lines + lqr_toml_lines(lqr)) + "\n"
+
+
+def write_lqr_gains(path: str | Path, lqr: LQRGains, comment: str | None = None) -> Path:
+    """Write an ``[lqr]`` gain file that :func:`load_gain_file` reads back equal; returns ``path``."""
+    path = Path(path)
+    text = format_lqr_gains(lqr, comment)
+    back = lqr_from_mapping(tomllib.loads(text), str(path))
+    if back != lqr:
+        raise GainsError(f"{path}: the LQR gains do not round-trip; this is a bug in twddr_gen.config.gains")
+    path.write_text(text, encoding="utf-8")
+    return path
 
 
 def format_gains(gains: LoopGains, comment: str | None = None) -> str:

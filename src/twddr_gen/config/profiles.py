@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
-from .gains import gains_toml_lines
+from ..controllers.lqr import LQRGains
+from .gains import gains_toml_lines, lqr_toml_lines
 from .sensors import EstimatorSettings, SensorSettings
 from .settings import SCALARS_TABLE, SimSettings
 from .targets import Targets
@@ -270,6 +271,8 @@ def format_profile(profile: Profile, comment: str | None = None) -> str:
         lines += [""] + toml_lines(s.estimator, "estimator")
         lines += [""] + toml_lines(s.sensors.imu, "sensors.imu")
         lines += [""] + toml_lines(s.sensors.encoder, "sensors.encoder")
+    if s.lqr != LQRGains():  # written only where designed or its limits stated
+        lines += lqr_toml_lines(s.lqr)
     lines += [""] + toml_lines(s, SCALARS_TABLE)
     if profile.tune:
         lines += ["", f"[{TUNE_TABLE}]  # design targets of python -m twddr_gen.tune --profile"]
@@ -290,5 +293,6 @@ def write_profile(path: str | Path, profile: Profile, comment: str | None = None
     return path
 
 
-assert set(SimSettings.__dataclass_fields__) - {"sample_time_s", "max_step_s", "mu", "seed", "delay_samples"} == \
-    {"gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths", "sensors", "estimator"}
+assert set(SimSettings.__dataclass_fields__) - {"sample_time_s", "max_step_s", "mu", "seed", "delay_samples",
+                                               "controller"} == \
+    {"gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths", "sensors", "estimator", "lqr"}

@@ -30,13 +30,18 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..controllers.cascade import ActuatorLimits, LoopGains
+from ..controllers.lqr import LQRGains
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
 from ..controllers.planner import PlannerSettings
 from ..schema import SettingError, check, section, setting
 from .gains import TABLE1
 from .sensors import EstimatorSettings, SensorSettings
 
+#: The controllers a run can use (``[simulation] controller``).
+CONTROLLERS: tuple[str, ...] = ("pid", "lqr")
+
 __all__ = [
+    "CONTROLLERS",
     "ActuatorLimits",
     "DisturbanceSettings",
     "MovingTargetSettings",
@@ -145,9 +150,21 @@ class SimSettings:
                                  "at t_k + delay_samples T_s (0: the paper's)", ge=0, le=1000)
     sensors: SensorSettings = section(SensorSettings, "the IMU and the wheel encoders (used when an estimator runs)")
     estimator: EstimatorSettings = section(EstimatorSettings, "what the loops read: exact states or estimates")
+    controller: str = setting("pid", "", "the controller: the PID cascade of Fig. 9 (gains) or the LQR "
+                              "([lqr], python -m twddr_gen.tune --method lqr)", choices=CONTROLLERS)
+    lqr: LQRGains = section(LQRGains, "the LQR: its gain K (u = -K x), sample time and the Bryson limits it is "
+                            "designed from")
 
     def __post_init__(self) -> None:
         check(self)
+        if self.controller == "lqr":
+            if not self.lqr.designed:
+                raise SettingError("controller", "= 'lqr' needs an [lqr] table with K; design it with python -m "
+                                   "twddr_gen.tune --method lqr (or give controller = \"pid\")")
+            if abs(self.lqr.sample_time_s - self.sample_time_s) > 1e-12 * self.sample_time_s:
+                raise SettingError("lqr.sample_time_s", f"= {self.lqr.sample_time_s:g} s differs from the "
+                                   f"controller's sample_time_s = {self.sample_time_s:g} s; design K at the "
+                                   "controller's sample time (python -m twddr_gen.tune --method lqr)")
 
     def replace(self, **changes: Any) -> "SimSettings":
         """A copy with some fields changed (validated)."""

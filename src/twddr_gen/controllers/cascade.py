@@ -401,7 +401,7 @@ class Cascade:
 
     def update(
         self, v_ref: float, theta_dot_ref: float, alpha: float, v: float, theta_dot: float,
-        wheel_bounds: tuple[float, float, float, float] | None = None,
+        wheel_bounds: tuple[float, float, float, float] | None = None, alpha_dot: float = 0.0,
     ) -> tuple[float, float]:
         r"""One controller sample: set points and measurements -> ``(tau_L, tau_R)`` [N m].
 
@@ -418,6 +418,9 @@ class Cascade:
             voltage-limited motor allows at its speed
             (:meth:`~twddr_gen.controllers.motor_driver.MotorDriver.torque_bounds`). They are
             applied as the torque limit is (balance first, the same anti-windup), within it.
+        alpha_dot : float
+            Pitch rate [rad/s]: not used (the pitch PID differentiates ``alpha``); taken so that
+            every controller has one interface (:class:`~twddr_gen.controllers.lqr.LQR` needs it).
 
         Returns
         -------

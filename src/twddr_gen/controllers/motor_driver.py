@@ -91,16 +91,68 @@ class MotorDriver:
         return vm if v > vm else (-vm if v < -vm else v)
 
     def command(self, update: Callable[..., tuple[float, float]], v_sp: float, theta_dot_sp: float,
-                alpha: float, v: float, theta_dot: float, w_L: float, w_R: float) -> tuple[float, float, float, float]:
+                alpha: float, v: float, theta_dot: float, w_L: float, w_R: float,
+                alpha_dot: float = 0.0) -> tuple[float, float, float, float]:
         """One sample through the motors: ``(tau_L, tau_R, V_L, V_R)`` [N m, N m, V, V].
 
-        ``update`` is the cascade's (:meth:`~twddr_gen.controllers.cascade.Cascade.update`),
-        called with the set points, the measurements and the torque intervals the supply
-        allows at the measured relative wheel rates ``w_L, w_R`` [rad/s]
-        (:meth:`torque_bounds`); its wheel torques become the voltages of :meth:`voltage`.
+        ``update`` is the controller's (:meth:`~twddr_gen.controllers.cascade.Cascade.update`, or a
+        torque-commanding :class:`~twddr_gen.controllers.lqr.LQR`'s), called with the set points,
+        the measurements, the torque intervals the supply allows at the measured relative wheel
+        rates ``w_L, w_R`` [rad/s] (:meth:`torque_bounds`) and the pitch rate ``alpha_dot``
+        [rad/s]; its wheel torques become the voltages of :meth:`voltage`.
         """
-        tl, tr = update(v_sp, theta_dot_sp, alpha, v, theta_dot, self.torque_bounds(w_L, w_R))
+        tl, tr = update(v_sp, theta_dot_sp, alpha, v, theta_dot, self.torque_bounds(w_L, w_R), alpha_dot=alpha_dot)
         return tl, tr, self.voltage(tl, w_L), self.voltage(tr, w_R)
+
+    def voltage_bounds(self, w_L: float, w_R: float, torque_limit: float | None = None
+                       ) -> tuple[float, float, float, float]:
+        """``(lo_L, hi_L, lo_R, hi_R)``: the voltages [V] the supply allows, within those that keep the wheel
+        torque inside ``+-torque_limit`` [N m] at the relative rates ``w_L, w_R`` [rad/s] (when one is given
+        and can be met; else the supply's bound nearest to it)."""
+        vm = self.V_max
+        if torque_limit is None:
+            return -vm, vm, -vm, vm
+        d = torque_limit / self._gain
+        out = []
+        for w in (w_L, w_R):
+            e = self._emf * w
+            lo, hi = max(-vm, e - d), min(vm, e + d)
+            if lo > hi:
+                lo = hi = vm if e - d > vm else -vm
+            out += [lo, hi]
+        return out[0], out[1], out[2], out[3]
+
+    def command_voltages(self, update: Callable[..., tuple[float, float]], v_sp: float, theta_dot_sp: float,
+                         alpha: float, v: float, theta_dot: float, w_L: float, w_R: float,
+                         alpha_dot: float = 0.0, torque_limit: float | None = None
+                         ) -> tuple[float, float, float, float]:
+        """One sample of a controller that commands voltages (an :class:`~twddr_gen.controllers.lqr.LQR`
+        designed on the motor-driven model): ``(tau_L, tau_R, V_L, V_R)``.
+
+        ``update`` gets the voltage intervals of :meth:`voltage_bounds` as its ``wheel_bounds`` and
+        returns ``(V_L, V_R)``; the wheel torques are the motor law's at the measured rates,
+        ``n_g K_t (V - K_b n_g w) / R_a``.
+        """
+        vl, vr = update(v_sp, theta_dot_sp, alpha, v, theta_dot, self.voltage_bounds(w_L, w_R, torque_limit),
+                        alpha_dot=alpha_dot)
+        g, e = self._gain, self._emf
+        return g * (vl - e * w_L), g * (vr - e * w_R), vl, vr
+
+    def sampler(self, controller: object) -> Callable[..., tuple[float, float, float, float]]:
+        """The one-sample function for ``controller``, called as
+        ``f(update, v_sp, theta_dot_sp, alpha, v, theta_dot, w_L, w_R, alpha_dot)``: :meth:`command` for a
+        controller of wheel torques, :meth:`command_voltages` (within its ``torque_limit_Nm``) for one whose
+        ``voltage`` attribute is true."""
+        if not getattr(controller, "voltage", False):
+            return self.command
+        limit = getattr(controller, "torque_limit_Nm", None)
+
+        def sample(update: Callable[..., tuple[float, float]], v_sp: float, theta_dot_sp: float, alpha: float,
+                   v: float, theta_dot: float, w_L: float, w_R: float, alpha_dot: float = 0.0
+                   ) -> tuple[float, float, float, float]:
+            return self.command_voltages(update, v_sp, theta_dot_sp, alpha, v, theta_dot, w_L, w_R, alpha_dot, limit)
+
+        return sample
 
     def current(self, V: float, w: float) -> float:
         """The armature current [A] at the voltage ``V`` [V] and the relative wheel rate ``w``

@@ -437,7 +437,7 @@ def simulate_contact(
     THD = [math.nan] * n
     AREF = [0.0] * n
     driver = None if motor is None else MotorDriver(motor.K_t, motor.K_b, motor.R_a, motor.n_g, motor.V_max)
-    drive: Any = None if driver is None else driver.command
+    drive: Any = None if driver is None else driver.sampler(cascade)
     VOLT = np.zeros((n, 2))
     AMP = np.zeros((n, 2))
 
@@ -465,7 +465,7 @@ def simulate_contact(
     mj.set_mju_user_warning(lambda text: None)
     t_wall0 = time.perf_counter()
     # the rolling state of the current sample, as plain floats
-    x, y, th, al, v, w = (z0[i] for i in (_IX, _IY, _ITH, _IAL, _IV, _IW))
+    x, y, th, al, v, w, ad = (z0[i] for i in (_IX, _IY, _ITH, _IAL, _IV, _IW, _IAD))
     # the wheels' rates relative to the body (the hinges' velocities: what the encoders read)
     iwl, iwr = plant.hinge_dofs
     wl, wr = float(qvel[iwl]), float(qvel[iwr])
@@ -481,10 +481,11 @@ def simulate_contact(
                 sd = d.sensordata
                 al_c, v_c, w_c, wl_c, wr_c = sensed.estimate(k, (sd[0], sd[1], sd[2], sd[3], sd[4], sd[5]),
                                                              (sd[6], sd[7]))
+                ad_c = sensed.pitch_rate  # the gyro's (an LQR needs it)
                 if k == 0:
                     cascade.reset(alpha=al_c, v=v_c, theta_dot=w_c)
             else:
-                al_c, v_c, w_c, wl_c, wr_c = al, v, w, wl, wr
+                al_c, v_c, w_c, wl_c, wr_c, ad_c = al, v, w, wl, wr, ad
             if planner is not None:
                 vsp, wsp = pstep(TX[k], TY[k], x, y, th, v_c)
                 VSP[k] = vsp
@@ -493,13 +494,13 @@ def simulate_contact(
             else:
                 vsp, wsp = v_ref_f, w_ref_f
             if drive is None:
-                tl, tr = ctrl(vsp, wsp, al_c, v_c, w_c)
+                tl, tr = ctrl(vsp, wsp, al_c, v_c, w_c, alpha_dot=ad_c)
                 if late is not None:
                     tl, tr, _, _ = late((tl, tr, 0.0, 0.0))
                 uctl[0] = tl
                 uctl[1] = tr
             else:
-                tl, tr, vl, vr = drive(ctrl, vsp, wsp, al_c, v_c, w_c, wl_c, wr_c)
+                tl, tr, vl, vr = drive(ctrl, vsp, wsp, al_c, v_c, w_c, wl_c, wr_c, ad_c)
                 if late is not None:
                     tl, tr, vl, vr = late((tl, tr, vl, vr))
                 uctl[0] = vl

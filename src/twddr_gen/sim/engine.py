@@ -395,9 +395,11 @@ def simulate(
 
     Parameters
     ----------
-    cascade : Cascade
-        The controller; its ``sample_time_s`` is the control period :math:`T_s`. It is
-        reset from the initial state.
+    cascade : Cascade or LQR
+        The controller (:class:`~twddr_gen.controllers.cascade.Cascade` or
+        :class:`~twddr_gen.controllers.lqr.LQR`: one interface; it gets the pitch rate too,
+        the exact state's or the gyro's); its ``sample_time_s`` is the control period
+        :math:`T_s`. It is reset from the initial state.
     duration_s : float
         Length of the run [s]; ``ceil(duration_s / T_s)`` control intervals.
     params : Params, optional
@@ -552,7 +554,7 @@ def simulate(
     ix, iy, ith, ial, iv, iw, iad = _X, _Y, _THETA, _ALPHA, _V, _THETA_DOT, _ALPHA_DOT
     itl, itr = _TAU_L, _TAU_R
     wrates = model.generated_module().wheel_rates_scalar
-    drive: Any = None if driver is None else driver.command
+    drive: Any = None if driver is None else driver.sampler(cascade)
     late = CommandDelay(delay_samples, 4) if delay_samples else None
     sensed = None
     if estimator is not None and estimator.kind != "none":
@@ -567,8 +569,10 @@ def simulate(
                     al = row[ial]
                     v = row[iv]
                     w = row[iw]
+                    ad = row[iad]
                 else:
                     al, v, w, wl_enc, wr_enc = read(k, row, U[k - 1] if k else no_input)
+                    ad = sensed.pitch_rate  # type: ignore[union-attr]  # the gyro's (an LQR needs it)
                     if k == 0:  # the controller starts from what it reads (no derivative kick)
                         cascade.reset(alpha=al, v=v, theta_dot=w)
                 if plan is not None:
@@ -582,7 +586,7 @@ def simulate(
                 u = U[k]
                 nxt = S[k + 1]
                 if driver is None:
-                    tl, tr = ctrl(vsp, wsp, al, v, w)
+                    tl, tr = ctrl(vsp, wsp, al, v, w, alpha_dot=ad)
                     if late is not None:
                         tl, tr, _, _ = late((tl, tr, 0.0, 0.0))
                     u[itl] = tl
@@ -591,9 +595,8 @@ def simulate(
                 else:
                     if read is None:
                         rl, rr = wrates((v, w), pv)
-                        ad = row[iad]
                         wl_enc, wr_enc = rl - ad, rr - ad
-                    tl, tr, vl, vr = drive(ctrl, vsp, wsp, al, v, w, wl_enc, wr_enc)
+                    tl, tr, vl, vr = drive(ctrl, vsp, wsp, al, v, w, wl_enc, wr_enc, ad)
                     if late is not None:
                         tl, tr, vl, vr = late((tl, tr, vl, vr))
                     u[itl] = vl

@@ -36,13 +36,14 @@ from typing import Any, Callable
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import Cascade
+from ..controllers.lqr import LQR
 from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Target
 from ..params import Motor, Params
 from .contact import PLANTS, simulate_contact
 from .disturbances import FORCE_STREAM, TORQUE_STREAM, ImpulseTrain, rng_for
 from .engine import Trajectory, simulate
 
-__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "run_scenario"]
+__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "build_controller", "run_scenario"]
 
 #: Run ids, in the paper's order.
 SCENARIO_IDS: tuple[str, ...] = ("7.1", "7.2", "7.3a", "7.3b", "7.3c", "7.3d", "7.4ccw", "7.4cw", "7.5")
@@ -147,6 +148,29 @@ def build_scenario(run_id: str, settings: SimSettings | None = None) -> Scenario
     raise KeyError(f"unknown scenario {run_id!r}; valid: {', '.join(SCENARIO_IDS)} or all")
 
 
+def build_controller(scenario: Scenario, settings: SimSettings, motor: Motor | None = None) -> Cascade | LQR:
+    """The controller ``settings.controller`` names for ``scenario``: the cascade of Fig. 9 with
+    ``settings.gains``, or the LQR of ``settings.lqr`` (:mod:`twddr_gen.controllers.lqr`), with the
+    profile's limits and the scenario's loops.
+
+    Raises
+    ------
+    ValueError
+        One line: an LQR designed for voltages on a robot without a motor, or for torques on one
+        with a motor (design it for the robot: ``python -m twddr_gen.tune --method lqr``).
+    """
+    s = settings
+    if s.controller == "lqr":
+        if (s.lqr.inputs == "voltage") != (motor is not None):
+            have = "a motor-driven robot" if motor is not None else "a torque-driven robot (no [motor])"
+            raise ValueError(f"lqr.inputs = {s.lqr.inputs!r} but the run is on {have}; design the LQR for this "
+                             "robot with python -m twddr_gen.tune --method lqr")
+        return LQR(s.lqr, s.actuator, s.sample_time_s, velocity_loop=scenario.velocity_loop,
+                   yaw_rate_loop=scenario.yaw_rate_loop)
+    return Cascade(s.gains, s.actuator, s.sample_time_s, velocity_loop=scenario.velocity_loop,
+                   yaw_rate_loop=scenario.yaw_rate_loop)
+
+
 def run_scenario(
     scenario: Scenario,
     settings: SimSettings | None = None,
@@ -158,7 +182,8 @@ def run_scenario(
     motor: Motor | None = None,
     plant: str = "rolling",
 ) -> Trajectory:
-    """Simulate one scenario: cascade and planner from ``settings``, robot from ``params``
+    """Simulate one scenario: controller (:func:`build_controller`: the cascade or the LQR) and
+    planner from ``settings``, robot from ``params``
     (driven through ``motor`` when given: :func:`~twddr_gen.sim.engine.simulate`).
 
     ``plant`` is one of :data:`~.contact.PLANTS`: ``"rolling"`` (the derived model,
@@ -176,8 +201,7 @@ def run_scenario(
     s = SimSettings() if settings is None else settings
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
-    cascade = Cascade(s.gains, s.actuator, s.sample_time_s, velocity_loop=scenario.velocity_loop,
-                      yaw_rate_loop=scenario.yaw_rate_loop)
+    cascade = build_controller(scenario, s, motor)
     planner = Planner(s.planner) if scenario.uses_planner else None
     common: dict[str, Any] = dict(
         planner=planner,

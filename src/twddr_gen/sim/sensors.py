@@ -163,6 +163,7 @@ class SensedLoop:
         self._phi = [0.0, 0.0]
         self._phid: tuple[float, float] | None = None
         self._prev_counts = (0, 0)
+        self.pitch_rate = 0.0  #: the last sample's pitch-rate estimate [rad/s] (the gyro's y; an LQR reads it)
 
     def logs(self, end: int) -> dict[str, NDArray[Any]]:
         """The first ``end`` samples' estimates and readings as arrays, for a trajectory's
@@ -222,5 +223,6 @@ class SensedLoop:
         w_hat = self.r * (wr - wl) / self.d
         self.alpha_hat[k], self.v_hat[k], self.theta_dot_hat[k] = alpha_hat, v_hat, w_hat
         self.imu_log[k] = tuple(gyro + accel)
+        self.pitch_rate = gyro[1]
         self.counts[k] = counts
         return alpha_hat, v_hat, w_hat, wl, wr

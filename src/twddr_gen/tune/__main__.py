@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m twddr_gen.tune [--profile paper|recommended|FILE] [--params F] [--out DIR]
+    python -m twddr_gen.tune [--method pid|lqr] [--profile paper|recommended|FILE] [--params F] [--out DIR]
                              [--pm DEG] [--gm DB] [--ms X] [--gains F] [--ratio X]
                              [--settling S] [--sample-time S] [--max-crossover W] [--quiet]
                              [--robust [--uncertainty F] [--robust-samples N] [--pool-samples N] [--check-samples N]
@@ -16,6 +16,11 @@ is that file for ``--profile recommended``). The report ends with the nonlinear
 closed-loop check of experiment 7.1 under the profile's settings with both gain sets.
 Everything is written into a temporary directory and moved into place at the end, so
 ``DIR`` is never half-written.
+
+``--method lqr`` designs the LQR of :mod:`twddr_gen.linear.lqr` instead (Bryson limits from the
+profile's ``[lqr.limits]``, its sample time and torque limit) and writes ``lqr.json``,
+``gains.toml`` (an ``[lqr]`` table), ``profile.toml`` and ``report.md`` with the profile's PID
+cascade beside it (:mod:`twddr_gen.tune.lqr_tune`); the PID design options do not apply.
 
 With ``--profile`` (default ``paper``): the design targets come from the profile's
 ``[tune]`` table and its sample time, the analysed gain set is the profile's gains,
@@ -73,6 +78,7 @@ from ..linear.design import check_models
 from ..linear.loops import LoopPlantError
 from ..params import DEFAULT, Motor, Params, ParamsError, load_robot
 from . import run_tune, write_outputs
+from .lqr_tune import run_lqr_tune, write_lqr_outputs
 from .report import Section, closed_loop_71_section, robust_section
 
 EXIT_OK = 0
@@ -105,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
         "report.md, PNGs and gains.toml."),
         epilog="Exit codes: 0 every target met; 2 bad input (one line on stderr, nothing written); "
                "3 no gains meet every target (closest written, failures on stderr).")
+    p.add_argument("--method", choices=("pid", "lqr"), default="pid",
+                   help="pid (default): design the cascade's three PIDs; lqr: a discrete LQR with integral action "
+                        "(Bryson limits from the profile's [lqr.limits]), reported beside the profile's PIDs")
     p.add_argument("--profile", metavar="P", default=None,
                    help="paper (default), recommended, realistic or a profile TOML file: design targets, sample time, "
                         "the gains analysed and the settings of the 7.1 check")
@@ -237,6 +246,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _BadInput(f"--out {out}: cannot create {parent} ({exc.strerror})") from None
+
+        if args.method == "lqr":
+            pid_only = [name for name, value in (("--pm", args.pm), ("--gm", args.gm), ("--ms", args.ms),
+                                                 ("--ratio", args.ratio), ("--settling", args.settling),
+                                                 ("--max-crossover", args.max_crossover),
+                                                 ("--robust", args.robust or None), ("--uncertainty", args.uncertainty),
+                                                 ("--robust-samples", args.robust_samples),
+                                                 ("--pool-samples", args.pool_samples),
+                                                 ("--check-samples", args.check_samples),
+                                                 ("--robust-seed", args.robust_seed)) if value is not None]
+            if pid_only:
+                raise _BadInput(f"{', '.join(pid_only)} apply to --method pid only; the LQR's limits are the "
+                                "profile's [lqr.limits]")
+            settings = profile.settings.replace(sample_time_s=sample_time,
+                                                max_step_s=min(profile.settings.max_step_s, sample_time),
+                                                lqr=profile.settings.lqr.__class__(
+                                                    profile.settings.lqr.inputs, sample_time, (),
+                                                    profile.settings.lqr.limits),
+                                                controller="pid")
+            if baseline is not None:
+                settings = settings.replace(gains=baseline)
+            try:
+                lres = run_lqr_tune(params, settings, profile.name, source, motor, progress=say)
+            except LoopPlantError as exc:
+                raise _BadInput(str(exc)) from None
+            command = " ".join(["python -m twddr_gen.tune"] + [shlex.quote(a) for a in
+                                                               (argv if argv is not None else sys.argv[1:])])
+            designed = profile.replace_settings(lqr=lres.design.gains)
+            try:
+                write_lqr_outputs(lres, out, command, designed)
+            except OSError as exc:
+                raise _BadInput(f"--out {out}: cannot write ({exc.strerror or exc})") from None
+            say(f"wrote {out / 'report.md'}, {out / 'lqr.json'}, {out / 'gains.toml'}, {out / 'profile.toml'} in "
+                f"{time.perf_counter() - t_start:.1f} s")
+            return EXIT_OK
 
         design_models: list[tuple[str, Params]] = []
         pool: list[tuple[str, Params]] = []
