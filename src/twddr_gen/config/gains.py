@@ -202,8 +202,7 @@ def lqr_toml_lines(lqr: LQRGains, prefix: str = "") -> list[str]:
     """The ``[lqr]`` table (and ``[lqr.limits]``) as TOML lines, ``K`` one row per line with its labels."""
     lines = ["", f"[{prefix}{LQR_TABLE}]  # u = -K x: rows {', '.join(LQR_INPUTS[lqr.inputs])}; "
              f"columns {', '.join(LQR_STATES)}"]
-    lines.append(f"inputs = {toml_value(lqr.inputs)}")
-    lines.append(f"sample_time_s = {toml_value(lqr.sample_time_s)}  # [s]")
+    lines += [line for line in toml_lines(lqr) if not line.startswith("K =")]
     if lqr.K:
         lines.append("K = [")
         lines += [f"    {toml_value(row)},  # {name}" for row, name in zip(lqr.K, LQR_INPUTS[lqr.inputs])]

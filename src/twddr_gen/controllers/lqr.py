@@ -11,7 +11,7 @@ The feedback state, in the column order of :data:`LQR_STATES`, is
 
 .. math::
 
-    x = (\alpha,\ v - v_{sp},\ \dot\theta - \dot\theta_{sp},\ \dot\alpha,\ z_v,\ z_{\dot\theta}),
+    x = (\alpha,\ v - b_v v_{sp},\ \dot\theta - b_{\dot\theta} \dot\theta_{sp},\ \dot\alpha,\ z_v,\ z_{\dot\theta}),
     \qquad z_{v,k+1} = z_{v,k} + T_s (v_{sp,k} - v_k), \quad
     z_{\dot\theta,k+1} = z_{\dot\theta,k} + T_s (\dot\theta_{sp,k} - \dot\theta_k),
 
@@ -27,8 +27,15 @@ the motor-driven model, the armature voltages :math:`V_L, V_R` [V] (``inputs = "
 supply's bounds and reports the wheel torques). ``x, y, theta`` are not fed back: the set
 points are a speed and a yaw rate (the planner's, as for the cascade), position and heading
 are the planner's business, and the lateral position is not even controllable (no lateral
-slip). The set points enter the speed and yaw-rate states (the error form) and the
-integrators; at rest on a constant set point the integrators hold what friction needs.
+slip). The set points enter the integrators and, weighted by :math:`b_v, b_{\dot\theta}`
+(``v_setpoint_weight``, ``theta_dot_setpoint_weight``; a two-degree-of-freedom form like the
+PIDs' set-point weight, which changes no loop property), the speed and yaw-rate states; at
+rest on a constant set point the integrators hold what friction needs. Defaults: the speed
+as an error (:math:`b_v = 1`: the slew-limited speed set point is followed promptly; with
+0 the recommended profile's 7.3a ends 0.16 m from its target, outside rho_x), the yaw rate
+through the integrator only (:math:`b_{\dot\theta} = 0`: the planner's yaw-rate set point
+steps at the start of a run, and with :math:`b_{\dot\theta} = 1` that step asked for 7.4
+times the traction friction gives in the first sample of 7.3a).
 
 Saturation and anti-windup
 --------------------------
@@ -119,6 +126,12 @@ class LQRGains:
     K: tuple[tuple[float, ...], ...] = setting((), "", "gain (2 rows: the inputs; 6 columns: alpha, v, "
                                                "theta_dot, alpha_dot, v_error_integral, "
                                                "theta_dot_error_integral), u = -K x", kind="matrix")
+    v_setpoint_weight: float = setting(1.0, "", "weight b_v of the speed set point in the speed state, v - b_v "
+                                       "v_sp (1: error feedback; 0: the set point through the integrator only)",
+                                       ge=0, le=1)
+    theta_dot_setpoint_weight: float = setting(0.0, "", "weight b_w of the yaw-rate set point in the yaw-rate "
+                                               "state, theta_dot - b_w theta_dot_sp (0: through the integrator only)",
+                                               ge=0, le=1)
     limits: LQRLimits = section(LQRLimits, "Bryson limits of the design (python -m twddr_gen.tune --method lqr "
                                 "reads them)")
 
@@ -176,6 +189,7 @@ class LQR:
             off |= {2, 5}
         self._kl = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[0]))
         self._kr = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[1]))
+        self._bv, self._bw = gains.v_setpoint_weight, gains.theta_dot_setpoint_weight
         rate = limits.v_ref_rate_max_m_s2
         self._dv_max = None if rate is None else rate * self.sample_time_s
         self.v_ref = 0.0
@@ -213,8 +227,11 @@ class LQR:
         ew = theta_dot_ref - theta_dot
         zv, zw = self.z_v, self.z_w
         kl, kr = self._kl, self._kr
-        ul = -(kl[0] * alpha - kl[1] * ev - kl[2] * ew + kl[3] * alpha_dot + kl[4] * zv + kl[5] * zw)
-        ur = -(kr[0] * alpha - kr[1] * ev - kr[2] * ew + kr[3] * alpha_dot + kr[4] * zv + kr[5] * zw)
+        bv, bw = self._bv, self._bw
+        ul = -(kl[0] * alpha + kl[1] * (v - bv * v_ref) + kl[2] * (theta_dot - bw * theta_dot_ref) + kl[3] * alpha_dot
+               + kl[4] * zv + kl[5] * zw)
+        ur = -(kr[0] * alpha + kr[1] * (v - bv * v_ref) + kr[2] * (theta_dot - bw * theta_dot_ref) + kr[3] * alpha_dot
+               + kr[4] * zv + kr[5] * zw)
         u = ul + ur
         phi = ur - ul
         lim = None if self.voltage else self.torque_limit_Nm

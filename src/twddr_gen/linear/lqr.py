@@ -135,17 +135,21 @@ class LQRDesign:
     limits: LQRLimits
     input_max: float
     input_unit: str
+    setpoint_weights: tuple[float, float] = (1.0, 0.0)  #: the controller's b_v, b_theta_dot (K does not depend on them)
 
     @property
     def gains(self) -> LQRGains:
         """The design as the controller's :class:`~twddr_gen.controllers.lqr.LQRGains` (a gain file's ``[lqr]``)."""
-        return LQRGains("voltage" if self.inputs[0] == "V_L" else "torque", self.sample_time_s,
-                        tuple(tuple(float(k) for k in row) for row in self.K), self.limits)
+        return LQRGains(inputs="voltage" if self.inputs[0] == "V_L" else "torque", sample_time_s=self.sample_time_s,
+                        K=tuple(tuple(float(k) for k in row) for row in self.K), limits=self.limits,
+                        v_setpoint_weight=self.setpoint_weights[0],
+                        theta_dot_setpoint_weight=self.setpoint_weights[1])
 
 
 def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
                sample_time_s: float = DEFAULT_SAMPLE_TIME_S, motor: Motor | None = None,
-               torque_limit_Nm: float | None = None) -> LQRDesign:
+               torque_limit_Nm: float | None = None, setpoint_weights: tuple[float, float] = (1.0, 0.0)
+               ) -> LQRDesign:
     """The discrete LQR of the module docstring.
 
     Parameters
@@ -161,6 +165,9 @@ def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
     torque_limit_Nm : float, optional
         The profile's torque limit: Bryson's input limit when ``limits.torque_max_Nm`` is off
         (else :data:`DEFAULT_TORQUE_MAX_NM`).
+    setpoint_weights : (float, float)
+        The controller's set-point weights ``b_v``, ``b_theta_dot``, kept in :attr:`LQRDesign.gains`
+        (:class:`~twddr_gen.controllers.lqr.LQRGains`; they change no loop property, only the set-point path).
 
     Raises
     ------
@@ -180,7 +187,7 @@ def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
     _check_stabilizable(A, B)
     K, _, E = ct.dlqr(A, B, Q, R)
     return LQRDesign(LQR_STATES, inputs, float(sample_time_s), A, B, Q, R, np.asarray(K), np.asarray(E), limits,
-                     float(umax), unit)
+                     float(umax), unit, (float(setpoint_weights[0]), float(setpoint_weights[1])))
 
 
 # ----------------------------------------------------------------------- controllers as systems
@@ -192,11 +199,12 @@ def lqr_controller(gains: LQRGains) -> ct.StateSpace:
     Kp, Kz = K[:, :4], K[:, 4:]
     sel = np.zeros((2, 4))
     sel[0, _TRACKED[0]] = sel[1, _TRACKED[1]] = 1.0
-    # u = -Kp (x - sel' r) - Kz z;  z+ = z + Ts (r - sel x)
+    # u = -Kp (x - sel' W r) - Kz z;  z+ = z + Ts (r - sel x), W the set-point weights
+    W = np.diag([gains.v_setpoint_weight, gains.theta_dot_setpoint_weight])
     A = np.eye(2)
     B = np.hstack([ts * np.eye(2), -ts * sel])
     C = -Kz
-    D = np.hstack([Kp @ sel.T, -Kp])
+    D = np.hstack([Kp @ sel.T @ W, -Kp])
     return ct.ss(A, B, C, D, ts, inputs=list(SET_POINTS + PLANT_STATES), outputs=list(LQR_INPUTS[gains.inputs]),
                  states=list(INTEGRATOR_STATES), name="lqr")
 

@@ -6,7 +6,7 @@ Usage::
                                  [--params F] [--gains F] [--seed N] [--out DIR]
                                  [--sample-time S] [--duration-scale X | --duration S]
                                  [--mu MU] [--integrator auto|c|python]
-                                 [--plant rolling|mujoco]
+                                 [--plant rolling|mujoco] [--controller pid|lqr]
 
 SCENARIO is a run id (7.1, 7.2, 7.3a-7.3d, 7.4ccw, 7.4cw, 7.5), 7.3 or 7.4 for the
 group, or ``all`` (the default). The profile (:mod:`twddr_gen.config.profiles`; default
@@ -17,7 +17,9 @@ else Table 1). ``--plant mujoco`` runs the same
 controller, planner and disturbances against the robot as a MuJoCo model with contacts
 (:mod:`twddr_gen.sim.contact`; needs ``pip install '.[mujoco]'``) instead of the derived
 rolling model (``rolling``, the default); a robot file with a ``[motor]`` table is driven
-through its motors on either plant. Writes ``<id>.png``, ``metrics.json``
+through its motors on either plant. ``--controller lqr`` runs the LQR of the profile's
+``[lqr]`` (or of a ``--gains`` file's, as ``python -m twddr_gen.tune --method lqr`` writes it)
+in place of the cascade (:mod:`twddr_gen.controllers.lqr`). Writes ``<id>.png``, ``metrics.json``
 and ``metrics.md`` into DIR (default ``out/<profile name>``). Bad input (an unknown
 scenario, a malformed profile, gains or parameter file, a non-positive sample time or
 duration) gives one line on stderr and exit code 2, and nothing is written.
@@ -33,7 +35,8 @@ from typing import Sequence
 from .. import model
 from .._cli import Parser, UsageError, fail
 from .._output import OutputError, check_output_folder
-from ..config.gains import TABLE1, GainsError, load_gains
+from ..config.gains import TABLE1, GainsError, load_gain_file
+from ..config.settings import CONTROLLERS
 from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profile_robot
 from ..schema import SettingError
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
@@ -54,6 +57,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="robot parameter TOML file, with [motor] for a motor-driven robot (default: the profile's "
                         "[profile] robot, else Table 1, r = 0.05 m)")
     p.add_argument("--gains", metavar="F", help="gain TOML file as twddr_gen.tune writes it (default: the profile's)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="pid: the cascade of Fig. 9; lqr: the LQR of the profile's (or --gains') [lqr] table "
+                        "(default: the profile's [simulation] controller, pid in the shipped ones)")
     p.add_argument("--seed", type=int, default=None, metavar="N",
                    help="seed of the random disturbances (default: the profile's)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/<profile name>)")
@@ -95,7 +101,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         profile = load_profile(args.profile)
         robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
         params, motor, defaulted = load_robot(robot) if robot else (DEFAULT, None, [])
-        gains = load_gains(args.gains) if args.gains else profile.settings.gains
+        gains, lqr = (load_gain_file(args.gains) if args.gains else (None, None))
+        gains = gains or profile.settings.gains
+        lqr = lqr or profile.settings.lqr
     except (ProfileError, ParamsError, GainsError) as exc:
         return fail(PROG, str(exc))
     base = profile.settings
@@ -105,7 +113,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             lengths = lengths.uniform(args.duration)
         elif args.duration_scale is not None:
             lengths = lengths.scaled(args.duration_scale)
-        changes: dict = {"gains": gains, "run_lengths": lengths}
+        changes: dict = {"gains": gains, "run_lengths": lengths, "lqr": lqr}
+        if args.controller is not None:
+            changes["controller"] = args.controller
         if args.sample_time is not None:
             changes.update(sample_time_s=args.sample_time, max_step_s=min(base.max_step_s, args.sample_time))
         if args.mu is not None:
@@ -113,6 +123,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.seed is not None:
             changes["seed"] = args.seed
         settings = base.replace(**changes)
+        if settings.controller == "lqr" and (settings.lqr.inputs == "voltage") != (motor is not None):
+            return fail(PROG, f"lqr.inputs = {settings.lqr.inputs!r} does not fit the robot "
+                        f"({'a motor' if motor is not None else 'no [motor]'}); design the LQR for it: python -m "
+                        "twddr_gen.tune --method lqr")
     except (SettingError, ValueError) as exc:
         return fail(PROG, str(exc))
     if args.plant == "mujoco":
@@ -133,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if defaulted and args.params:
         print(f"{args.params}: {', '.join(defaulted)} not given, using Table 1's values", file=sys.stderr)
-    if args.gains:
+    if settings.controller == "lqr":
+        gains_source = f"LQR ({args.gains or f'profile {profile.name}'}'s [lqr], twddr_gen.controllers.lqr)"
+    elif args.gains:
         gains_source = f"{args.gains}"
     elif gains == TABLE1:
         gains_source = "Table 1 (derivative filter 5 ms)"

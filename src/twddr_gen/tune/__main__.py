@@ -59,6 +59,7 @@ Exit codes
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shlex
 import sys
@@ -261,9 +262,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 "profile's [lqr.limits]")
             settings = profile.settings.replace(sample_time_s=sample_time,
                                                 max_step_s=min(profile.settings.max_step_s, sample_time),
-                                                lqr=profile.settings.lqr.__class__(
-                                                    profile.settings.lqr.inputs, sample_time, (),
-                                                    profile.settings.lqr.limits),
+                                                lqr=dataclasses.replace(profile.settings.lqr, sample_time_s=sample_time,
+                                                                        K=()),
                                                 controller="pid")
             if baseline is not None:
                 settings = settings.replace(gains=baseline)

@@ -74,7 +74,8 @@ def run_lqr_tune(params: Params, settings: SimSettings, profile_name: str, param
     say = progress or (lambda line: None)
     t0 = time.perf_counter()
     ts = settings.sample_time_s
-    design = design_lqr(params, settings.lqr.limits, ts, motor, settings.actuator.torque_limit_Nm)
+    design = design_lqr(params, settings.lqr.limits, ts, motor, settings.actuator.torque_limit_Nm,
+                        (settings.lqr.v_setpoint_weight, settings.lqr.theta_dot_setpoint_weight))
     rho = float(np.max(np.abs(design.eigenvalues)))
     say(f"LQR designed with control.dlqr at T_s = {ts:g} s on the "
         + ("torque" if motor is None else "motor-driven (voltage)") + f" model: largest |z| = {rho:.6f}")
