@@ -32,8 +32,8 @@ Each controller is written as one discrete system from the set points and the me
 plant states to the two wheel commands (:func:`lqr_controller`, :func:`cascade_controller`)
 and closed around the same sampled plant (:func:`analyse_controller`): closed-loop
 eigenvalues; the loop broken at each plant input in turn with the other closed,
-:math:`L_i`, its classical margins (``control.stability_margins``: a gain margin below 1 is
-a gain-reduction margin) and its disk margin (``control.disk_margins``, skew 0); both inputs
+:math:`L_i`, its classical margins (``control.stability_margins`` on its frequency response
+over a grid up to the Nyquist frequency: a gain margin below 1 is a gain-reduction margin) and its disk margin (``control.disk_margins``, skew 0); both inputs
 at once, a lower bound of the two-loop disk margin from the peak of
 :math:`\bar\sigma((S - T)/2)` of the 2x2 loop at the plant input (python-control 0.10.2's
 MIMO ``disk_margins`` needs slycot, which the toolkit does not install; an unstructured
@@ -298,7 +298,9 @@ def analyse_controller(controller: ct.StateSpace, Phi: np.ndarray, Gamma: np.nda
         j = 1 - i
         Ai = AL - np.outer(BL[:, j], CL[j])
         Li = ct.ss(Ai, BL[:, [i]], CL[[i]], 0.0, ts)
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(Li)
+        # on the frequency response (method "frd"): the polynomial route of python-control is ill-conditioned
+        # for these loops (poles at z = 1, 6 to 13 states) and gave the two mirror-image inputs different margins
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(ct.frd(Li, w), method="frd")
         dm, dgm, dpm = ct.disk_margins(Li, w)
         margins.append(InputMargins(names[i], float(gm), float(pm), float(wgc), float(wpc), float(dm),
                                     float(dgm), float(dpm)))

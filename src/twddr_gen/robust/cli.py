@@ -4,7 +4,7 @@ Usage::
 
     python -m twddr_gen.robust [SCENARIO ...|all] [--runs N] [--seed S] [--profile P]
                                [--params F] [--uncertainty F|none] [--scheduler ADDRESS]
-                               [--workers N] [--out DIR] [--plant rolling|mujoco] [--quiet]
+                               [--workers N] [--out DIR] [--plant rolling|mujoco] [--controller pid|lqr] [--quiet]
     python -m twddr_gen.robust roa [--profile P] [--params F] [--out DIR] [--grid N]
 
 Runs every scenario ``--runs`` times (run ``i`` of every scenario shares its disturbance
@@ -32,6 +32,8 @@ from typing import Sequence
 from .._cli import Parser, UsageError, fail
 from .._output import OutputError, check_output_folder
 from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profile_robot
+from ..config.settings import CONTROLLERS
+from ..schema import SettingError
 from ..config.uncertainty import UncertaintyError, choose_uncertainty
 from ..params import DEFAULT, ParamsError, load_robot
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
@@ -63,6 +65,8 @@ def _parser() -> Parser:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
                    help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--out", default="out/robust", metavar="DIR", help="output folder (default out/robust)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="pid: the cascade; lqr: the profile's [lqr] (default: the profile's [simulation] controller)")
     p.add_argument("--plant", choices=PLANTS, default="rolling",
                    help="rolling: the derived model (default); mujoco: the robot with contacts (MuJoCo)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -105,6 +109,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as exc:
                 raise UsageError(f"--plant mujoco: {args.params or 'the robot'}: {exc}") from None
         t_plan = time.perf_counter()
+        settings = profile.settings
+        if args.controller is not None:
+            try:
+                settings = settings.replace(controller=args.controller)
+            except SettingError as exc:
+                raise UsageError(f"--controller {args.controller}: {exc}") from None
+        if settings.controller == "lqr" and (settings.lqr.inputs == "voltage") != (motor is not None):
+            raise UsageError(f"lqr.inputs = {settings.lqr.inputs!r} does not fit the robot; design the LQR for it: "
+                             "python -m twddr_gen.tune --method lqr")
         runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
         plan_s = time.perf_counter() - t_plan
     except (UsageError, OutputError, ProfileError, ParamsError, UncertaintyError) as exc:
@@ -121,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"[{elapsed:6.1f} s] {done}/{total} runs, about {left:.0f} s left", file=sys.stderr, flush=True)
 
     try:
-        result = execute(runs, profile.settings, workers=args.workers, scheduler=args.scheduler, progress=progress,
+        result = execute(runs, settings, workers=args.workers, scheduler=args.scheduler, progress=progress,
                          task=functools.partial(run_chunk, plant=args.plant, motor=motor))
     except SchedulerError as exc:
         return fail(PROG, str(exc))
@@ -132,13 +145,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary["study"] = {"wall_s": round(plan_s + result.wall_s, 3), "runs": len(result.rows),
                         "workers": result.workers, "scheduler": result.scheduler, "chunks": result.chunks,
                         "seed": args.seed, "runs_per_scenario": args.runs, "profile": profile.name,
+                        "controller": settings.controller,
                         "plant": args.plant, "motor": None if motor is None else motor.as_dict(),
                         "uncertainty": unc_text, "sampled": list(uncertainty.names)}
     profile_arg = args.profile if args.profile in ("paper", "recommended") else str(Path(args.profile))
+    if args.controller is not None:  # the replay commands run the same controller
+        profile_arg += f" --controller {args.controller}"
     sampled = list(runs[0].sampled) if runs and runs[0].sampled else []
     try:
         written = write_study(args.out, runs, result.rows, summary, sampled=sampled, profile_arg=profile_arg,
-                              title=f"Robustness of the `{profile.name}` profile: {args.runs} runs per scenario"
+                              title=f"Robustness of the `{profile.name}` profile"
+                              + (" with the LQR" if settings.controller == "lqr" else "")
+                              + f": {args.runs} runs per scenario"
                               + (" with contacts (MuJoCo)" if args.plant == "mujoco" else "")
                               + ("" if motor is None else f", driven by DC motors (n_g = {motor.n_g:g})"),
                               plant=args.plant, motor=motor, params_arg=args.params)
