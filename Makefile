@@ -87,7 +87,10 @@ bench-robust: $(STAMP)
 # differ), which out/metrics.md shows beside the rolling model's; then the three profiles side by
 # side (out/paper, out/recommended, out/realistic: its Section 7 runs on the motor-driven robot it
 # names, about 4 s; no study or design of it here, to keep demo near 3 minutes; out/metrics.md),
-# the tuning reports (Table 1 vs designed; the recommended profile's design) and the limits map.
+# the tuning reports (Table 1 vs designed; the recommended profile's design; its LQR beside its PIDs,
+# out/tune-lqr, about 3 s) and the limits map. The recommended profile also runs with its LQR: a
+# short study (out/robust/recommended-lqr, about 10 s) and Section 7 (out/recommended-lqr, by report),
+# side by side with the cascade at the end of out/metrics.md.
 demo: $(STAMP)
 	@$(MAKE) --no-print-directory -j2 demo-runs demo-tune-recommended
 	$(PY) -m twddr_gen.report --out out
@@ -97,11 +100,13 @@ demo: $(STAMP)
 # it runs after both.
 demo-runs: $(STAMP)
 	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --out out/robust/recommended --quiet
+	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --controller lqr --out out/robust/recommended-lqr --quiet
 	$(PY) -m twddr_gen.robust all --runs 20 --profile paper --out out/robust/paper --quiet
 	$(PY) -m twddr_gen.robust roa --profile recommended --out out/robust/recommended --quiet
 	$(PY) -m twddr_gen.simulate all --profile paper --plant mujoco --out out/mujoco/paper --quiet
 	$(PY) -m twddr_gen.simulate 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --profile recommended --plant mujoco --out out/mujoco/recommended --quiet
 	$(PY) -m twddr_gen.tune --out out/tune --quiet
+	$(PY) -m twddr_gen.tune --method lqr --profile recommended --out out/tune-lqr --quiet
 	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
 
 # A shorter robust design than the one recommended.toml holds (no extra draws to start from, a pool

@@ -25,6 +25,10 @@ subset of the ``recommended`` profile's; the other cells say "not run with conta
 and the summary says which verdicts change with contacts. ``--params`` gives every profile
 the same robot; without it each profile runs on its own (``[profile] robot``, else Table 1).
 The ``realistic`` profile has no column with contacts yet (``make demo`` runs it on the rolling plant only).
+
+The ``recommended`` profile also runs with its LQR (``[lqr]``, ``controller = "lqr"``) into
+``DIR/recommended-lqr/``, and ``metrics.md`` ends with the two side by side (and their study
+rates, from ``DIR/robust/recommended-lqr/summary.json`` where it exists).
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ __all__ = ["PROFILES", "run_profiles", "format_side_by_side", "main"]
 
 PROG = "python -m twddr_gen.report"
 PROFILES: tuple[str, ...] = ("paper", "recommended", "realistic")
+#: The ``recommended`` profile run with its LQR (``[lqr]``, ``controller = "lqr"``): folder and key.
+LQR_RUN = "recommended-lqr"
 
 
 def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool = False,
@@ -95,6 +101,22 @@ def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool 
                 entries = run_experiments(list(SCENARIO_IDS), dest / name, prof.settings, robot_params,
                                           gains_source=f"profile {name}", log=log, profile_name=name, **kw)
         results[name] = (prof, entries)
+    # the recommended profile once more, with its LQR in place of the cascade (issue 13)
+    prof = load_profile("recommended")
+    prof = prof.replace_settings(controller="lqr")
+    mj = out / LQR_RUN / "metrics.json"
+    if reuse and mj.is_file():
+        entries = json.loads(mj.read_text(encoding="utf-8"))
+    else:
+        with contextlib.ExitStack() as stack:
+            log = stack.enter_context(open(os.devnull, "w")) if quiet else sys.stdout
+            if not quiet:
+                print("profile recommended with its LQR:", flush=True)
+            kw = {} if params is None and motor is None else {"params_source": "the parameters given", "motor": motor}
+            entries = run_experiments(list(SCENARIO_IDS), dest / LQR_RUN, prof.settings, params,
+                                      gains_source="profile recommended's [lqr] (the LQR)", log=log,
+                                      profile_name="recommended (LQR)", **kw)
+    results[LQR_RUN] = (prof, entries)
     return results
 
 
@@ -218,7 +240,7 @@ STUDY_FOLDER = "robust"
 def read_studies(out_dir: str | Path) -> dict[str, dict[str, Any]]:
     """The study summaries found under ``out_dir/robust/<profile>/summary.json``."""
     found = {}
-    for name in PROFILES:
+    for name in PROFILES + (LQR_RUN,):
         f = Path(out_dir) / STUDY_FOLDER / name / "summary.json"
         if f.is_file():
             found[name] = json.loads(f.read_text(encoding="utf-8"))
@@ -367,7 +389,33 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
               "`twddr_gen.sim.contact`): a wheel skids where its contact point slides faster than 0.01 m/s, "
               "lifts where its tyre is more than 1 cm up, and a fall includes rolling over.", ""]
     lines += _rates_section(studies or {}, order)
+    lines += _lqr_section(results, studies or {}, order)
     return "\n".join(lines)
+
+
+def _lqr_section(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]], studies: dict[str, dict[str, Any]],
+                 order: list[str]) -> list[str]:
+    """The ``recommended`` profile with its PID cascade and with its LQR, side by side (issue 13)."""
+    if LQR_RUN not in results:
+        return []
+    pid, lqr = results["recommended"][1], results[LQR_RUN][1]
+    lines = ["## The `recommended` profile: PID cascade and LQR side by side", "",
+             "The same profile (limits, planner, disturbances, seed) with the cascade of Fig. 9 and with the LQR "
+             "of its `[lqr]` table (`python -m twddr_gen.tune --method lqr`, `--controller lqr`; "
+             "[recommended-lqr/metrics.md](recommended-lqr/metrics.md)).", "",
+             "| run | PID cascade | agrees? | LQR | agrees? |", "|---|---|---|---|---|"]
+    for rid in order:
+        a, b = pid.get(rid), lqr.get(rid)
+        lines.append(f"| {rid} | {_cell(a)} | {a['verdict'] if a else '-'} | {_cell(b)} | "
+                     f"{b['verdict'] if b else '-'} |")
+    if "recommended" in studies and LQR_RUN in studies:
+        lines += ["", "Over many runs (the same seeds and sampled robots for both; 95 % Wilson intervals):", "",
+                  "| run | PID cascade | LQR |", "|---|---|---|"]
+        for rid in order:
+            if rid in studies["recommended"] or rid in studies[LQR_RUN]:
+                lines.append(f"| {rid} | {_study_cell(studies['recommended'], rid)} | "
+                             f"{_study_cell(studies[LQR_RUN], rid)} |")
+    return lines + [""]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -392,7 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet, write_dir=tmp, motor=motor)
         (tmp / "metrics.md").write_text(format_side_by_side(results, params or DEFAULT, read_studies(out),
                                                             read_contact_runs(out)), encoding="utf-8")
-    print(f"wrote {out / 'metrics.md'} and " + ", ".join(f"{out / n}/" for n in PROFILES))
+    print(f"wrote {out / 'metrics.md'} and " + ", ".join(f"{out / n}/" for n in PROFILES + (LQR_RUN,)))
     return 0
 
 
