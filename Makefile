@@ -89,7 +89,7 @@ bench-robust: $(STAMP)
 # names, about 4 s; no study or design of it here, to keep demo near 3 minutes; out/metrics.md),
 # the tuning reports (Table 1 vs designed; the recommended profile's design; its LQR beside its PIDs,
 # out/tune-lqr, about 3 s) and the limits map. The recommended profile also runs with its LQR: a
-# short study (out/robust/recommended-lqr, about 10 s) and Section 7 (out/recommended-lqr, by report),
+# short study of 7.1, 7.3a and 7.5 (out/robust/recommended-lqr, 20 s under load) and Section 7 (out/recommended-lqr, by report),
 # side by side with the cascade at the end of out/metrics.md.
 demo: $(STAMP)
 	@$(MAKE) --no-print-directory -j2 demo-runs demo-tune-recommended
@@ -100,7 +100,7 @@ demo: $(STAMP)
 # it runs after both.
 demo-runs: $(STAMP)
 	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --out out/robust/recommended --quiet
-	$(PY) -m twddr_gen.robust 7.1 7.2 7.3a 7.3b 7.4ccw 7.5 --runs 20 --profile recommended --controller lqr --out out/robust/recommended-lqr --quiet
+	$(PY) -m twddr_gen.robust 7.1 7.3a 7.5 --runs 20 --profile recommended --controller lqr --out out/robust/recommended-lqr --quiet
 	$(PY) -m twddr_gen.robust all --runs 20 --profile paper --out out/robust/paper --quiet
 	$(PY) -m twddr_gen.robust roa --profile recommended --out out/robust/recommended --quiet
 	$(PY) -m twddr_gen.simulate all --profile paper --plant mujoco --out out/mujoco/paper --quiet

@@ -16,7 +16,10 @@ File layout: ``[profile]`` (``name``, ``description``), the sections of
 :class:`~twddr_gen.config.settings.SimSettings` as tables of their names (``[gains.pitch]``,
 ``[planner]``, ``[actuator]``, ...), its scalar settings under ``[simulation]``, and the
 tuner's targets under ``[tune]``, the robot's uncertainty for a robustness study under
-``[uncertainty]`` (:mod:`twddr_gen.config.uncertainty`). Every key, its type, unit, default and bounds are in
+``[uncertainty]`` (:mod:`twddr_gen.config.uncertainty`), the LQR under ``[lqr]`` and its Bryson
+limits under ``[lqr.limits]`` (:class:`twddr_gen.controllers.lqr.LQRGains`; written only where
+given), and which controller runs under ``[simulation] controller`` (``"pid"``, the default, or
+``"lqr"``). Every key, its type, unit, default and bounds are in
 docs/CONFIGURATION.md, generated from the declarations (``python -m twddr_gen.config``).
 A missing table or key takes the ``paper`` value; an unknown one is an error. Optional
 limits are off when their key is absent (TOML has no null). If ``[gains]`` is present it

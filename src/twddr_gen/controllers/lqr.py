@@ -241,7 +241,8 @@ class LQR:
         clipped = False
         if wheel_bounds is not None or lim is not None:
             if wheel_bounds is None:
-                lo_l, hi_l, lo_r, hi_r = -lim, lim, -lim, lim  # type: ignore[operator]
+                assert lim is not None
+                lo_l, hi_l, lo_r, hi_r = -lim, lim, -lim, lim
             else:
                 lo_l, hi_l = _intersect(wheel_bounds[0], wheel_bounds[1], lim)
                 lo_r, hi_r = _intersect(wheel_bounds[2], wheel_bounds[3], lim)

@@ -87,6 +87,7 @@ from .. import mjcf, model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
+from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
@@ -344,7 +345,7 @@ def _tyre_heights(qpos: NDArray[np.float64], params: Params) -> NDArray[np.float
 
 
 def simulate_contact(
-    cascade: Cascade,
+    cascade: Cascade | LQR,
     duration_s: float,
     params: Params | None = None,
     *,

@@ -62,6 +62,7 @@ from .. import model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
+from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
@@ -368,7 +369,7 @@ def _target_positions(target: Target | Sequence[float] | None, times: NDArray[np
 
 
 def simulate(
-    cascade: Cascade,
+    cascade: Cascade | LQR,
     duration_s: float,
     params: Params | None = None,
     *,
