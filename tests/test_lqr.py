@@ -25,6 +25,7 @@ from twddr_gen.controllers.lqr import LQR, LQR_STATES, PLANT_STATES, LQRGains
 from twddr_gen.linear.lqr import analyse_controller, design_lqr, lqr_controller, plant_model
 from twddr_gen.params import load_robot
 from twddr_gen.schema import SettingError
+from twddr_gen.sim.contact import mujoco_available
 from twddr_gen.sim.engine import simulate
 from twddr_gen.simulate import build_scenario, compute_metrics, run_scenario
 from twddr_gen.tune.__main__ import main as tune_main
@@ -221,3 +222,16 @@ def test_pid_table_beside_it_is_the_cascade_on_the_same_plant():
     b = analyse_controller(lqr_controller(RECOMMENDED.settings.lqr), Phi, Gamma, "lqr")
     for m in b.margins:
         assert m.disk_margin > 0.5  # the shipped design's: 0.91 at each input
+
+
+@pytest.mark.skipif(not mujoco_available(), reason="mujoco not installed")
+def test_contact_plant_runs_the_lqr_as_the_rolling_plant_does():
+    """The MuJoCo plant drives the same LQR (with the pitch rate it reads): 7.1 upright on both plants, the
+    largest lean within 2 % (measured: 0.123 rad on both; the cascade's plants agree to 0.4 % in 7.1)."""
+    s = RECOMMENDED.settings.replace(controller="lqr")
+    sc = build_scenario("7.1", s)
+    a = run_scenario(sc, s)
+    b = run_scenario(sc, s, plant="mujoco")
+    assert not a.fell and not b.fell, (a.message, b.message)
+    ma, mb = np.abs(a["alpha"]).max(), np.abs(b["alpha"]).max()
+    assert abs(mb - ma) <= 0.02 * ma
