@@ -103,9 +103,22 @@ def test_recommended_profile_holds_the_tuners_lqr():
     d = design_lqr(None, lqr.limits, s.sample_time_s, None, s.actuator.torque_limit_Nm,
                    (lqr.v_setpoint_weight, lqr.theta_dot_setpoint_weight))
     np.testing.assert_allclose(np.array(lqr.K), d.K, rtol=1e-6, atol=1e-9)  # shipped digits vs this BLAS
+    np.testing.assert_allclose(np.array(lqr.feedforward), d.N_u, rtol=1e-9, atol=1e-12)
     assert d.gains.sample_time_s == lqr.sample_time_s and d.gains.inputs == lqr.inputs
     assert (d.gains.v_setpoint_weight, d.gains.theta_dot_setpoint_weight) == \
         (lqr.v_setpoint_weight, lqr.theta_dot_setpoint_weight)
+
+
+def test_feedforward_is_the_frictions_torque():
+    """At a steady speed v on the level each wheel's motor torque balances its friction, c (v/r) (paper
+    eq. 36-39, the equation of v' with v' = alpha = 0): N_u[:, v_sp] = c/r; a steady turn needs the yaw
+    friction's c d^2 theta_dot / (2 r^2) from phi = tau_R - tau_L, d/(2r) per unit phi: N_u[:, theta_dot_sp]
+    = -+ c d / (2 r). Tolerance 1e-9 relative (a linear solve on the discretized model)."""
+    for c in (1.0, 1.5):
+        p = model.DEFAULT.replace(c=c)
+        d = design_lqr(p, None, TS, None, 80.0)
+        np.testing.assert_allclose(d.N_u[:, 0], [c / p.r, c / p.r], rtol=1e-9)
+        np.testing.assert_allclose(d.N_u[:, 1], [-c * p.d / (2 * p.r), c * p.d / (2 * p.r)], rtol=1e-9)
 
 
 def test_runtime_controller_equals_the_analysed_system():

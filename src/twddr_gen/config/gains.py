@@ -205,7 +205,7 @@ def gains_toml_lines(gains: LoopGains, prefix: str = "") -> list[str]:
 
 def lqr_toml_lines(lqr: LQRGains, prefix: str = "") -> list[str]:
     """The ``[lqr]`` table (and ``[lqr.limits]``) as TOML lines, ``K`` one row per line with its labels."""
-    lines = ["", f"[{prefix}{LQR_TABLE}]  # u = -K x: rows {', '.join(LQR_INPUTS[lqr.inputs])}; "
+    lines = ["", f"[{prefix}{LQR_TABLE}]  # u = N_u W r - K x: rows {', '.join(LQR_INPUTS[lqr.inputs])}; "
              f"columns {', '.join(LQR_STATES)}"]
     lines += [line for line in toml_lines(lqr) if not line.startswith("K =")]
     if lqr.K:

@@ -19,7 +19,7 @@ the four plant states that matter for balance, speed and turning (in the contrac
 and the forward-Euler integrals of the speed and yaw-rate errors (so a constant set point
 is tracked with no steady error, whatever the friction), and
 
-.. math:: (u_L, u_R) = -K x ,
+.. math:: (u_L, u_R) = N_u W r - K x , \qquad r = (v_{sp}, \dot\theta_{sp}),\ W = \operatorname{diag}(b_v, b_{\dot\theta}),
 
 the wheel torques :math:`\tau_L, \tau_R` [N m] (``inputs = "torque"``) or, for a design on
 the motor-driven model, the armature voltages :math:`V_L, V_R` [V] (``inputs = "voltage"``;
@@ -29,8 +29,14 @@ points are a speed and a yaw rate (the planner's, as for the cascade), position 
 are the planner's business, and the lateral position is not even controllable (no lateral
 slip). The set points enter the integrators and, weighted by :math:`b_v, b_{\dot\theta}`
 (``v_setpoint_weight``, ``theta_dot_setpoint_weight``; a two-degree-of-freedom form like the
-PIDs' set-point weight, which changes no loop property), the speed and yaw-rate states; at
-rest on a constant set point the integrators hold what friction needs. Defaults: the speed
+PIDs' set-point weight, which changes no loop property), the speed and yaw-rate states and the
+feedforward :math:`N_u` (``feedforward``: the design model's steady-state commands per unit
+set point, :func:`twddr_gen.linear.lqr.steady_state_inputs`; at upright rest the friction's
+:math:`c/r` per wheel per m/s), so that the integrators only correct what the model gets
+wrong. Without the feedforward the integrators must build up the friction's torque
+themselves, and the linear speed step of the recommended design overshoots by 72 % (139 % at
+:math:`c = 1.5`) instead of 20 % (65 %); over 50 sampled robots 7.3a stayed upright in 82 %
+instead of 94 % (README, "LQR"). Defaults: the speed
 as an error (:math:`b_v = 1`: the slew-limited speed set point is followed promptly; with
 0 the recommended profile's 7.3a ends 0.16 m from its target, outside rho_x), the yaw rate
 through the integrator only (:math:`b_{\dot\theta} = 0`: the planner's yaw-rate set point
@@ -132,6 +138,9 @@ class LQRGains:
     theta_dot_setpoint_weight: float = setting(0.0, "", "weight b_w of the yaw-rate set point in the yaw-rate "
                                                "state, theta_dot - b_w theta_dot_sp (0: through the integrator only)",
                                                ge=0, le=1)
+    feedforward: tuple[tuple[float, ...], ...] = setting(
+        (), "", "N_u: the design model's steady-state commands per unit set point (2 rows: the inputs; 2 columns: "
+        "v_sp, theta_dot_sp), added to -K x (empty: none)", kind="matrix")
     limits: LQRLimits = section(LQRLimits, "Bryson limits of the design (python -m twddr_gen.tune --method lqr "
                                 "reads them)")
 
@@ -141,6 +150,9 @@ class LQRGains:
             raise SettingError("K", f"has {len(self.K)} x {len(self.K[0])} entries; give 2 rows "
                                f"({', '.join(LQR_INPUTS[self.inputs])}) of {len(LQR_STATES)} "
                                f"({', '.join(LQR_STATES)})")
+        if self.feedforward and (len(self.feedforward) != 2 or len(self.feedforward[0]) != 2):
+            raise SettingError("feedforward", f"has {len(self.feedforward)} x {len(self.feedforward[0])} entries; "
+                               "give 2 rows (the inputs) of 2 (v_sp, theta_dot_sp)")
 
     @property
     def designed(self) -> bool:
@@ -190,6 +202,10 @@ class LQR:
         self._kl = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[0]))
         self._kr = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[1]))
         self._bv, self._bw = gains.v_setpoint_weight, gains.theta_dot_setpoint_weight
+        nu = gains.feedforward or ((0.0, 0.0), (0.0, 0.0))
+        bv, bw = (self._bv if velocity_loop else 0.0), (self._bw if yaw_rate_loop else 0.0)
+        self._nl = (bv * nu[0][0], bw * nu[0][1])  # the set points' direct path, weighted as in the states
+        self._nr = (bv * nu[1][0], bw * nu[1][1])
         rate = limits.v_ref_rate_max_m_s2
         self._dv_max = None if rate is None else rate * self.sample_time_s
         self.v_ref = 0.0
@@ -228,10 +244,13 @@ class LQR:
         zv, zw = self.z_v, self.z_w
         kl, kr = self._kl, self._kr
         bv, bw = self._bv, self._bw
-        ul = -(kl[0] * alpha + kl[1] * (v - bv * v_ref) + kl[2] * (theta_dot - bw * theta_dot_ref) + kl[3] * alpha_dot
-               + kl[4] * zv + kl[5] * zw)
-        ur = -(kr[0] * alpha + kr[1] * (v - bv * v_ref) + kr[2] * (theta_dot - bw * theta_dot_ref) + kr[3] * alpha_dot
-               + kr[4] * zv + kr[5] * zw)
+        nl, nr = self._nl, self._nr
+        ul = (nl[0] * v_ref + nl[1] * theta_dot_ref
+              - (kl[0] * alpha + kl[1] * (v - bv * v_ref) + kl[2] * (theta_dot - bw * theta_dot_ref)
+                 + kl[3] * alpha_dot + kl[4] * zv + kl[5] * zw))
+        ur = (nr[0] * v_ref + nr[1] * theta_dot_ref
+              - (kr[0] * alpha + kr[1] * (v - bv * v_ref) + kr[2] * (theta_dot - bw * theta_dot_ref)
+                 + kr[3] * alpha_dot + kr[4] * zv + kr[5] * zw))
         u = ul + ur
         phi = ur - ul
         lim = None if self.voltage else self.torque_limit_Nm

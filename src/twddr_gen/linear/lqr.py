@@ -61,7 +61,7 @@ from .pid import sampled_pid
 from .response import StepMetrics, step_metrics
 
 __all__ = ["DEFAULT_TORQUE_MAX_NM", "SET_POINTS", "LQRDesign", "InputMargins", "ControllerAnalysis",
-           "plant_model", "augmented_model", "bryson_weights", "design_lqr", "lqr_controller",
+           "plant_model", "augmented_model", "bryson_weights", "steady_state_inputs", "design_lqr", "lqr_controller",
            "cascade_controller", "analyse_controller", "lqr_json"]
 
 #: Bryson's torque limit where neither the limits nor the profile give one [N m].
@@ -109,6 +109,18 @@ def bryson_weights(limits: LQRLimits, input_max: float) -> tuple[np.ndarray, np.
     return np.diag(1.0 / xmax ** 2), np.eye(2) / input_max ** 2
 
 
+def steady_state_inputs(Phi: np.ndarray, Gamma: np.ndarray) -> np.ndarray:
+    """``N_u`` (2x2): the plant inputs that hold a unit speed, respectively yaw rate, at rest in pitch on the
+    design model, from ``(Phi - I) x + Gamma u = 0`` with ``(v, theta_dot)`` given (the friction's torque:
+    ``c / r`` per wheel per m/s at upright rest)."""
+    n = Phi.shape[0]
+    M = np.block([[Phi - np.eye(n), Gamma], [np.eye(n)[_TRACKED], np.zeros((2, Gamma.shape[1]))]])
+    rhs = np.vstack([np.zeros((n, 2)), np.eye(2)])
+    sol = np.linalg.solve(M, rhs) if M.shape[0] == M.shape[1] and abs(np.linalg.det(M)) > 0 else \
+        np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return np.asarray(sol[n:])
+
+
 def _check_stabilizable(A: np.ndarray, B: np.ndarray) -> None:
     n = A.shape[0]
     for lam in np.linalg.eigvals(A):
@@ -136,6 +148,8 @@ class LQRDesign:
     input_max: float
     input_unit: str
     setpoint_weights: tuple[float, float] = (1.0, 0.0)  #: the controller's b_v, b_theta_dot (K does not depend on them)
+    N_u: np.ndarray | None = None  #: steady-state commands per unit set point (feedforward), or None
+
 
     @property
     def gains(self) -> LQRGains:
@@ -143,13 +157,14 @@ class LQRDesign:
         return LQRGains(inputs="voltage" if self.inputs[0] == "V_L" else "torque", sample_time_s=self.sample_time_s,
                         K=tuple(tuple(float(k) for k in row) for row in self.K), limits=self.limits,
                         v_setpoint_weight=self.setpoint_weights[0],
-                        theta_dot_setpoint_weight=self.setpoint_weights[1])
+                        theta_dot_setpoint_weight=self.setpoint_weights[1],
+                        feedforward=() if self.N_u is None else tuple(tuple(float(k) for k in row) for row in self.N_u))
 
 
 def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
                sample_time_s: float = DEFAULT_SAMPLE_TIME_S, motor: Motor | None = None,
-               torque_limit_Nm: float | None = None, setpoint_weights: tuple[float, float] = (1.0, 0.0)
-               ) -> LQRDesign:
+               torque_limit_Nm: float | None = None, setpoint_weights: tuple[float, float] = (1.0, 0.0),
+               feedforward: bool = True) -> LQRDesign:
     """The discrete LQR of the module docstring.
 
     Parameters
@@ -168,6 +183,10 @@ def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
     setpoint_weights : (float, float)
         The controller's set-point weights ``b_v``, ``b_theta_dot``, kept in :attr:`LQRDesign.gains`
         (:class:`~twddr_gen.controllers.lqr.LQRGains`; they change no loop property, only the set-point path).
+    feedforward : bool
+        Add the design model's steady-state inputs for the set points, ``N_u r``
+        (:func:`steady_state_inputs`), to the commands: the integrators then only correct what the model
+        gets wrong, and the speed step overshoots less (module docstring). Changes no loop property.
 
     Raises
     ------
@@ -187,7 +206,8 @@ def design_lqr(params: Params | None = None, limits: LQRLimits | None = None,
     _check_stabilizable(A, B)
     K, _, E = ct.dlqr(A, B, Q, R)
     return LQRDesign(LQR_STATES, inputs, float(sample_time_s), A, B, Q, R, np.asarray(K), np.asarray(E), limits,
-                     float(umax), unit, (float(setpoint_weights[0]), float(setpoint_weights[1])))
+                     float(umax), unit, (float(setpoint_weights[0]), float(setpoint_weights[1])),
+                     steady_state_inputs(Phi, Gamma) if feedforward else None)
 
 
 # ----------------------------------------------------------------------- controllers as systems
@@ -204,7 +224,8 @@ def lqr_controller(gains: LQRGains) -> ct.StateSpace:
     A = np.eye(2)
     B = np.hstack([ts * np.eye(2), -ts * sel])
     C = -Kz
-    D = np.hstack([Kp @ sel.T @ W, -Kp])
+    N = np.asarray(gains.feedforward, dtype=float) if gains.feedforward else np.zeros((2, 2))
+    D = np.hstack([(Kp @ sel.T + N) @ W, -Kp])
     return ct.ss(A, B, C, D, ts, inputs=list(SET_POINTS + PLANT_STATES), outputs=list(LQR_INPUTS[gains.inputs]),
                  states=list(INTEGRATOR_STATES), name="lqr")
 
@@ -332,7 +353,8 @@ def analyse_controller(controller: ct.StateSpace, Phi: np.ndarray, Gamma: np.nda
 
 def lqr_json(design: LQRDesign) -> dict[str, Any]:
     """``lqr.json``: ``states``, ``inputs``, ``sample_time_s``, ``A_d``, ``B_d``, ``Q``, ``R``, ``K`` (u = -K x),
-    ``closed_loop_eigenvalues`` (``[re, im]`` pairs), and the limits the weights came from."""
+    ``closed_loop_eigenvalues`` (``[re, im]`` pairs), ``N_u`` (the feedforward, rows the inputs, columns
+    ``v_sp, theta_dot_sp``), and the limits the weights came from."""
     def mat(a: np.ndarray) -> list[list[float]]:
         return [[float(x) for x in row] for row in np.asarray(a)]
 
@@ -346,6 +368,7 @@ def lqr_json(design: LQRDesign) -> dict[str, Any]:
         "R": mat(design.R),
         "K": mat(design.K),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in design.eigenvalues],
+        "N_u": None if design.N_u is None else mat(design.N_u),
         "bryson_limits": {**{k: v for k, v in vars(design.limits).items()}, "input_max": design.input_max,
                           "input_unit": design.input_unit},
     }
