@@ -248,3 +248,20 @@ def test_contact_plant_runs_the_lqr_as_the_rolling_plant_does():
     assert not a.fell and not b.fell, (a.message, b.message)
     ma, mb = np.abs(a["alpha"]).max(), np.abs(b["alpha"]).max()
     assert abs(mb - ma) <= 0.02 * ma
+
+
+def test_loop_flags_do_not_cut_the_state_feedback():
+    """Without its speed columns the design's closed loop is unstable (|z| > 1), so the LQR feeds every state
+    back even where the paper's 7.1 switches the cascade's speed loop off: the same commands either way."""
+    g = RECOMMENDED.settings.lqr
+    K = np.array(g.K)
+    d = design_lqr(None, g.limits, TS, None, 80.0)
+    cut = K.copy()
+    cut[:, [LQR_STATES.index("v"), LQR_STATES.index("v_error_integral")]] = 0.0
+    assert np.max(np.abs(np.linalg.eigvals(d.A_d - d.B_d @ cut))) > 1.0
+    a, b = LQR(g, sample_time_s=TS), LQR(g, sample_time_s=TS, velocity_loop=False, yaw_rate_loop=False)
+    for c in (a, b):
+        c.reset()
+    for k in range(20):
+        args = (0.1 * k, 0.05, 0.01, 0.02 * k, 0.01, )
+        assert a.update(*args, alpha_dot=0.03) == b.update(*args, alpha_dot=0.03)

@@ -56,9 +56,12 @@ was cut (its change of :math:`u` is :math:`-(K_{L,j} + K_{R,j}) T_s e`, of :math
 speed set point's slew limit (``v_ref_rate_max_m_s2``) is applied as in the cascade; the lean
 set-point limit has no counterpart (there is no lean set point).
 
-Loops switched off (paper 7.1: speed and yaw uncontrolled): ``velocity_loop=False`` zeroes
-the speed and speed-integral columns of :math:`K`, ``yaw_rate_loop=False`` the yaw-rate
-columns (the others are the designed ones).
+Loops switched off (paper 7.1: speed and yaw uncontrolled) do not exist for a state feedback:
+``K`` is one design on every state, and without its speed columns the closed loop is unstable
+(largest |z| 1.0010 for the default design: checked), so ``velocity_loop`` and
+``yaw_rate_loop`` are accepted for the cascade's interface and ignored; in 7.1 and 7.2 the LQR
+holds the speed (and yaw rate) at their set points 0, as the cascade does with
+``[disturbances] velocity_loop = true`` (the ``recommended`` profile's setting).
 
 The interface is the cascade's (:class:`~twddr_gen.controllers.cascade.Cascade`): ``reset``,
 ``update(v_sp, theta_dot_sp, alpha, v, theta_dot, wheel_bounds, alpha_dot=...)``,
@@ -172,7 +175,7 @@ class LQR:
     sample_time_s : float
         Controller sample time [s]; must equal ``gains.sample_time_s`` (the design is for one).
     velocity_loop, yaw_rate_loop : bool
-        False zeroes the speed, respectively yaw-rate, columns of ``K`` (module docstring).
+        Accepted for the cascade's interface and ignored: every state is fed back (module docstring).
 
     Raises
     ------
@@ -193,19 +196,13 @@ class LQR:
         self.sample_time_s: float = float(sample_time_s)
         self.voltage: bool = gains.inputs == "voltage"
         self.torque_limit_Nm: float | None = limits.torque_limit_Nm
-        self.velocity_loop, self.yaw_rate_loop = bool(velocity_loop), bool(yaw_rate_loop)
-        off = set()
-        if not velocity_loop:
-            off |= {1, 4}
-        if not yaw_rate_loop:
-            off |= {2, 5}
-        self._kl = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[0]))
-        self._kr = tuple(0.0 if j in off else k for j, k in enumerate(gains.K[1]))
+        self.velocity_loop, self.yaw_rate_loop = bool(velocity_loop), bool(yaw_rate_loop)  # ignored (module docstring)
+        self._kl = tuple(gains.K[0])
+        self._kr = tuple(gains.K[1])
         self._bv, self._bw = gains.v_setpoint_weight, gains.theta_dot_setpoint_weight
         nu = gains.feedforward or ((0.0, 0.0), (0.0, 0.0))
-        bv, bw = (self._bv if velocity_loop else 0.0), (self._bw if yaw_rate_loop else 0.0)
-        self._nl = (bv * nu[0][0], bw * nu[0][1])  # the set points' direct path, weighted as in the states
-        self._nr = (bv * nu[1][0], bw * nu[1][1])
+        self._nl = (self._bv * nu[0][0], self._bw * nu[0][1])  # the set points' direct path, weighted as in x
+        self._nr = (self._bv * nu[1][0], self._bw * nu[1][1])
         rate = limits.v_ref_rate_max_m_s2
         self._dv_max = None if rate is None else rate * self.sample_time_s
         self.v_ref = 0.0
@@ -255,8 +252,8 @@ class LQR:
         phi = ur - ul
         lim = None if self.voltage else self.torque_limit_Nm
         ts = self.sample_time_s
-        dzv = ts * ev if self.velocity_loop else 0.0
-        dzw = ts * ew if self.yaw_rate_loop else 0.0
+        dzv = ts * ev
+        dzw = ts * ew
         clipped = False
         if wheel_bounds is not None or lim is not None:
             if wheel_bounds is None:
