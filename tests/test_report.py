@@ -50,8 +50,11 @@ def test_success_replaces_the_report_and_keeps_the_other_folders(tmp_path, monke
     calls: list[str] = []
     monkeypatch.setattr(report, "run_experiments", _stub(calls))
     assert report.main(["--out", str(out), "--quiet"]) == 0
-    assert calls == ["paper", "recommended", "realistic"]
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.md", "paper", "realistic", "recommended", "tune"]
+    assert calls == ["paper", "recommended", "realistic", "recommended (LQR)"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.md", "paper", "realistic", "recommended",
+                                                     "recommended-lqr", "tune"]
+    text = (out / "metrics.md").read_text()
+    assert "## The `recommended` profile: PID cascade and LQR side by side" in text
     assert sorted(p.name for p in (out / "paper").iterdir()) == ["metrics.json"]  # the old run is gone
     assert (out / "tune" / "old.txt").read_text() == "tune"  # another command's output is kept
     assert (out / "metrics.md").read_text().startswith("# Section 7")
@@ -77,7 +80,7 @@ def test_reuse_keeps_the_reused_profile_folder(tmp_path, monkeypatch):
     calls: list[str] = []
     monkeypatch.setattr(report, "run_experiments", _stub(calls))
     assert report.main(["--out", str(out), "--quiet", "--reuse"]) == 0
-    assert calls == ["recommended", "realistic"]
+    assert calls == ["recommended", "realistic", "recommended (LQR)"]
     assert (out / "paper" / "7.1.png").read_bytes() == b"png"
 
 
