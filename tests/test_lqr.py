@@ -265,3 +265,19 @@ def test_loop_flags_do_not_cut_the_state_feedback():
     for k in range(20):
         args = (0.1 * k, 0.05, 0.01, 0.02 * k, 0.01, )
         assert a.update(*args, alpha_dot=0.03) == b.update(*args, alpha_dot=0.03)
+
+
+def test_lqr_runs_on_the_kalman_estimate():
+    """The LQR reads its state from an estimator (here the Kalman filter's alpha, alpha_dot, v, theta_dot) on the
+    motor-driven robot: 7.1 upright with the pushes (measured 0.178 rad; with the complementary filter 0.207 rad
+    and a wheel slipping)."""
+    from twddr_gen.linear.estimation import kalman_for
+    params, motor, _ = load_robot("src/twddr_gen/data/robots/motor_example.toml")
+    d = design_lqr(params, None, TS, motor)
+    s = load_profile("realistic").settings.replace(controller="lqr", lqr=d.gains)
+    s = s.replace(estimator=type(s.estimator)(kind="kalman"))
+    sc = build_scenario("7.1", s)
+    traj = run_scenario(sc, s, params, motor=motor, kalman=kalman_for(s, params, motor))
+    assert not traj.fell, traj.message
+    assert np.all(np.isfinite(traj.extras["alpha_dot_hat"]))
+    assert np.max(np.abs(traj["alpha"])) < 0.3

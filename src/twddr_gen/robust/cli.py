@@ -37,6 +37,7 @@ from ..schema import SettingError
 from ..config.uncertainty import UncertaintyError, choose_uncertainty
 from ..params import DEFAULT, ParamsError, load_robot
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
+from ..linear.estimation import kalman_for
 from ..sim.scenarios import SCENARIO_IDS
 from ..sim.study import plan_runs, run_chunk, summarize
 from .execute import SchedulerError, execute
@@ -118,6 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if settings.controller == "lqr" and (settings.lqr.inputs == "voltage") != (motor is not None):
             raise UsageError(f"lqr.inputs = {settings.lqr.inputs!r} does not fit the robot; design the LQR for it: "
                              "python -m twddr_gen.tune --method lqr")
+        kalman = kalman_for(settings, nominal, motor)  # the firmware's filter, on the nominal robot
         runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
         plan_s = time.perf_counter() - t_plan
     except (UsageError, OutputError, ProfileError, ParamsError, UncertaintyError) as exc:
@@ -135,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         result = execute(runs, settings, workers=args.workers, scheduler=args.scheduler, progress=progress,
-                         task=functools.partial(run_chunk, plant=args.plant, motor=motor))
+                         task=functools.partial(run_chunk, plant=args.plant, motor=motor, kalman=kalman))
     except SchedulerError as exc:
         return fail(PROG, str(exc))
     except KeyboardInterrupt:

@@ -62,6 +62,7 @@ from .. import model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
+from ..controllers.estimators import KalmanGain
 from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
@@ -391,6 +392,7 @@ def simulate(
     sensors: SensorSettings | None = None,
     estimator: EstimatorSettings | None = None,
     sensor_seed: int = 0,
+    kalman: KalmanGain | None = None,
 ) -> Trajectory:
     r"""Run the closed loop on the nonlinear generated model.
 
@@ -559,7 +561,7 @@ def simulate(
     late = CommandDelay(delay_samples, 4) if delay_samples else None
     sensed = None
     if estimator is not None and estimator.kind != "none":
-        sensed = SensedLoop(sensors or SensorSettings(), estimator, params, ts, n, sensor_seed, motor)
+        sensed = SensedLoop(sensors or SensorSettings(), estimator, params, ts, n, sensor_seed, motor, kalman)
     read = None if sensed is None else sensed.read
     no_input = [0.0] * _NU
     try:
@@ -573,7 +575,7 @@ def simulate(
                     ad = row[iad]
                 else:
                     al, v, w, wl_enc, wr_enc = read(k, row, U[k - 1] if k else no_input)
-                    ad = sensed.pitch_rate  # type: ignore[union-attr]  # the gyro's (an LQR needs it)
+                    ad = sensed.alpha_dot_hat[k]  # type: ignore[union-attr]  # the estimated pitch rate (LQR)
                     if k == 0:  # the controller starts from what it reads (no derivative kick)
                         cascade.reset(alpha=al, v=v, theta_dot=w)
                 if plan is not None:

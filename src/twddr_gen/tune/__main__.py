@@ -80,6 +80,7 @@ from ..linear.loops import LoopPlantError
 from ..params import DEFAULT, Motor, Params, ParamsError, load_robot
 from . import run_tune, write_outputs
 from .lqr_tune import run_lqr_tune, write_lqr_outputs
+from .input_loop_report import input_loop_section
 from .report import Section, closed_loop_71_section, robust_section
 
 EXIT_OK = 0
@@ -212,7 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         tt.update({k: v for k, v in given.items() if v is not None})
         sample_time = args.sample_time or (profile.settings.sample_time_s if args.profile else DEFAULT_SAMPLE_TIME_S)
         try:
-            targets = Targets(**tt, sample_time_s=sample_time)
+            targets = Targets(**tt, sample_time_s=sample_time,
+                              delay_samples=profile.settings.delay_samples if args.profile else 0)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
         try:
@@ -329,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         section = closed_loop_71_section([(label, result.baseline_gains), ("designed", result.design.gains)],
                                          params, sim, profile.name, motor)
         say("7.1 closed-loop check with both gain sets done")
+        extra.append(input_loop_section(result.design.gains, sim, params, motor))
+        say("loops at the plant input with the delay and the estimators done")
         designed_profile = profile.replace_settings(gains=result.design.gains)
         try:
             write_outputs(result, out, extra_sections=extra + [section], command=command,

@@ -32,6 +32,7 @@ from ..config.gains import write_lqr_gains
 from ..config.profiles import Profile, write_profile
 from ..config.settings import SimSettings
 from ..controllers.lqr import LQR_STATES
+from ..linear.estimation import kalman_for
 from ..linear.lqr import (ControllerAnalysis, LQRDesign, analyse_controller, cascade_controller, design_lqr,
                           lqr_controller, lqr_json, plant_model)
 from ..model import model_id
@@ -92,7 +93,7 @@ def run_lqr_tune(params: Params, settings: SimSettings, profile_name: str, param
         for label, s in (("LQR", settings.replace(controller="lqr", lqr=design.gains)),
                          ("PID", settings.replace(controller="pid"))):
             sc = build_scenario(rid, s)
-            traj = run_scenario(sc, s, params, motor=motor)
+            traj = run_scenario(sc, s, params, motor=motor, kalman=kalman_for(s, params, motor))
             checks.append((rid, label, compute_metrics(sc, traj, s)))
     say("nonlinear checks " + ", ".join(NONLINEAR_CHECKS) + " with both controllers done")
     return LQRTuneResult(design, lqr, pid, params, params_source, motor, settings, profile_name, checks,
