@@ -16,7 +16,10 @@ File layout: ``[profile]`` (``name``, ``description``), the sections of
 :class:`~twddr_gen.config.settings.SimSettings` as tables of their names (``[gains.pitch]``,
 ``[planner]``, ``[actuator]``, ...), its scalar settings under ``[simulation]``, and the
 tuner's targets under ``[tune]``, the robot's uncertainty for a robustness study under
-``[uncertainty]`` (:mod:`twddr_gen.config.uncertainty`). Every key, its type, unit, default and bounds are in
+``[uncertainty]`` (:mod:`twddr_gen.config.uncertainty`), the LQR under ``[lqr]`` and its Bryson
+limits under ``[lqr.limits]`` (:class:`twddr_gen.controllers.lqr.LQRGains`; written only where
+given), and which controller runs under ``[simulation] controller`` (``"pid"``, the default, or
+``"lqr"``). Every key, its type, unit, default and bounds are in
 docs/CONFIGURATION.md, generated from the declarations (``python -m twddr_gen.config``).
 A missing table or key takes the ``paper`` value; an unknown one is an error. Optional
 limits are off when their key is absent (TOML has no null). If ``[gains]`` is present it
@@ -36,7 +39,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
-from .gains import gains_toml_lines
+from ..controllers.lqr import LQRGains
+from .gains import gains_toml_lines, lqr_toml_lines
 from .sensors import EstimatorSettings, SensorSettings
 from .settings import SCALARS_TABLE, SimSettings
 from .targets import Targets
@@ -270,6 +274,8 @@ def format_profile(profile: Profile, comment: str | None = None) -> str:
         lines += [""] + toml_lines(s.estimator, "estimator")
         lines += [""] + toml_lines(s.sensors.imu, "sensors.imu")
         lines += [""] + toml_lines(s.sensors.encoder, "sensors.encoder")
+    if s.lqr != LQRGains():  # written only where designed or its limits stated
+        lines += lqr_toml_lines(s.lqr)
     lines += [""] + toml_lines(s, SCALARS_TABLE)
     if profile.tune:
         lines += ["", f"[{TUNE_TABLE}]  # design targets of python -m twddr_gen.tune --profile"]
@@ -290,5 +296,6 @@ def write_profile(path: str | Path, profile: Profile, comment: str | None = None
     return path
 
 
-assert set(SimSettings.__dataclass_fields__) - {"sample_time_s", "max_step_s", "mu", "seed", "delay_samples"} == \
-    {"gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths", "sensors", "estimator"}
+assert set(SimSettings.__dataclass_fields__) - {"sample_time_s", "max_step_s", "mu", "seed", "delay_samples",
+                                               "controller"} == \
+    {"gains", "planner", "actuator", "disturbances", "moving_target", "run_lengths", "sensors", "estimator", "lqr"}
