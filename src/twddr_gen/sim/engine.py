@@ -65,6 +65,7 @@ from ..controllers.delay import CommandDelay
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
+from . import cloop
 from .sensors import SensedLoop
 
 __all__ = [
@@ -232,7 +233,9 @@ class Trajectory:
     realtime_factor : float
         Simulated seconds per wall second.
     path : str
-        ``"c"`` (compiled RK4) or ``"python"`` (fallback).
+        ``"c-loop"`` (the whole loop in C, :mod:`.cloop`; ``"c-loop-float"``: its float
+        controller build), ``"c"`` (the Python loop, compiled RK4) or ``"python"`` (the
+        Python loop, pure-Python RK4: no compiler).
     """
 
     t: NDArray[np.float64]
@@ -390,6 +393,8 @@ def simulate(
     sensors: SensorSettings | None = None,
     estimator: EstimatorSettings | None = None,
     sensor_seed: int = 0,
+    c_loop: bool | None = None,
+    precision: str = "double",
 ) -> Trajectory:
     r"""Run the closed loop on the nonlinear generated model.
 
@@ -438,6 +443,16 @@ def simulate(
         sensors (:class:`.sensors.SensedLoop`; noise streams seeded from ``sensor_seed``),
         logged in ``extras``: ``alpha_hat``, ``v_hat``, ``theta_dot_hat``, ``imu``,
         ``encoder_counts``. Without: the exact states.
+    c_loop : bool or None
+        The whole loop in C (:mod:`.cloop`: one call runs the run), or the Python loop below
+        (the reference). ``None`` (default): C where it was built and can run this run
+        (:func:`.cloop.unsupported`: the cascade, estimator ``none`` or ``complementary``),
+        unless ``use_c`` is False; ``True`` demands it (RuntimeError where it cannot);
+        ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False).
+    precision : {"double", "float"}
+        The C loop's controller build (``"float"``: the controller and estimator in
+        single precision, as on a microcontroller without a double unit; the plant stays
+        double). Only with the C loop.
 
     Returns
     -------
@@ -478,6 +493,17 @@ def simulate(
     target_xy = _target_positions(target, t_samples) if planner is not None else None
     if target_xy is None and target is not None:
         target_xy = _target_positions(target, t_samples)
+
+    if c_loop is not False and use_c is not False:
+        why = cloop.unsupported(cascade, estimator, delay_samples, z0)
+        if why is None and cloop.library(precision) is not None:
+            return _c_loop_trajectory(
+                cascade, n, nsub, h, params, z0, planner, target_xy, v_ref, theta_dot_ref, f_d, tau_d,
+                motor, delay_samples, sensors, estimator, sensor_seed, wheel_loads, mu, progress,
+                progress_every_s, precision)
+        if c_loop:
+            raise RuntimeError(f"the C loop cannot run this run: {why or 'it is not built'}; "
+                               "pass c_loop=None for the Python loop where it cannot")
 
     # ---------------------------------------------------------------- buffers
     # One row per sample; the C step reads row k and writes row k + 1 in place.
@@ -706,3 +732,101 @@ def simulate(
         duration_s=n * ts,
         extras=extras,
     )
+
+
+# ------------------------------------------------------------------- the C loop
+def _c_loop_trajectory(
+    cascade: Cascade, n: int, nsub: int, h: float, params: Params, z0: list[float], planner: Planner | None,
+    target_xy: NDArray[np.float64] | None, v_ref: float, theta_dot_ref: float, f_d: NDArray[np.float64],
+    tau_d: NDArray[np.float64], motor: Motor | None, delay_samples: int, sensors: SensorSettings | None,
+    estimator: EstimatorSettings | None, sensor_seed: int, wheel_loads: WheelLoads, mu: float,
+    progress: Callable[[float, float], None] | None, progress_every_s: float, precision: str,
+) -> Trajectory:
+    """:func:`simulate`'s run in the C loop (:mod:`.cloop`), assembled as the Python loop assembles
+    its own (the same post-processing: slip ratio, flags, saturation, message); the ground forces,
+    the derived loads and a motor run's currents come from the C side, evaluated at each sample
+    from the logged state and held input as the Python loop's post-processing evaluates them."""
+    ts = cascade.sample_time_s
+    t_wall0 = time.perf_counter()
+    derived = wheel_loads is derived_wheel_loads
+    run = cloop.prepare(cascade, n, nsub, h, params, z0, planner=planner, target_xy=target_xy, v_ref=v_ref,
+                        theta_dot_ref=theta_dot_ref, f_d=f_d, tau_d=tau_d, motor=motor,
+                        delay_samples=delay_samples, sensors=sensors, estimator=estimator,
+                        sensor_seed=sensor_seed, loads=derived, mu=mu, precision=precision)
+    if progress is None:
+        cloop.execute([run])
+    else:
+        chunk = max(1, int(round(progress_every_s / ts)))
+        k0 = 0
+        while True:
+            k0 = min(n, k0 + chunk)
+            cloop.execute([run], k_stop=k0)
+            if run.reason != cloop.RUNNING or k0 >= n:
+                break
+            progress(k0 * ts, n * ts)
+    return _c_assemble(run, cascade, params, motor, wheel_loads, mu, ts, n, t_wall0, target_xy, precision)
+
+
+def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Motor | None, wheel_loads: WheelLoads,
+                mu: float, ts: float, n: int, t_wall0: float, target_xy: NDArray[np.float64] | None,
+                precision: str) -> Trajectory:
+    """The :class:`Trajectory` of a finished C-loop run (the tail of :func:`simulate`)."""
+    end = run.end
+    reason = {cloop.RUNNING: "completed", cloop.FELL: "fell", cloop.NON_FINITE: "non-finite"}[run.reason]
+    a = run.arrays
+    states = a["states"][: end + 1]
+    inputs = a["inputs"][:end]
+    extras: dict[str, Any] = {}
+    if run.sensed:
+        extras.update(alpha_hat=a["alpha_hat"][:end], v_hat=a["v_hat"][:end],
+                      theta_dot_hat=a["theta_dot_hat"][:end], imu=a["imu"][:end],
+                      encoder_counts=a["counts"][:end])
+    if motor is not None:
+        plant_inputs = inputs
+        inputs = inputs.copy()
+        inputs[:, [_TAU_L, _TAU_R]] = a["torques"][:end]
+        extras["voltages"] = plant_inputs[:, [_TAU_L, _TAU_R]].copy()
+        extras["currents"] = a["currents"][:end]
+    if "loads" in a:
+        loads = a["loads"][:end]
+    else:
+        loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
+    forces = a["forces"][:end]
+    if "ratio" in a:
+        ratio = a["ratio"][:end]
+    else:
+        ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
+    slipped: NDArray[np.bool_] = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)
+    lifted: NDArray[np.bool_] = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
+    lim = cascade.torque_limit_Nm
+    if lim is None:
+        saturated: NDArray[np.bool_] = np.zeros(end, dtype=np.bool_)
+    else:
+        saturated = np.asarray((np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1), dtype=np.bool_)
+    if motor is not None:
+        saturated = np.asarray(saturated | at_supply(extras["voltages"], motor), dtype=np.bool_)
+    wall = time.perf_counter() - t_wall0
+    t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
+    fall_time = None
+    if reason == "fell":
+        fall_time = float(t[end])
+        message = f"fell at t = {_fmt_t(fall_time)} s (|alpha| > pi/2)"
+    elif reason == "non-finite":
+        fall_time = float(t[end])
+        message = f"state not finite after t = {_fmt_t(fall_time)} s; run stopped"
+    else:
+        message = f"upright for the whole {n * ts:g} s"
+    sim_s = float(t[-1])
+    kinds: dict[Callable[..., Any], str] = {static_wheel_loads: "static", derived_wheel_loads: "derived"}
+    kind: str = kinds.get(wheel_loads) or str(getattr(wheel_loads, "__name__", "custom"))
+    return Trajectory(
+        t=t, states=states, inputs=inputs, v_sp=a["v_sp"][:end], theta_dot_sp=a["theta_dot_sp"][:end],
+        theta_des=a["theta_des"][:end], alpha_ref=a["alpha_ref"][:end],
+        u=inputs[:, _TAU_L] + inputs[:, _TAU_R], phi=inputs[:, _TAU_R] - inputs[:, _TAU_L],
+        saturated=saturated, target=None if target_xy is None else target_xy[:end].copy(),
+        ground_forces=forces, wheel_loads=loads, wheel_loads_kind=kind, mu=float(mu),
+        traction_over_load=ratio, slipped=slipped, lifted=lifted, fell=reason != "completed",
+        fall_time_s=fall_time, end_reason=reason, message=message, wall_s=wall,
+        realtime_factor=(sim_s / wall) if wall > 0 else math.inf,
+        path="c-loop" if precision == "double" else "c-loop-float", sample_time_s=ts, duration_s=n * ts,
+        extras=extras)

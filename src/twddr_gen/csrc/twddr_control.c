@@ -1,0 +1,369 @@
+/* twddr_control.c: see twddr_control.h. Each function follows its Python reference line by
+ * line (the same operations in the same order), so the double build reproduces it. */
+#include "twddr_control.h"
+
+#include <math.h>
+
+#if defined(TWDDR_FLOAT)
+#define R_ATAN2 atan2f
+#define R_SIN sinf
+#define R_HYPOT hypotf
+#define R_SQRT sqrtf
+#define R_COS cosf
+#define R_FABS fabsf
+#define R_REMAINDER remainderf
+#define R_NEARBYINT nearbyintf
+#else
+#define R_ATAN2 atan2
+#define R_SIN sin
+#define R_HYPOT hypot
+#define R_SQRT sqrt
+#define R_COS cos
+#define R_FABS fabs
+#define R_REMAINDER remainder
+#define R_NEARBYINT nearbyint
+#endif
+
+#define TWDDR_PI ((twddr_real)3.14159265358979323846)
+#define TWO_PI ((twddr_real)6.28318530717958647692)
+/* Loop signs of controllers/cascade.py */
+#define PITCH_SIGN ((twddr_real)-1.0)
+#define VELOCITY_SIGN ((twddr_real)1.0)
+#define YAW_RATE_SIGN ((twddr_real)1.0)
+
+int twddr_control_real_size(void) { return (int)sizeof(twddr_real); }
+
+/* ------------------------------------------------------------------------------ PID */
+void twddr_pid_reset(twddr_pid *pid, twddr_real measurement)
+{
+    pid->derivative = 0;
+    pid->y_prev = measurement;
+    pid->has_y_prev = 1;
+    pid->integral = 0;
+    pid->raw_p = 0;
+    pid->raw_i = pid->integral;
+    pid->raw_d = 0;
+    pid->raw_v = 0;
+    pid->raw_u = 0;
+}
+
+twddr_real twddr_pid_update(twddr_pid *pid, twddr_real setpoint, twddr_real measurement)
+{
+    twddr_real r = setpoint, y = measurement;
+    twddr_real yp = pid->has_y_prev ? pid->y_prev : y;
+    twddr_real e = r - y;
+    twddr_real p = pid->kp * (e - pid->one_minus_b * r);
+    twddr_real d = pid->d_keep * pid->derivative - pid->d_gain * (y - yp);
+    twddr_real i = pid->integral;
+    twddr_real v = p + i + d;
+    twddr_real u = v;
+    twddr_real di;
+    if (pid->has_limits) {
+        u = v > pid->lo ? v : pid->lo;   /* max(v, lo) */
+        u = u < pid->hi ? u : pid->hi;   /* min(., hi) */
+    }
+    di = pid->ki_ts * e;
+    if (pid->mode == TWDDR_AW_BACK_CALCULATION) {
+        di += pid->ts_over_tt * (u - v);
+    } else if (pid->mode == TWDDR_AW_CLAMPING) {
+        if (u != v && di * (v - u) > 0) di = 0;
+    }
+    pid->integral = i + di;
+    pid->derivative = d;
+    pid->y_prev = y;
+    pid->has_y_prev = 1;
+    pid->raw_p = p;
+    pid->raw_i = i;
+    pid->raw_d = d;
+    pid->raw_v = v;
+    pid->raw_u = u;
+    return u;
+}
+
+int twddr_pid_hold_integral(twddr_pid *pid, twddr_real direction)
+{
+    if ((pid->integral - pid->raw_i) * direction > 0) {
+        pid->integral = pid->raw_i;
+        return 1;
+    }
+    return 0;
+}
+
+void twddr_pid_track(twddr_pid *pid, twddr_real applied)
+{
+    if (applied == pid->raw_u) return;
+    if (pid->mode == TWDDR_AW_BACK_CALCULATION) {
+        pid->integral += pid->ts_over_tt * (applied - pid->raw_u);
+    } else if (pid->mode == TWDDR_AW_CLAMPING) {
+        twddr_real di = pid->integral - pid->raw_i;
+        if (di * (pid->raw_v - applied) > 0) pid->integral = pid->raw_i;
+    }
+    pid->raw_u = applied;
+}
+
+/* -------------------------------------------------------------------------- cascade */
+void twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
+{
+    twddr_pid_reset(&c->pitch, alpha);
+    twddr_pid_reset(&c->velocity, v);
+    twddr_pid_reset(&c->yaw_rate, theta_dot);
+    c->v_ref = v;
+    c->alpha_ref = 0;
+    c->u = 0;
+    c->phi = 0;
+    c->saturated = 0;
+}
+
+static twddr_real rmax(twddr_real a, twddr_real b) { return b > a ? b : a; } /* Python max(a, b) */
+static twddr_real rmin(twddr_real a, twddr_real b) { return b < a ? b : a; } /* Python min(a, b) */
+
+/* cascade.py _share_torque */
+static void share_torque(twddr_real u, twddr_real phi, twddr_real limit, twddr_real *u_s, twddr_real *phi_s)
+{
+    twddr_real both = 2 * limit;
+    twddr_real us = u > both ? both : (u < -both ? -both : u);
+    twddr_real left = both - R_FABS(us);
+    *phi_s = phi > left ? left : (phi < -left ? -left : phi);
+    *u_s = us;
+}
+
+/* cascade.py _share_within */
+static void share_within(twddr_real u, twddr_real phi, twddr_real lo_l, twddr_real hi_l, twddr_real lo_r,
+                         twddr_real hi_r, twddr_real *u_s, twddr_real *phi_s)
+{
+    twddr_real u_lo = lo_l + lo_r, u_hi = hi_l + hi_r;
+    twddr_real us = u > u_hi ? u_hi : (u < u_lo ? u_lo : u);
+    twddr_real p_lo = rmax(us - 2 * hi_l, 2 * lo_r - us);
+    twddr_real p_hi = rmin(us - 2 * lo_l, 2 * hi_r - us);
+    *phi_s = phi > p_hi ? p_hi : (phi < p_lo ? p_lo : phi);
+    *u_s = us;
+}
+
+/* cascade.py _intersect */
+static void intersect(twddr_real lo, twddr_real hi, int has_lim, twddr_real lim, twddr_real *a_out,
+                      twddr_real *b_out)
+{
+    twddr_real a, b;
+    if (!has_lim) {
+        *a_out = lo;
+        *b_out = hi;
+        return;
+    }
+    a = rmax(lo, -lim);
+    b = rmin(hi, lim);
+    if (a > b) a = b = (hi < -lim ? hi : lo);
+    *a_out = a;
+    *b_out = b;
+}
+
+/* Python min(max(x, lo), hi) */
+static twddr_real clip(twddr_real x, twddr_real lo, twddr_real hi) { return rmin(rmax(x, lo), hi); }
+
+void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
+                          twddr_real v, twddr_real theta_dot, const twddr_real *wheel_bounds,
+                          twddr_real tau[2])
+{
+    twddr_real alpha_ref, u, phi, tau_l, tau_r, u_dem = 0;
+    int clipped = 0;
+    if (c->has_dv_max) {
+        twddr_real prev = c->v_ref, dv = c->dv_max;
+        v_ref = v_ref > prev + dv ? prev + dv : (v_ref < prev - dv ? prev - dv : v_ref);
+        c->v_ref = v_ref;
+    }
+    alpha_ref = c->velocity_loop ? VELOCITY_SIGN * twddr_pid_update(&c->velocity, v_ref, v) : 0;
+    u = PITCH_SIGN * twddr_pid_update(&c->pitch, alpha_ref, alpha);
+    phi = c->yaw_rate_loop ? YAW_RATE_SIGN * twddr_pid_update(&c->yaw_rate, theta_dot_ref, theta_dot) : 0;
+    tau_l = (twddr_real)0.5 * (u - phi);
+    tau_r = (twddr_real)0.5 * (u + phi);
+    c->alpha_ref = alpha_ref;
+    if (wheel_bounds) {
+        twddr_real lo_l, hi_l, lo_r, hi_r;
+        intersect(wheel_bounds[0], wheel_bounds[1], c->has_torque_limit, c->torque_limit, &lo_l, &hi_l);
+        intersect(wheel_bounds[2], wheel_bounds[3], c->has_torque_limit, c->torque_limit, &lo_r, &hi_r);
+        if (tau_l > hi_l || tau_l < lo_l || tau_r > hi_r || tau_r < lo_r) {
+            u_dem = u;
+            share_within(u, phi, lo_l, hi_l, lo_r, hi_r, &u, &phi);
+            tau_l = clip((twddr_real)0.5 * (u - phi), lo_l, hi_l);
+            tau_r = clip((twddr_real)0.5 * (u + phi), lo_r, hi_r);
+            clipped = 1;
+        }
+    } else if (c->has_torque_limit) {
+        twddr_real lim = c->torque_limit;
+        if (tau_l > lim || tau_l < -lim || tau_r > lim || tau_r < -lim) {
+            u_dem = u;
+            share_torque(u, phi, lim, &u, &phi);
+            tau_l = clip((twddr_real)0.5 * (u - phi), -lim, lim);
+            tau_r = clip((twddr_real)0.5 * (u + phi), -lim, lim);
+            clipped = 1;
+        }
+    }
+    if (clipped) {
+        twddr_pid_track(&c->pitch, u / PITCH_SIGN);
+        if (c->yaw_rate_loop) twddr_pid_track(&c->yaw_rate, phi / YAW_RATE_SIGN);
+        if (c->velocity_loop && c->velocity_anti_windup) {
+            twddr_real over = u_dem != u ? u_dem - u : u_dem;
+            twddr_real towards = over > 0 ? 1 : (over < 0 ? -1 : 0);
+            twddr_pid_hold_integral(&c->velocity, VELOCITY_SIGN * c->demand_sign * towards);
+        }
+        c->saturated = 1;
+    } else {
+        c->saturated = 0;
+    }
+    c->u = u;
+    c->phi = phi;
+    tau[0] = tau_l;
+    tau[1] = tau_r;
+}
+
+/* -------------------------------------------------------------------------- planner */
+void twddr_planner_reset(twddr_planner *pl, twddr_real theta0) { pl->theta_des = theta0; }
+
+void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_real x, twddr_real y,
+                        twddr_real theta, twddr_real v, twddr_real out[2])
+{
+    twddr_real ex = tx - x, ey = ty - y;
+    twddr_real n = R_SQRT(ex * ex + ey * ey);
+    twddr_real fx, fy, v_sp, e_theta, w, kb, w_sp;
+    if (pl->soft) { /* eq. (62) */
+        if (n <= pl->rho) {
+            fx = pl->k_a * ex;
+            fy = pl->k_a * ey;
+        } else {
+            twddr_real sn = n > 0 ? n : 1;
+            fx = pl->k_b * ex / sn;
+            fy = pl->k_b * ey / sn;
+        }
+    } else { /* the truncated cone of Fig. 7 */
+        twddr_real q = n > pl->rho ? pl->v_far / n : (n > 0 ? pl->v_near / n : 0);
+        fx = ex * q;
+        fy = ey * q;
+    }
+    v_sp = R_HYPOT(fx, fy); /* eq. (64) */
+    if (v_sp > 0) { /* eq. (65)-(67): wind_up, the branch of atan2 nearest the previous value */
+        twddr_real ang = R_ATAN2(fy, fx);
+        pl->theta_des = ang + TWO_PI * R_NEARBYINT((pl->theta_des - ang) / TWO_PI);
+    }
+    e_theta = pl->theta_des - theta; /* math.remainder(., 2 pi), exact; it is e itself for |e| <= pi */
+    if (!(R_FABS(e_theta) <= TWDDR_PI)) e_theta = R_REMAINDER(e_theta, TWO_PI);
+    w = pl->k_a_theta * e_theta;
+    kb = pl->k_b_theta;
+    w_sp = w > kb ? kb : (w < -kb ? -kb : w);
+    if (pl->has_heading) {
+        twddr_real wid = pl->heading, a = R_FABS(e_theta);
+        v_sp *= a < wid ? R_COS((twddr_real)0.5 * TWDDR_PI * a / wid) : 0;
+    }
+    if (pl->has_brake) v_sp = rmin(v_sp, R_SQRT(2 * pl->a_brake * n));
+    if (pl->has_lat) {
+        twddr_real cap = pl->a_lat / rmax(R_FABS(v), pl->v_floor);
+        w_sp = rmin(rmax(w_sp, -cap), cap);
+    }
+    out[0] = v_sp;
+    out[1] = w_sp;
+}
+
+/* ---------------------------------------------------------------- command delay */
+int twddr_delay_reset(twddr_delay *d, int samples)
+{
+    int i, j;
+    if (samples < 0 || samples > TWDDR_DELAY_MAX) return -1;
+    d->samples = samples;
+    d->head = 0;
+    for (i = 0; i < TWDDR_DELAY_MAX; ++i)
+        for (j = 0; j < 4; ++j) d->queue[i][j] = 0;
+    return 0;
+}
+
+void twddr_delay_step(twddr_delay *d, twddr_real cmd[4])
+{
+    int j;
+    if (d->samples == 0) return;
+    for (j = 0; j < 4; ++j) {
+        twddr_real old = d->queue[d->head][j];
+        d->queue[d->head][j] = cmd[j];
+        cmd[j] = old;
+    }
+    d->head = (d->head + 1) % d->samples;
+}
+
+/* ----------------------------------------------------------------- motor driver */
+void twddr_motor_torque_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r,
+                               twddr_real bounds[4])
+{
+    twddr_real g = m->gain, e = m->emf, vm = m->v_max;
+    twddr_real bl = e * w_l, br = e * w_r;
+    bounds[0] = g * (-vm - bl);
+    bounds[1] = g * (vm - bl);
+    bounds[2] = g * (-vm - br);
+    bounds[3] = g * (vm - br);
+}
+
+twddr_real twddr_motor_voltage(const twddr_motor_driver *m, twddr_real tau, twddr_real w)
+{
+    twddr_real v = tau / m->gain + m->emf * w;
+    twddr_real vm = m->v_max;
+    return v > vm ? vm : (v < -vm ? -vm : v);
+}
+
+void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_real v_sp,
+                         twddr_real theta_dot_sp, twddr_real alpha, twddr_real v, twddr_real theta_dot,
+                         twddr_real w_l, twddr_real w_r, twddr_real out[4])
+{
+    twddr_real bounds[4], tau[2];
+    twddr_motor_torque_bounds(m, w_l, w_r, bounds);
+    twddr_cascade_update(c, v_sp, theta_dot_sp, alpha, v, theta_dot, bounds, tau);
+    out[0] = tau[0];
+    out[1] = tau[1];
+    out[2] = twddr_motor_voltage(m, tau[0], w_l);
+    out[3] = twddr_motor_voltage(m, tau[1], w_r);
+}
+
+/* ------------------------------------------------------- complementary estimator */
+void twddr_estimator_reset(twddr_estimator *e)
+{
+    e->alpha = 0;
+    e->v_lp = 0;
+    e->has_v_lp = 0;
+    e->started = 0;
+    e->prev_counts[0] = 0;
+    e->prev_counts[1] = 0;
+}
+
+void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
+                            const int64_t counts[2], twddr_real out[5])
+{
+    twddr_real c = e->count_rad, wl, wr, v_hat, ax = accel[0], az = accel[2], a;
+    int first = !e->started;
+    if (first) {
+        e->prev_counts[0] = counts[0];
+        e->prev_counts[1] = counts[1];
+    }
+    wl = (twddr_real)(counts[0] - e->prev_counts[0]) * c / e->ts;
+    wr = (twddr_real)(counts[1] - e->prev_counts[1]) * c / e->ts;
+    e->prev_counts[0] = counts[0];
+    e->prev_counts[1] = counts[1];
+    v_hat = e->r * ((twddr_real)0.5 * (wl + wr) + gyro[1]);
+    if (e->tau_a > 0) { /* the forward acceleration off the accelerometer */
+        twddr_real dv, a_prev;
+        if (!e->has_v_lp) {
+            e->v_lp = v_hat;
+            e->has_v_lp = 1;
+        }
+        e->v_lp += (e->ts / (e->tau_a + e->ts)) * (v_hat - e->v_lp);
+        dv = (v_hat - e->v_lp) / e->tau_a;
+        a_prev = e->alpha;
+        ax = ax - dv * R_COS(a_prev);
+        az = az - dv * R_SIN(a_prev);
+    }
+    if (first) { /* start from the accelerometer's tilt where it reads about g */
+        twddr_real g_read = R_HYPOT(ax, az);
+        e->alpha = ((twddr_real)0.8 * e->g0 < g_read && g_read < (twddr_real)1.2 * e->g0) ? R_ATAN2(-ax, az) : 0;
+        e->started = 1;
+    }
+    a = e->a;
+    e->alpha = a * (e->alpha + e->ts * gyro[1]) + (1 - a) * R_ATAN2(-ax, az);
+    out[0] = e->alpha;
+    out[1] = v_hat;
+    out[2] = e->r * (wr - wl) / e->d;
+    out[3] = wl;
+    out[4] = wr;
+}

@@ -1,0 +1,225 @@
+/* twddr_control.h: the controller of a two-wheeled self-balancing robot, in C99.
+ *
+ * Hand-written (not generated), the same arithmetic as the Python reference in
+ * src/twddr_gen/controllers/ (pid.py, cascade.py, planner.py, delay.py, motor_driver.py,
+ * estimators.py), operation for operation, so that the double build gives the Python
+ * controller's numbers (tests/test_cloop.py). The paper: J. Moritz, M. Musa, U. Wejinya,
+ * "Design and Modeling of a Two-wheeled Differential Drive Robot": the PID of eq. (68),
+ * the cascade of Fig. 9, the planner of eq. (58)-(67).
+ *
+ * Rules: no allocation, no globals, no I/O; every state lives in a struct the caller owns
+ * (on the stack, static, or in an array). The structs are filled from the Python side
+ * (twddr_gen.sim.cloop fills them from the same Cascade, Planner, MotorDriver objects the
+ * Python loop runs), or by hand in firmware (the README's main-loop example): the
+ * "configuration" fields are constants derived once from the gains (each documented with
+ * the formula), the "state" fields are what a run changes; the *_reset functions set them.
+ *
+ * Precision: twddr_real is double unless compiled with -DTWDDR_FLOAT (float arithmetic and the
+ * float functions of libm, for a microcontroller without a double-precision unit; the README states the float build's
+ * divergence from the double build over run 7.1).
+ *
+ * Units: SI throughout. Angles [rad], rates [rad/s], speeds [m/s], torques [N m], voltages [V].
+ */
+#ifndef TWDDR_CONTROL_H
+#define TWDDR_CONTROL_H
+
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#ifdef TWDDR_FLOAT
+#define TWDDR_REAL float   /* -DTWDDR_FLOAT: float arithmetic and float libm (sinf, atan2f, ...) */
+#endif
+#ifndef TWDDR_REAL
+#define TWDDR_REAL double
+#endif
+/* The controller's floating-point type (double, or float with -DTWDDR_REAL=float). */
+typedef TWDDR_REAL twddr_real;
+
+/* sizeof(twddr_real) in bytes: 8 for the double build, 4 for the float build. */
+int twddr_control_real_size(void);
+
+/* ------------------------------------------------------------------------------ PID
+ * The discrete PID of eq. (68) (controllers/pid.py):
+ *   D_k = d_keep D_{k-1} - d_gain (y_k - y_{k-1})           derivative on the measurement
+ *   v_k = kp (e_k - one_minus_b r_k) + I_k + D_k,  e = r - y   (kp (b r - y) + I + D)
+ *   u_k = sat(v_k) to [lo, hi] when has_limits
+ *   I_{k+1} = I_k + ki_ts e_k (+ ts_over_tt (u_k - v_k) with back-calculation;
+ *             the increment dropped under clamping when it drives further into saturation)
+ */
+#define TWDDR_AW_NONE 0            /* integrate always */
+#define TWDDR_AW_BACK_CALCULATION 1 /* back-calculation with tracking time T_t */
+#define TWDDR_AW_CLAMPING 2        /* conditional integration */
+
+typedef struct {
+    /* configuration */
+    twddr_real kp;          /* K_P [output unit / measurement unit] */
+    twddr_real one_minus_b; /* 1 - b, b the set-point weight [-] (0 for eq. 68) */
+    twddr_real ki_ts;       /* K_I T_s [output unit / measurement unit] */
+    twddr_real d_keep;      /* T_f / (T_f + T_s) [-] (derivative filter pole) */
+    twddr_real d_gain;      /* K_D / (T_f + T_s) [output unit / measurement unit] */
+    twddr_real ts_over_tt;  /* T_s / T_t [-], T_t the tracking time constant */
+    twddr_real lo, hi;      /* output limits [output unit], used when has_limits */
+    int has_limits;         /* 1: saturate the output to [lo, hi]; 0: no limit */
+    int mode;               /* TWDDR_AW_* */
+    /* state */
+    twddr_real integral;    /* I, used by the next update [output unit] */
+    twddr_real derivative;  /* D of the last sample [output unit] */
+    twddr_real y_prev;      /* y_{k-1} [measurement unit], valid when has_y_prev */
+    int has_y_prev;         /* 0: the next update differences against its own y (no kick) */
+    twddr_real raw_p, raw_i, raw_d, raw_v, raw_u; /* last sample's P, I_k, D, v, u (or applied u) */
+} twddr_pid;
+
+/* Clear the state; y_{-1} = measurement (no derivative kick), I = 0. */
+void twddr_pid_reset(twddr_pid *pid, twddr_real measurement);
+/* One sample: set point r_k and measurement y_k -> u_k. */
+twddr_real twddr_pid_update(twddr_pid *pid, twddr_real setpoint, twddr_real measurement);
+/* The last update's integrator change undone if (I_{k+1} - I_k) direction > 0; returns 1 if undone. */
+int twddr_pid_hold_integral(twddr_pid *pid, twddr_real direction);
+/* Tell the PID that `applied`, not its own output, acted in the last sample (anti-windup). */
+void twddr_pid_track(twddr_pid *pid, twddr_real applied);
+
+/* -------------------------------------------------------------------------- cascade
+ * The cascade of Fig. 9 (controllers/cascade.py):
+ *   alpha_ref = +PID_v(v_ref - v); u = -PID_alpha(alpha_ref - alpha); phi = +PID_yaw(...)
+ *   tau_L = (u - phi)/2, tau_R = (u + phi)/2;
+ * under the torque limit or per-wheel intervals: balance first (u clipped to what both wheels
+ * give, phi to what is left), the pitch and yaw PIDs told the applied values, the velocity
+ * integrator held where its increment pushes further into the saturation.
+ */
+typedef struct {
+    /* configuration */
+    twddr_pid pitch;        /* alpha [rad] -> u / PITCH_SIGN [N m] */
+    twddr_pid velocity;     /* v [m/s] -> alpha_ref [rad] (its limits: the lean set-point limit) */
+    twddr_pid yaw_rate;     /* theta_dot [rad/s] -> phi [N m] */
+    int velocity_loop;      /* 1: run the velocity PID; 0: alpha_ref = 0 */
+    int yaw_rate_loop;      /* 1: run the yaw-rate PID; 0: phi = 0 */
+    int has_torque_limit;   /* 1: per-wheel limit torque_limit applies */
+    twddr_real torque_limit;/* tau_max [N m] */
+    int velocity_anti_windup; /* 1: conditional integration of the velocity PID while clipped */
+    int has_dv_max;         /* 1: slew-limit the speed set point */
+    twddr_real dv_max;      /* a_ref T_s [m/s per sample] */
+    twddr_real demand_sign; /* sign of d(demanded u)/d(alpha_ref): PITCH_SIGN sign(b K_P or K_I) [-] */
+    /* state */
+    twddr_real v_ref;       /* the (slew-limited) speed set point of the last sample [m/s] */
+    twddr_real alpha_ref;   /* last pitch set point [rad] */
+    twddr_real u, phi;      /* last applied u = tau_L + tau_R, phi = tau_R - tau_L [N m] */
+    int saturated;          /* 1: a wheel was clipped in the last sample */
+} twddr_cascade;
+
+/* Start a run from the measured alpha [rad], v [m/s], theta_dot [rad/s]. */
+void twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
+/* One sample -> tau[0] = tau_L, tau[1] = tau_R [N m]. wheel_bounds: NULL, or this sample's
+ * intervals {lo_L, hi_L, lo_R, hi_R} [N m] (a voltage-limited motor's), applied within the
+ * torque limit. */
+void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
+                          twddr_real v, twddr_real theta_dot, const twddr_real *wheel_bounds,
+                          twddr_real tau[2]);
+
+/* -------------------------------------------------------------------------- planner
+ * The potential-field planner of eq. (58)-(67) (controllers/planner.py, Planner.step).
+ */
+typedef struct {
+    /* configuration */
+    int soft;               /* 1: eq. (62) soft-landing field; 0: Fig. 7 truncated cone */
+    twddr_real rho;         /* rho_x [m] */
+    twddr_real v_far;       /* speed outside rho_x [m/s] */
+    twddr_real v_near;      /* speed inside rho_x (truncated cone) [m/s] */
+    twddr_real k_a;         /* v_far / rho_x [1/s] (soft landing) */
+    twddr_real k_b;         /* rho_x k_a [m/s] (soft landing) */
+    twddr_real k_a_theta;   /* angular gain [1/s] */
+    twddr_real k_b_theta;   /* |rho_theta k_a_theta| [rad/s] */
+    int has_heading;        /* 1: heading slowdown of width `heading` */
+    twddr_real heading;     /* w [rad] */
+    int has_brake;          /* 1: v_sp <= sqrt(2 a_brake |e|) */
+    twddr_real a_brake;     /* [m/s^2] */
+    int has_lat;            /* 1: |theta_dot_sp| <= a_lat / max(|v|, v_floor) */
+    twddr_real a_lat;       /* [m/s^2] */
+    twddr_real v_floor;     /* [m/s] */
+    /* state */
+    twddr_real theta_des;   /* desired yaw, wound up (eq. 65-67) [rad] */
+} twddr_planner;
+
+/* Start a run: theta_des = theta0 [rad]. */
+void twddr_planner_reset(twddr_planner *pl, twddr_real theta0);
+/* One step: target (tx, ty) [m], pose x, y [m], theta [rad], speed v [m/s] ->
+ * out[0] = v_sp [m/s], out[1] = theta_dot_sp [rad/s]; theta_des updated. */
+void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_real x, twddr_real y,
+                        twddr_real theta, twddr_real v, twddr_real out[2]);
+
+/* ---------------------------------------------------------------- command delay
+ * The computation delay (controllers/delay.py): the command computed now acts `samples`
+ * calls later (zeros before). At most TWDDR_DELAY_MAX samples, 4 values each.
+ */
+#define TWDDR_DELAY_MAX 16
+typedef struct {
+    int samples;            /* delay [samples], 0 .. TWDDR_DELAY_MAX */
+    int head;               /* index of the oldest entry (state) */
+    twddr_real queue[TWDDR_DELAY_MAX][4]; /* the commands in flight (state) */
+} twddr_delay;
+
+/* Empty the pipeline (zeros) for `samples` stages; returns 0, or -1 if samples is out of range. */
+int twddr_delay_reset(twddr_delay *d, int samples);
+/* Push cmd[4], pop the command of `samples` calls ago into cmd (in place). */
+void twddr_delay_step(twddr_delay *d, twddr_real cmd[4]);
+
+/* ----------------------------------------------------------------- motor driver
+ * Torque demands to armature voltages (controllers/motor_driver.py):
+ *   bounds: tau in gain (+-V_max - emf w), V = tau / gain + emf w clipped to +-V_max,
+ * w the wheel's rate relative to the body (the encoder's) [rad/s].
+ */
+typedef struct {
+    twddr_real gain;        /* n_g K_t / R_a [N m/V] */
+    twddr_real emf;         /* K_b n_g [V s/rad] */
+    twddr_real v_max;       /* supply V_max [V] */
+} twddr_motor_driver;
+
+/* bounds[4] = {lo_L, hi_L, lo_R, hi_R} [N m] at the relative rates w_l, w_r [rad/s]. */
+void twddr_motor_torque_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r,
+                               twddr_real bounds[4]);
+/* The voltage [V] for the torque tau [N m] at the relative rate w [rad/s]. */
+twddr_real twddr_motor_voltage(const twddr_motor_driver *m, twddr_real tau, twddr_real w);
+/* One sample through the motors: out[4] = {tau_L, tau_R, V_L, V_R}. */
+void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_real v_sp,
+                         twddr_real theta_dot_sp, twddr_real alpha, twddr_real v, twddr_real theta_dot,
+                         twddr_real w_l, twddr_real w_r, twddr_real out[4]);
+
+/* ------------------------------------------------------- complementary estimator
+ * What the firmware estimates from the IMU and the encoders (controllers/estimators.py,
+ * sim/sensors.py SensedLoop.estimate): pitch from the complementary filter
+ *   alpha_k = a (alpha_{k-1} + T_s gyro_y) + (1 - a) atan2(-a_x, a_z),  a = tau / (tau + T_s),
+ * the forward acceleration from the encoders taken off the accelerometer first when
+ * tau_a > 0; v = r ((w_L + w_R)/2 + gyro_y), theta_dot = r (w_R - w_L) / d from the change
+ * of the counts over the sample.
+ */
+typedef struct {
+    /* configuration */
+    twddr_real a;           /* tau / (tau + T_s) [-] */
+    twddr_real ts;          /* T_s [s] */
+    twddr_real tau_a;       /* acceleration filter time constant [s] (0: off) */
+    twddr_real count_rad;   /* encoder count [rad] */
+    twddr_real r;           /* wheel radius [m] */
+    twddr_real d;           /* track width [m] */
+    twddr_real g0;          /* standard gravity [m/s^2] (the first sample's plausibility test) */
+    /* state */
+    twddr_real alpha;       /* pitch estimate [rad] */
+    twddr_real v_lp;        /* low-passed speed [m/s], valid when has_v_lp */
+    int has_v_lp;
+    int started;            /* 0 before the first sample */
+    int64_t prev_counts[2]; /* counts of the last sample */
+} twddr_estimator;
+
+/* Before a run. */
+void twddr_estimator_reset(twddr_estimator *e);
+/* One sample: gyro[3] [rad/s], accel[3] [m/s^2], counts[2] -> out[5] = {alpha_hat [rad],
+ * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s, wheel rates relative to the body]}. */
+void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
+                            const int64_t counts[2], twddr_real out[5]);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* TWDDR_CONTROL_H */

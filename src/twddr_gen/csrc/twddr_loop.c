@@ -1,0 +1,223 @@
+/* twddr_loop.c: see twddr_loop.h. The loop body of twddr_gen.sim.engine.simulate, step by step. */
+#include "twddr_loop.h"
+
+#include <math.h>
+
+#define HALF_PI 1.57079632679489661923
+/* state and input columns (model.STATES, model.INPUTS) */
+enum { IX = 0, IY = 1, ITH = 2, IAL = 3, IV = 4, IW = 5, IAD = 6 };
+enum { ITL = 0, ITR = 1, IFD = 2, ITD = 3 };
+
+int twddr_loop_size(void) { return (int)sizeof(twddr_loop); }
+
+void twddr_loop_start(twddr_loop *L)
+{
+    const double *z0 = L->states;
+    twddr_cascade_reset(&L->cascade, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
+    if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
+    twddr_delay_reset(&L->delay, L->delay.samples);
+    if (L->sensed) twddr_estimator_reset(&L->estimator);
+    L->k = 0;
+    L->end = 0;
+    L->reason = TWDDR_RUNNING;
+    L->phi[0] = L->phi[1] = 0.0;
+    L->phid[0] = L->phid[1] = 0.0;
+}
+
+/* sensors.py _quantize1 */
+static double quantize1(double x, double lsb, double full_scale)
+{
+    double y = x < -full_scale ? -full_scale : (x > full_scale ? full_scale : x);
+    return lsb == 0.0 ? y : nearbyint(y / lsb) * lsb;
+}
+
+/* SensedLoop.read: the sensors at sample k (row z, the inputs held before it), then the estimator. */
+static void sense(twddr_loop *L, int k, const double *z, const double *u_before, twddr_real est[5])
+{
+    static const double no_input[TWDDR_NU] = {0.0, 0.0, 0.0, 0.0};
+    double zd[TWDDR_NX], truth[6], speeds[2], rates[2], phid[2];
+    twddr_real gyro[3], accel[3];
+    int64_t counts[2];
+    int i;
+    const double *u = k ? u_before : no_input;
+    if (L->plant == TWDDR_PLANT_MOTOR) twddr_motor_rhs(z, u, L->p, L->motor, zd);
+    else twddr_rhs(z, u, L->p, zd);
+    twddr_imu_readings(z, zd, L->p, &L->imu_height, truth);
+    speeds[0] = z[IV];
+    speeds[1] = z[IW];
+    twddr_wheel_rates(speeds, L->p, rates);
+    phid[0] = rates[0] - z[IAD];
+    phid[1] = rates[1] - z[IAD];
+    if (k) {
+        double hh = 0.5 * L->ts;
+        L->phi[0] += hh * (L->phid[0] + phid[0]);
+        L->phi[1] += hh * (L->phid[1] + phid[1]);
+    }
+    L->phid[0] = phid[0];
+    L->phid[1] = phid[1];
+    for (i = 0; i < 3; ++i) {
+        double g = quantize1(truth[i] + L->gyro_bias[3 * k + i] + L->gyro_noise[3 * k + i], L->gyro_lsb,
+                             L->gyro_full_scale);
+        double a = quantize1(truth[3 + i] + L->accel_bias[i] + L->accel_noise[3 * k + i], L->accel_lsb,
+                             L->accel_full_scale);
+        if (L->imu) {
+            L->imu[6 * k + i] = g;
+            L->imu[6 * k + 3 + i] = a;
+        }
+        gyro[i] = (twddr_real)g;
+        accel[i] = (twddr_real)a;
+    }
+    counts[0] = (int64_t)floor(L->phi[0] / L->count_rad);
+    counts[1] = (int64_t)floor(L->phi[1] / L->count_rad);
+    if (L->counts) {
+        L->counts[2 * k] = counts[0];
+        L->counts[2 * k + 1] = counts[1];
+    }
+    twddr_estimator_update(&L->estimator, gyro, accel, counts, est);
+    if (L->alpha_hat) L->alpha_hat[k] = (double)est[0];
+    if (L->v_hat) L->v_hat[k] = (double)est[1];
+    if (L->theta_dot_hat) L->theta_dot_hat[k] = (double)est[2];
+}
+
+int twddr_loop_advance(twddr_loop *L, int k_stop)
+{
+    int k;
+    if (k_stop > L->n) k_stop = L->n;
+    for (k = L->k; k < k_stop && L->reason == TWDDR_RUNNING; ++k) {
+        double *z = L->states + TWDDR_NX * k, *nxt = z + TWDDR_NX, *u = L->inputs + TWDDR_NU * k;
+        twddr_real al, v, w, wl_enc = 0, wr_enc = 0, vsp, wsp, cmd[4];
+        double a;
+        int i;
+        if (!L->sensed) {
+            al = (twddr_real)z[IAL];
+            v = (twddr_real)z[IV];
+            w = (twddr_real)z[IW];
+        } else {
+            twddr_real est[5];
+            sense(L, k, z, k ? u - TWDDR_NU : 0, est);
+            al = est[0];
+            v = est[1];
+            w = est[2];
+            wl_enc = est[3];
+            wr_enc = est[4];
+            if (k == 0) twddr_cascade_reset(&L->cascade, al, v, w); /* from what it reads */
+        }
+        if (L->has_planner) {
+            twddr_real sp[2];
+            twddr_planner_step(&L->planner, (twddr_real)L->target[2 * k], (twddr_real)L->target[2 * k + 1],
+                               (twddr_real)z[IX], (twddr_real)z[IY], (twddr_real)z[ITH], v, sp);
+            vsp = sp[0];
+            wsp = sp[1];
+            L->theta_des[k] = (double)L->planner.theta_des;
+        } else {
+            vsp = (twddr_real)L->v_ref;
+            wsp = (twddr_real)L->theta_dot_ref;
+            L->theta_des[k] = NAN;
+        }
+        L->v_sp[k] = (double)vsp;
+        L->theta_dot_sp[k] = (double)wsp;
+        u[IFD] = L->f_d[k];
+        u[ITD] = L->tau_d[k];
+        if (L->plant == TWDDR_PLANT_TORQUE) {
+            twddr_real tau[2];
+            twddr_cascade_update(&L->cascade, vsp, wsp, al, v, w, 0, tau);
+            cmd[0] = tau[0];
+            cmd[1] = tau[1];
+            cmd[2] = 0;
+            cmd[3] = 0;
+            twddr_delay_step(&L->delay, cmd);
+            u[ITL] = (double)cmd[0];
+            u[ITR] = (double)cmd[1];
+            twddr_rk4_step(z, u, L->p, L->h, L->n_sub, nxt);
+        } else {
+            if (!L->sensed) {
+                double speeds[2], rates[2];
+                speeds[0] = z[IV];
+                speeds[1] = z[IW];
+                twddr_wheel_rates(speeds, L->p, rates);
+                wl_enc = (twddr_real)(rates[0] - z[IAD]);
+                wr_enc = (twddr_real)(rates[1] - z[IAD]);
+            }
+            twddr_motor_command(&L->driver, &L->cascade, vsp, wsp, al, v, w, wl_enc, wr_enc, cmd);
+            twddr_delay_step(&L->delay, cmd);
+            u[ITL] = (double)cmd[2];
+            u[ITR] = (double)cmd[3];
+            if (L->torques) {
+                L->torques[2 * k] = (double)cmd[0];
+                L->torques[2 * k + 1] = (double)cmd[1];
+            }
+            twddr_motor_rk4_step(z, u, L->p, L->motor, L->h, L->n_sub, nxt);
+        }
+        L->alpha_ref[k] = (double)L->cascade.alpha_ref;
+        a = nxt[IAL];
+        if (!(-HALF_PI <= a && a <= HALF_PI)) {
+            /* engine.py: fell at k + 1; a non-finite record ends at its last finite row */
+            if (isfinite(a)) {
+                L->end = k + 1;
+                L->reason = TWDDR_FELL;
+            } else {
+                L->end = k;
+                L->reason = TWDDR_NON_FINITE;
+            }
+            break;
+        }
+        for (i = 0; i < TWDDR_NX; ++i) {
+            if (!isfinite(nxt[i])) break;
+        }
+        if (i < TWDDR_NX) {
+            L->end = k;
+            L->reason = TWDDR_NON_FINITE;
+            break;
+        }
+        L->end = k + 1;
+    }
+    if (L->reason == TWDDR_RUNNING) L->k = k;
+    else L->k = L->n;
+    return L->reason;
+}
+
+/* engine.py wheel_slip_ratio at one sample: the lateral force shared in proportion to the loads */
+static void slip_ratio(const double f[3], const double N[2], double mu, double out[2])
+{
+    double total = N[0] + N[1];
+    int i;
+    for (i = 0; i < 2; ++i) {
+        double share = total > 0 ? (N[i] > 0.0 ? N[i] : 0.0) / total : 0.5;
+        double horizontal = hypot(f[i], f[2] * share);
+        out[i] = N[i] > 0 ? horizontal / (mu * N[i]) : (horizontal > 0 ? HUGE_VAL : 0.0);
+    }
+}
+
+void twddr_loop_finish(twddr_loop *L)
+{
+    int k;
+    for (k = 0; k < L->end; ++k) {
+        const double *z = L->states + TWDDR_NX * k, *u = L->inputs + TWDDR_NU * k;
+        if (L->plant == TWDDR_PLANT_MOTOR) {
+            if (L->forces) twddr_motor_constraint_forces(z, u, L->p, L->motor, L->forces + 3 * k);
+            if (L->loads) twddr_motor_wheel_loads(z, u, L->p, L->motor, L->loads + 2 * k);
+            if (L->currents) {
+                double out[4];
+                twddr_motor_outputs(z, u, L->p, L->motor, out);
+                L->currents[2 * k] = out[0];
+                L->currents[2 * k + 1] = out[1];
+            }
+        } else {
+            if (L->forces) twddr_constraint_forces(z, u, L->p, L->forces + 3 * k);
+            if (L->loads) twddr_wheel_loads(z, u, L->p, L->loads + 2 * k);
+        }
+        if (L->ratio && L->forces && L->loads) slip_ratio(L->forces + 3 * k, L->loads + 2 * k, L->mu,
+                                                          L->ratio + 2 * k);
+    }
+}
+
+int twddr_loop_batch(twddr_loop *runs, int count)
+{
+    int i, stopped = 0;
+    for (i = 0; i < count; ++i) {
+        twddr_loop_start(&runs[i]);
+        if (twddr_loop_advance(&runs[i], runs[i].n) != TWDDR_RUNNING) ++stopped;
+        twddr_loop_finish(&runs[i]);
+    }
+    return stopped;
+}

@@ -1,0 +1,337 @@
+r"""The whole closed loop in C: the structs of ``csrc/twddr_control.h`` and ``csrc/twddr_loop.h`` filled from Python.
+
+:func:`twddr_gen.sim.engine.simulate` runs a scenario either in its Python loop (the
+reference, and the fallback where no compiler exists) or, through this module, in one call
+into the compiled ``twddr_loop_advance`` (controller, planner, command delay, motor driver,
+simulated sensors and complementary estimator, the generated RK4 step, fall detection),
+logging into NumPy arrays that become the same :class:`~twddr_gen.sim.engine.Trajectory`.
+
+No second parser: every number in the C structs is read from the objects the Python loop
+runs (:class:`~twddr_gen.controllers.cascade.Cascade` and its three
+:class:`~twddr_gen.controllers.pid.PID`, :class:`~twddr_gen.controllers.planner.Planner`,
+:class:`~twddr_gen.controllers.motor_driver.MotorDriver`, the sensor and estimator settings),
+the PIDs' per-sample constants themselves (not recomputed), so the double build does the
+Python loop's arithmetic. The random draws (IMU noise and bias) are
+:func:`~twddr_gen.sim.sensors.imu_errors`'s arrays, the same the Python loop adds.
+
+What the C loop does not run (:func:`unsupported` says which and why; ``simulate`` then
+takes the Python loop): a controller other than the cascade (e.g. an LQR behind the same
+``update``), an estimator other than ``"none"`` and ``"complementary"`` (e.g. Kalman), a
+computation delay above :data:`DELAY_MAX` samples, a non-finite initial state.
+
+Two builds: ``double`` (``twddr_gen._twddr_c``, the simulator's) and ``float``
+(``twddr_gen._twddr_c_float``: the controller and estimator in ``float`` as on a
+microcontroller without a double-precision unit; the plant stays double), for the float
+build's divergence.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import model
+from ..config.sensors import G0, EstimatorSettings, SensorSettings
+from ..controllers.cascade import Cascade, _demand_sign
+from ..controllers.motor_driver import MotorDriver
+from ..controllers.pid import PID
+from ..controllers.planner import Planner
+from ..params import Motor, Params
+from .sensors import imu_errors
+
+__all__ = ["PRECISIONS", "DELAY_MAX", "RUNNING", "FELL", "NON_FINITE", "library", "unsupported", "LoopRun",
+           "prepare", "execute"]
+
+#: The builds: the simulator's (``double``) and the microcontroller's (``float``).
+PRECISIONS: tuple[str, ...] = ("double", "float")
+#: Largest computation delay the C pipeline holds [samples] (``TWDDR_DELAY_MAX``).
+DELAY_MAX = 16
+#: ``twddr_loop.reason`` values.
+RUNNING, FELL, NON_FINITE = 0, 1, 2
+_NX, _NU, _NP, _NM = len(model.STATES), len(model.INPUTS), 12, 6
+_MODULES = {"double": "twddr_gen._twddr_c", "float": "twddr_gen._twddr_c_float"}
+_AW = {"none": 0, "back-calculation": 1, "clamping": 2}
+_D = ctypes.c_double
+_PD = ctypes.POINTER(ctypes.c_double)
+_PI64 = ctypes.POINTER(ctypes.c_int64)
+
+
+@lru_cache(maxsize=None)
+def _structs(real: Any) -> dict[str, Any]:
+    """The ctypes mirrors of the C structs for one ``twddr_real`` (field for field, in order)."""
+
+    class Pid(ctypes.Structure):
+        _fields_ = [(n, real) for n in ("kp", "one_minus_b", "ki_ts", "d_keep", "d_gain", "ts_over_tt", "lo", "hi")]
+        _fields_ += [("has_limits", ctypes.c_int), ("mode", ctypes.c_int), ("integral", real),
+                     ("derivative", real), ("y_prev", real), ("has_y_prev", ctypes.c_int)]
+        _fields_ += [(n, real) for n in ("raw_p", "raw_i", "raw_d", "raw_v", "raw_u")]
+
+    class CascadeS(ctypes.Structure):
+        _fields_ = [("pitch", Pid), ("velocity", Pid), ("yaw_rate", Pid), ("velocity_loop", ctypes.c_int),
+                    ("yaw_rate_loop", ctypes.c_int), ("has_torque_limit", ctypes.c_int), ("torque_limit", real),
+                    ("velocity_anti_windup", ctypes.c_int), ("has_dv_max", ctypes.c_int), ("dv_max", real),
+                    ("demand_sign", real), ("v_ref", real), ("alpha_ref", real), ("u", real), ("phi", real),
+                    ("saturated", ctypes.c_int)]
+
+    class PlannerS(ctypes.Structure):
+        _fields_ = [("soft", ctypes.c_int)] + [(n, real) for n in ("rho", "v_far", "v_near", "k_a", "k_b",
+                                                                    "k_a_theta", "k_b_theta")]
+        _fields_ += [("has_heading", ctypes.c_int), ("heading", real), ("has_brake", ctypes.c_int),
+                     ("a_brake", real), ("has_lat", ctypes.c_int), ("a_lat", real), ("v_floor", real),
+                     ("theta_des", real)]
+
+    class Delay(ctypes.Structure):
+        _fields_ = [("samples", ctypes.c_int), ("head", ctypes.c_int), ("queue", (real * 4) * DELAY_MAX)]
+
+    class Driver(ctypes.Structure):
+        _fields_ = [("gain", real), ("emf", real), ("v_max", real)]
+
+    class Estimator(ctypes.Structure):
+        _fields_ = [(n, real) for n in ("a", "ts", "tau_a", "count_rad", "r", "d", "g0", "alpha", "v_lp")]
+        _fields_ += [("has_v_lp", ctypes.c_int), ("started", ctypes.c_int), ("prev_counts", ctypes.c_int64 * 2)]
+
+    class Loop(ctypes.Structure):
+        _fields_ = [("n", ctypes.c_int), ("n_sub", ctypes.c_int), ("h", _D), ("ts", _D), ("plant", ctypes.c_int),
+                    ("p", _D * _NP), ("motor", _D * _NM), ("has_planner", ctypes.c_int), ("v_ref", _D),
+                    ("theta_dot_ref", _D), ("sensed", ctypes.c_int), ("imu_height", _D), ("gyro_lsb", _D),
+                    ("gyro_full_scale", _D), ("accel_lsb", _D), ("accel_full_scale", _D), ("count_rad", _D), ("mu", _D),
+                    ("cascade", CascadeS), ("planner", PlannerS), ("delay", Delay), ("driver", Driver),
+                    ("estimator", Estimator)]
+        _fields_ += [(n, _PD) for n in ("target", "f_d", "tau_d", "gyro_bias", "gyro_noise", "accel_bias",
+                                        "accel_noise", "states", "inputs", "torques", "v_sp", "theta_dot_sp",
+                                        "theta_des", "alpha_ref", "alpha_hat", "v_hat", "theta_dot_hat", "imu")]
+        _fields_ += [("counts", _PI64)]
+        _fields_ += [(n, _PD) for n in ("forces", "loads", "currents", "ratio")]
+        _fields_ += [("k", ctypes.c_int), ("end", ctypes.c_int), ("reason", ctypes.c_int), ("phi", _D * 2),
+                     ("phid", _D * 2)]
+
+    return {"Pid": Pid, "Cascade": CascadeS, "Planner": PlannerS, "Delay": Delay, "Driver": Driver,
+            "Estimator": Estimator, "Loop": Loop, "real": real}
+
+
+@lru_cache(maxsize=None)
+def library(precision: str = "double") -> ctypes.CDLL | None:
+    """The compiled loop of one build (:data:`PRECISIONS`), or None where it was not built or is stale.
+
+    Stale: its ``twddr_model_id()`` is not the generated module's (after ``make derive``
+    without a rebuild), or its structs do not have the sizes of this module's mirrors.
+    """
+    if precision not in _MODULES:
+        raise ValueError(f"precision = {precision!r}; pass one of {', '.join(PRECISIONS)}")
+    spec = importlib.util.find_spec(_MODULES[precision])
+    if spec is None or spec.origin is None:
+        return None
+    try:
+        lib = ctypes.CDLL(spec.origin)
+        lib.twddr_model_id.restype = ctypes.c_char_p
+        if lib.twddr_model_id().decode() != model.model_id():
+            return None
+        size = lib.twddr_control_real_size()
+    except (OSError, AttributeError):
+        return None
+    real = {8: ctypes.c_double, 4: ctypes.c_float}.get(size)
+    if real is None or (precision == "double") != (size == 8):
+        return None
+    s = _structs(real)
+    if lib.twddr_loop_size() != ctypes.sizeof(s["Loop"]):
+        return None
+    lp = ctypes.POINTER(s["Loop"])
+    lib.twddr_loop_start.argtypes = [lp]
+    lib.twddr_loop_start.restype = None
+    lib.twddr_loop_advance.argtypes = [lp, ctypes.c_int]
+    lib.twddr_loop_advance.restype = ctypes.c_int
+    lib.twddr_loop_finish.argtypes = [lp]
+    lib.twddr_loop_finish.restype = None
+    lib.twddr_loop_batch.argtypes = [lp, ctypes.c_int]
+    lib.twddr_loop_batch.restype = ctypes.c_int
+    return lib
+
+
+def unsupported(cascade: Any, estimator: EstimatorSettings | None, delay_samples: int,
+                x0: Sequence[float]) -> str | None:
+    """Why the C loop cannot run this run (one phrase), or None when it can."""
+    if type(cascade) is not Cascade:
+        return f"the controller is a {type(cascade).__name__}, not the cascade"
+    if estimator is not None and estimator.kind not in ("none", "complementary"):
+        return f"estimator {estimator.kind!r} (the C loop has none and complementary)"
+    if not 0 <= int(delay_samples) <= DELAY_MAX:
+        return f"a delay of {delay_samples} samples (the C loop holds at most {DELAY_MAX})"
+    if not all(math.isfinite(float(v)) for v in x0):
+        return "a non-finite initial state"
+    return None
+
+
+def _fill_pid(dst: Any, pid: PID) -> None:
+    """The C PID from the Python one: its per-sample constants themselves (pid.py, ``PID.__init__``)."""
+    dst.kp = pid._kp
+    dst.one_minus_b = pid._one_minus_b
+    dst.ki_ts = pid._ki_ts
+    dst.d_keep = pid._d_keep
+    dst.d_gain = pid._d_gain
+    dst.ts_over_tt = pid._ts_over_tt
+    lims = pid.output_limits
+    dst.has_limits = lims is not None
+    dst.lo, dst.hi = lims if lims is not None else (0.0, 0.0)
+    dst.mode = pid._mode
+
+
+def _fill_cascade(dst: Any, c: Cascade) -> None:
+    _fill_pid(dst.pitch, c.pitch_pid)
+    _fill_pid(dst.velocity, c.velocity_pid)
+    _fill_pid(dst.yaw_rate, c.yaw_rate_pid)
+    dst.velocity_loop = c.velocity_loop
+    dst.yaw_rate_loop = c.yaw_rate_loop
+    dst.has_torque_limit = c.torque_limit_Nm is not None
+    dst.torque_limit = c.torque_limit_Nm or 0.0
+    dst.velocity_anti_windup = c.velocity_anti_windup
+    dst.has_dv_max = c._dv_max is not None
+    dst.dv_max = c._dv_max or 0.0
+    dst.demand_sign = _demand_sign(c.gains.pitch)
+
+
+def _fill_planner(dst: Any, p: Planner) -> None:
+    dst.soft = p._soft
+    dst.rho, dst.v_far, dst.v_near, dst.k_a, dst.k_b = p._rho, p._v_far, p._v_near, p._k_a, p._k_b
+    dst.k_a_theta, dst.k_b_theta = p._k_a_theta, p._k_b_theta
+    dst.has_heading, dst.heading = p._heading is not None, p._heading or 0.0
+    dst.has_brake, dst.a_brake = p._a_brake is not None, p._a_brake or 0.0
+    dst.has_lat, dst.a_lat = p._a_lat is not None, p._a_lat or 0.0
+    dst.v_floor = p._v_floor
+
+
+def _ptr(a: NDArray[Any] | None) -> Any:
+    if a is None:
+        return None
+    return a.ctypes.data_as(_PI64 if a.dtype == np.int64 else _PD)
+
+
+@dataclass
+class LoopRun:
+    """One run prepared for the C loop: its struct and the arrays it reads and writes.
+
+    After :func:`execute`, ``end`` (completed intervals) and ``reason`` (:data:`RUNNING`,
+    :data:`FELL`, :data:`NON_FINITE`) say how it ended; the arrays hold the logs.
+    """
+
+    loop: Any
+    lib: ctypes.CDLL
+    arrays: dict[str, NDArray[Any]]
+    sensed: bool
+    motor: bool
+    end: int = 0
+    reason: int = RUNNING
+    started: bool = False
+
+    def __getitem__(self, name: str) -> NDArray[Any]:
+        return self.arrays[name]
+
+
+def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: Sequence[float], *,
+            planner: Planner | None, target_xy: NDArray[np.float64] | None, v_ref: float, theta_dot_ref: float,
+            f_d: NDArray[np.float64], tau_d: NDArray[np.float64], motor: Motor | None, delay_samples: int,
+            sensors: SensorSettings | None, estimator: EstimatorSettings | None, sensor_seed: int,
+            loads: bool = True, mu: float = 1.0, precision: str = "double") -> LoopRun:
+    """A run for the C loop from the objects and arrays ``simulate`` builds (module docstring).
+
+    ``loads``: compute the derived wheel loads and the slip ratio with friction ``mu`` in C
+    (False when the run uses another ``wheel_loads`` function). Raises RuntimeError where
+    the build is missing.
+    """
+    lib = library(precision)
+    if lib is None:
+        raise RuntimeError(f"the compiled C loop ({precision}) is not available; reinstall with a C compiler "
+                           "(`make venv`)")
+    s = _structs({"double": ctypes.c_double, "float": ctypes.c_float}[precision])
+    L = s["Loop"]()
+    ts = cascade.sample_time_s
+    L.n, L.n_sub, L.h, L.ts = n, n_sub, h, ts
+    L.plant = 0 if motor is None else 1
+    L.p[:] = model.param_vector(params).tolist()
+    if motor is not None:
+        L.motor[:] = model.motor_vector(motor).tolist()
+        drv = MotorDriver(motor.K_t, motor.K_b, motor.R_a, motor.n_g, motor.V_max)
+        L.driver.gain, L.driver.emf, L.driver.v_max = drv._gain, drv._emf, drv.V_max
+    L.has_planner = planner is not None
+    L.v_ref, L.theta_dot_ref = float(v_ref), float(theta_dot_ref)
+    _fill_cascade(L.cascade, cascade)
+    if planner is not None:
+        _fill_planner(L.planner, planner)
+    L.delay.samples = int(delay_samples)
+    sensed = estimator is not None and estimator.kind != "none"
+    a: dict[str, NDArray[Any]] = {
+        "states": np.empty((n + 1, _NX)), "inputs": np.zeros((n, _NU)), "v_sp": np.empty(n),
+        "theta_dot_sp": np.empty(n), "theta_des": np.empty(n), "alpha_ref": np.empty(n),
+        "forces": np.zeros((n, 3)), "f_d": np.ascontiguousarray(f_d, dtype=float),
+        "tau_d": np.ascontiguousarray(tau_d, dtype=float)}
+    a["states"][0] = z0
+    if loads:
+        a["loads"] = np.zeros((n, 2))
+        a["ratio"] = np.zeros((n, 2))
+        L.mu = float(mu)
+    if target_xy is not None and planner is not None:
+        a["target"] = np.ascontiguousarray(target_xy, dtype=float)
+    if motor is not None:
+        a["torques"] = np.zeros((n, 2))
+        a["currents"] = np.zeros((n, 2))
+    if sensed:
+        assert estimator is not None
+        sensors = sensors or SensorSettings()
+        imu = sensors.imu
+        if abs(imu.rate_hz * ts - 1.0) > 1e-9:  # as SensedLoop
+            raise ValueError(f"sensors.imu.rate_hz = {imu.rate_hz:g} Hz must be the controller's rate "
+                             f"1/sample_time_s = {1.0 / ts:g} Hz; set them equal")
+        err = imu_errors(imu, n, sensor_seed)
+        a.update(gyro_bias=np.ascontiguousarray(err.gyro_bias), gyro_noise=np.ascontiguousarray(err.gyro_noise),
+                 accel_bias=np.ascontiguousarray(err.accel_bias), accel_noise=np.ascontiguousarray(err.accel_noise),
+                 alpha_hat=np.empty(n), v_hat=np.empty(n), theta_dot_hat=np.empty(n), imu=np.empty((n, 6)),
+                 counts=np.empty((n, 2), dtype=np.int64))
+        L.sensed = 1
+        L.imu_height = imu.height_m
+        L.gyro_lsb, L.gyro_full_scale = imu.gyro_lsb, imu.gyro_full_scale
+        L.accel_lsb, L.accel_full_scale = imu.accel_lsb, imu.accel_full_scale
+        L.count_rad = sensors.encoder.count_rad
+        e = L.estimator
+        tau = float(estimator.pitch_time_constant_s)
+        e.a = tau / (tau + float(ts))  # ComplementaryFilter._a
+        e.ts = float(ts)
+        e.tau_a = float(estimator.acceleration_filter_s)
+        e.count_rad = sensors.encoder.count_rad
+        e.r, e.d, e.g0 = float(params.r), float(params.d), G0
+    for name, arr in a.items():
+        setattr(L, name, _ptr(arr))
+    return LoopRun(L, lib, a, sensed, motor is not None)
+
+
+def execute(runs: Sequence[LoopRun], k_stop: int | None = None) -> None:
+    """Run prepared runs to the end (or, for one run, to interval ``k_stop`` and back: call again).
+
+    Several runs go in one call (``twddr_loop_batch``) where they share a build; each run's
+    ``end`` and ``reason`` are set when it is finished.
+    """
+    if k_stop is not None:
+        (run,) = runs
+        if not run.started:
+            run.lib.twddr_loop_start(ctypes.byref(run.loop))
+            run.started = True
+        run.lib.twddr_loop_advance(ctypes.byref(run.loop), int(k_stop))
+        if run.loop.reason != RUNNING or run.loop.k >= run.loop.n:
+            run.lib.twddr_loop_finish(ctypes.byref(run.loop))
+        run.end, run.reason = run.loop.end, run.loop.reason
+        return
+    groups: dict[int, list[LoopRun]] = {}
+    for r in runs:
+        groups.setdefault(id(r.lib), []).append(r)
+    for group in groups.values():
+        Loop = type(group[0].loop)
+        batch = (Loop * len(group))(*(r.loop for r in group))
+        group[0].lib.twddr_loop_batch(batch, len(group))
+        for r, done in zip(group, batch):
+            r.loop = done
+            r.end, r.reason = done.end, done.reason
