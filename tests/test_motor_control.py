@@ -95,7 +95,7 @@ def test_motor_driven_run_c_and_python_agree_and_respect_the_supply():
     if model.c_library() is None:
         pytest.skip("the compiled C model is not built")
     tc, tp = _run(MOTOR, use_c=True), _run(MOTOR, use_c=False)
-    assert tc.path == "c" and tp.path == "python"
+    assert tc.path == "c-loop" and tp.path == "python"
     np.testing.assert_allclose(tc.states, tp.states, rtol=0, atol=1e-9)
     volts = tc.extras["voltages"]
     assert np.all(np.abs(volts) <= MOTOR.V_max) and not tc.fell

@@ -67,7 +67,7 @@ def test_fast_path_equals_python_fallback_to_1e9():
                     torque=sc.torque, use_c=True)
     slow = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
                     torque=sc.torque, use_c=False)
-    assert fast.path == "c" and slow.path == "python"
+    assert fast.path == "c-loop" and slow.path == "python"
     assert not fast.fell and np.abs(fast["F_d"]).max() > 1.0  # a force pulse happened
     np.testing.assert_allclose(fast.states, slow.states, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.inputs, slow.inputs, rtol=0, atol=1e-9)

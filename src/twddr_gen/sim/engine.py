@@ -447,7 +447,7 @@ def simulate(
         The whole loop in C (:mod:`.cloop`: one call runs the run), or the Python loop below
         (the reference). ``None`` (default): C where it was built and can run this run
         (:func:`.cloop.unsupported`: the cascade, estimator ``none`` or ``complementary``),
-        unless ``use_c`` is False; ``True`` demands it (RuntimeError where it cannot);
+        unless ``use_c`` is False or the compiled model is missing; ``True`` demands it (RuntimeError where it cannot);
         ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False).
     precision : {"double", "float"}
         The C loop's controller build (``"float"``: the controller and estimator in
@@ -494,7 +494,7 @@ def simulate(
     if target_xy is None and target is not None:
         target_xy = _target_positions(target, t_samples)
 
-    if c_loop is not False and use_c is not False:
+    if c_loop is not False and use_c is not False and model.c_library() is not None:
         why = cloop.unsupported(cascade, estimator, delay_samples, z0)
         if why is None and cloop.library(precision) is not None:
             return _c_loop_trajectory(

@@ -1,0 +1,275 @@
+"""The whole closed loop in C (src/twddr_gen/csrc/, sim/cloop.py) against the Python loop, the reference.
+
+Layers: cross-method agreement (every Section 7 run of the three shipped profiles, the
+realistic one on its motor-driven robot with its sensors, the delay and the complementary
+estimator: C loop against Python loop, every logged array to 1e-9 relative per column,
+floored at 1e-6 of the column's unit; the C controller's functions against the Python
+objects on random inputs that reach every limit and mode, to 1e-12); behaviours (runs the C
+loop does not support take the Python loop, and demanding C for them says why; the
+progress callback is called at the same points; a batch equals the runs one by one); the
+float build's divergence from the double build over 7.1 within a stated bound.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+import pytest
+
+from twddr_gen import model
+from twddr_gen.config.profiles import load_profile, profile_robot
+from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
+from twddr_gen.controllers.motor_driver import MotorDriver
+from twddr_gen.controllers.pid import PID, PIDGains
+from twddr_gen.controllers.planner import Planner, PlannerSettings
+from twddr_gen.params import DEFAULT, load_robot
+from twddr_gen.sim import cloop
+from twddr_gen.sim import scenarios as scenarios_module
+from twddr_gen.sim.engine import simulate, state_vector
+from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+
+pytestmark = pytest.mark.skipif(cloop.library() is None or model.c_library() is None,
+                                reason="the compiled C loop is not built")
+
+#: Relative tolerance per column, and the floor of the scale (in the column's unit).
+RTOL, FLOOR = 1e-9, 1e-6
+ARRAYS = ("t", "states", "inputs", "v_sp", "theta_dot_sp", "theta_des", "alpha_ref", "u", "phi",
+          "ground_forces", "wheel_loads", "traction_over_load")
+FLAGS = ("saturated", "slipped", "lifted")
+
+
+def _close(name: str, got: np.ndarray, ref: np.ndarray) -> None:
+    got, ref = np.asarray(got, dtype=float), np.asarray(ref, dtype=float)
+    assert got.shape == ref.shape, f"{name}: shape {got.shape} != {ref.shape}"
+    if ref.size == 0:
+        return
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref), err_msg=name)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(ref), err_msg=name)
+    ok = np.isfinite(ref)
+    g2, r2 = np.where(ok, got, 0.0).reshape(len(ref), -1), np.where(ok, ref, 0.0).reshape(len(ref), -1)
+    scale = np.maximum(np.abs(r2).max(axis=0), FLOOR)
+    err = (np.abs(g2 - r2) / scale).max()
+    assert err <= RTOL, f"{name}: relative error {err:.2e} > {RTOL:g}"
+
+
+def _runs(profile: str, scenario: str, monkeypatch: pytest.MonkeyPatch):
+    """One scenario of a profile (on its robot) through the C loop and through the Python loop."""
+    prof = load_profile(profile)
+    s = prof.settings
+    path = profile_robot(prof)
+    params, motor = (load_robot(path)[:2] if path else (None, None))
+    sc = build_scenario(scenario, s)
+    out = []
+    for c_loop in (True, False):
+        def sim(*args, _c=c_loop, **kw):
+            return simulate(*args, c_loop=_c, **kw)
+        monkeypatch.setattr(scenarios_module, "simulate", sim)
+        out.append(run_scenario(sc, s, params, motor=motor))
+    return out
+
+
+def _assert_same(c, py) -> None:
+    assert c.path == "c-loop" and py.path == "c"
+    assert (c.end_reason, c.message, c.fell, c.fall_time_s) == (py.end_reason, py.message, py.fell, py.fall_time_s)
+    for name in ARRAYS:
+        _close(name, getattr(c, name), getattr(py, name))
+    for name in FLAGS:
+        np.testing.assert_array_equal(getattr(c, name), getattr(py, name), err_msg=name)
+    assert sorted(c.extras) == sorted(py.extras)
+    for key in c.extras:
+        _close(f"extras[{key}]", c.extras[key], py.extras[key])
+    assert (c.target is None) == (py.target is None)
+    if c.target is not None:
+        _close("target", c.target, py.target)
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_IDS)
+@pytest.mark.parametrize("profile", ["paper", "recommended", "realistic"])
+def test_c_loop_equals_python_loop(profile, scenario, monkeypatch):
+    """Every Section 7 run of every shipped profile: the same trajectory, to 1e-9 relative per
+    column (floored at 1e-6); the same end (the paper's falls and its non-finite 7.2 included)."""
+    c, py = _runs(profile, scenario, monkeypatch)
+    _assert_same(c, py)
+    if profile == "realistic":  # the sensed, delayed, motor-driven path was taken
+        assert "alpha_hat" in c.extras and "voltages" in c.extras
+
+
+# ------------------------------------------------------------- the C controller
+def _lib_fn(name, restype, *argtypes):
+    fn = getattr(cloop.library(), name)
+    fn.restype, fn.argtypes = restype, list(argtypes)
+    return fn
+
+
+def _c_cascade(c: Cascade):
+    S = cloop._structs(ctypes.c_double)
+    cs = S["Cascade"]()
+    cloop._fill_cascade(cs, c)
+    return cs
+
+
+@pytest.mark.parametrize("anti_windup", ["back-calculation", "clamping", "none"])
+@pytest.mark.parametrize("bounds", [False, True])
+def test_c_cascade_equals_python_on_random_samples(anti_windup, bounds):
+    """5000 samples of random set points and measurements through the cascade with every limit on
+    (torque limit, lean limit, speed slew, set-point weight, or a motor's per-wheel intervals):
+    the C cascade's torques, u, phi, alpha_ref, saturation and the PIDs' integrators equal the
+    Python cascade's to 1e-12 (absolute, N m and rad); the limits are reached in many samples."""
+    g = PIDGains(30.0, 120.0, 2.0, 0.005, 0.7)
+    gains = type("G", (), {"pitch": g, "velocity": PIDGains(0.2, 0.05, 0.01), "yaw_rate": PIDGains(3.0, 5.0, 0.1)})
+    limits = ActuatorLimits(torque_limit_Nm=4.0, anti_windup=anti_windup, alpha_ref_max_rad=0.1,
+                            v_ref_rate_max_m_s2=3.0)
+    py = Cascade(gains, limits, 1e-3)
+    cs = _c_cascade(py)
+    S = cloop._structs(ctypes.c_double)
+    CP = ctypes.POINTER(S["Cascade"])
+    D = ctypes.c_double
+    reset = _lib_fn("twddr_cascade_reset", None, CP, D, D, D)
+    update = _lib_fn("twddr_cascade_update", None, CP, D, D, D, D, D, ctypes.POINTER(D), D * 2)
+    rng = np.random.default_rng(7)
+    py.reset(0.01, 0.2, -0.1)
+    reset(ctypes.byref(cs), 0.01, 0.2, -0.1)
+    clipped = 0
+    tau = (D * 2)()
+    drv = MotorDriver(0.05, 0.05, 1.0, 10.0, 12.0)
+    for k in range(5000):
+        vr, wr, a, v, w = rng.normal(0, [1.0, 1.0, 0.1, 1.0, 1.0])
+        if bounds:
+            wb = drv.torque_bounds(*rng.normal(0, 15.0, 2))
+            tl, tr = py.update(vr, wr, a, v, w, wb)
+            update(ctypes.byref(cs), vr, wr, a, v, w, (D * 4)(*wb), tau)
+        else:
+            tl, tr = py.update(vr, wr, a, v, w)
+            update(ctypes.byref(cs), vr, wr, a, v, w, None, tau)
+        assert tau[0] == pytest.approx(tl, abs=1e-12) and tau[1] == pytest.approx(tr, abs=1e-12), k
+        assert (cs.u, cs.phi, cs.alpha_ref) == pytest.approx((py.u, py.phi, py.alpha_ref), abs=1e-12)
+        assert bool(cs.saturated) == py.saturated
+        for name in ("pitch", "velocity", "yaw_rate"):
+            assert getattr(cs, name).integral == pytest.approx(getattr(py, f"{name}_pid").integral, abs=1e-12)
+        clipped += py.saturated
+    assert clipped > 500  # the limits were exercised
+
+
+@pytest.mark.parametrize("field", ["truncated_cone", "soft_landing"])
+def test_c_planner_equals_python_with_every_limit(field):
+    """3000 random poses and targets through the planner with the heading slowdown, the braking
+    and the lateral limits on: the set points and the wound-up desired yaw equal Planner.step's
+    to 1e-12 (absolute)."""
+    py = Planner(PlannerSettings(speed_field=field, a_brake_max=2.0, heading_slowdown=1.0, a_lat_max=3.0,
+                                 v_near=0.5))
+    S = cloop._structs(ctypes.c_double)
+    ps = S["Planner"]()
+    cloop._fill_planner(ps, py)
+    D = ctypes.c_double
+    step = _lib_fn("twddr_planner_step", None, ctypes.POINTER(S["Planner"]), D, D, D, D, D, D, D * 2)
+    py.reset(0.3)
+    ps.theta_des = 0.3
+    out = (D * 2)()
+    rng = np.random.default_rng(3)
+    theta = 0.0
+    for k in range(3000):
+        tx, ty, x, y = rng.normal(0, 3.0, 4)
+        theta += rng.normal(0, 0.5)
+        v = rng.normal(0, 2.0)
+        vsp, wsp = py.step(tx, ty, x, y, theta, v)
+        step(ctypes.byref(ps), tx, ty, x, y, theta, v, out)
+        assert (out[0], out[1], ps.theta_des) == pytest.approx((vsp, wsp, py.theta_des), abs=1e-12), k
+
+
+def test_c_pid_reset_update_track_equal_python():
+    """A PID with output limits, clamping: update, track and hold_integral in C equal pid.py's (1e-12)."""
+    py = PID(PIDGains(2.0, 1.0, 0.1, 0.01, 0.5), 0.01, output_limits=(-1.0, 1.5), anti_windup="clamping")
+    S = cloop._structs(ctypes.c_double)
+    cp = S["Pid"]()
+    cloop._fill_pid(cp, py)
+    P, D = ctypes.POINTER(S["Pid"]), ctypes.c_double
+    reset = _lib_fn("twddr_pid_reset", None, P, D)
+    update = _lib_fn("twddr_pid_update", D, P, D, D)
+    track = _lib_fn("twddr_pid_track", None, P, D)
+    hold = _lib_fn("twddr_pid_hold_integral", ctypes.c_int, P, D)
+    py.reset(measurement=0.2)
+    reset(ctypes.byref(cp), 0.2)
+    rng = np.random.default_rng(1)
+    for k in range(2000):
+        r, y, applied, direction = rng.normal(0, 1.0, 4)
+        assert update(ctypes.byref(cp), r, y) == pytest.approx(py.update(r, y), abs=1e-12)
+        if k % 3 == 0:
+            track(ctypes.byref(cp), applied)
+            py.track(applied)
+        if k % 5 == 0:
+            assert bool(hold(ctypes.byref(cp), direction)) == py.hold_integral(direction)
+        assert cp.integral == pytest.approx(py.integral, abs=1e-12)
+
+
+# -------------------------------------------------------------------- behaviours
+def test_unsupported_runs_take_the_python_loop_and_demanding_c_says_why():
+    """A controller other than the cascade (a subclass behind the same update, as an LQR would be)
+    runs in the Python loop; c_loop=True for it raises with the reason."""
+    class Other(Cascade):
+        pass
+
+    s = load_profile("recommended").settings
+    run = simulate(Other(s.gains, s.actuator), 0.2, x0=state_vector(alpha=0.02))
+    assert run.path == "c"
+    assert cloop.unsupported(Other(s.gains), None, 0, [0.0] * 7) is not None
+    assert cloop.unsupported(Cascade(s.gains), None, cloop.DELAY_MAX + 1, [0.0] * 7) is not None
+    with pytest.raises(RuntimeError, match="C loop cannot run this run: the controller is a Other"):
+        simulate(Other(s.gains), 0.2, c_loop=True)
+
+
+def test_progress_is_reported_at_the_same_times():
+    """The C loop runs in chunks of progress_every_s when a progress callback is given, calling it
+    where the Python loop does; the trajectory is the one without a callback."""
+    s = load_profile("recommended").settings
+    sc = build_scenario("7.1", s)
+    calls: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+    runs = {}
+    for c_loop in (True, False):
+        runs[c_loop] = simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                                sc.duration_s, force=sc.force, progress=lambda t, T, _c=c_loop: calls[_c].append((t, T)),
+                                progress_every_s=2.5, c_loop=c_loop)
+    assert calls[True] == calls[False] and len(calls[True]) == 3
+    quiet = simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                     sc.duration_s, force=sc.force)
+    np.testing.assert_array_equal(quiet.states, runs[True].states)
+
+
+def test_float_build_stays_close_to_the_double_build_over_7_1():
+    """7.1 with the recommended profile, the controller in float (the plant double): upright, and
+    its pitch within 1e-4 rad and its position within 1 cm of the double build's over the 10 s
+    (the README states the figures)."""
+    if cloop.library("float") is None:
+        pytest.skip("the float build is not built")
+    s = load_profile("recommended").settings
+    sc = build_scenario("7.1", s)
+    runs = {p: simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                        sc.duration_s, force=sc.force, precision=p) for p in cloop.PRECISIONS}
+    d, f = runs["double"], runs["float"]
+    assert f.path == "c-loop-float" and not f.fell and not d.fell
+    assert np.abs(f["alpha"] - d["alpha"]).max() < 1e-4
+    assert np.abs(f["x"] - d["x"]).max() < 1e-2
+    assert np.abs(f["alpha"] - d["alpha"]).max() > 0  # it is a different build
+
+
+def test_batch_equals_runs_one_by_one():
+    """Three prepared runs in one twddr_loop_batch call give the states of each run alone (exactly)."""
+    s = load_profile("recommended").settings
+    c = Cascade(s.gains, s.actuator)
+    n = 500
+    z0s = ([0.0, 0, 0, 0.05, 0, 0, 0], [0.0, 0, 0, -0.1, 0.2, 0, 0], [0.0, 0, 1.0, 0.0, 0, 0.5, 0.3])
+
+    def prep(z0):
+        return cloop.prepare(c, n, 1, 1e-3, DEFAULT, z0, planner=None, target_xy=None, v_ref=0.3, theta_dot_ref=0.1, f_d=np.zeros(n),
+                             tau_d=np.zeros(n), motor=None, delay_samples=2, sensors=None, estimator=None,
+                             sensor_seed=0)
+    batch = [prep(z) for z in z0s]
+    cloop.execute(batch)
+    for z0, b in zip(z0s, batch):
+        alone = prep(z0)
+        cloop.execute([alone])
+        assert (b.end, b.reason) == (alone.end, alone.reason) == (n, cloop.RUNNING)
+        np.testing.assert_array_equal(b["states"], alone["states"])
+        assert math.isfinite(b["states"][-1].sum())
+
