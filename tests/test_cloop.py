@@ -29,6 +29,8 @@ from twddr_gen.sim import cloop
 from twddr_gen.sim import scenarios as scenarios_module
 from twddr_gen.sim.engine import simulate, state_vector
 from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from twddr_gen.sim.study import plan_runs, run_chunk, run_one
+from twddr_gen.config.uncertainty import DEFAULT_UNCERTAINTY
 
 pytestmark = pytest.mark.skipif(cloop.library() is None or model.c_library() is None,
                                 reason="the compiled C loop is not built")
@@ -212,7 +214,7 @@ def test_unsupported_runs_take_the_python_loop_and_demanding_c_says_why():
 
     s = load_profile("recommended").settings
     run = simulate(Other(s.gains, s.actuator), 0.2, x0=state_vector(alpha=0.02))
-    assert run.path == "c"
+    assert run.path == "c" and "not the cascade" in run.extras["c_loop_declined"]
     assert cloop.unsupported(Other(s.gains), None, 0, [0.0] * 7) is not None
     assert cloop.unsupported(Cascade(s.gains), None, cloop.DELAY_MAX + 1, [0.0] * 7) is not None
     with pytest.raises(RuntimeError, match="C loop cannot run this run: the controller is a Other"):
@@ -273,3 +275,17 @@ def test_batch_equals_runs_one_by_one():
         np.testing.assert_array_equal(b["states"], alone["states"])
         assert math.isfinite(b["states"][-1].sum())
 
+
+
+def test_study_chunk_in_one_batch_gives_the_rows_of_runs_one_by_one():
+    """run_chunk (one batch call for the chunk) gives run_one's rows, timing columns aside, for a
+    mix of scenarios and sampled robots; every row's wall_s is positive."""
+    s = load_profile("recommended").settings
+    s = s.replace(run_lengths=s.run_lengths.scaled(0.2))
+    runs = plan_runs(["7.1", "7.2", "7.3a"], 3, 5, DEFAULT_UNCERTAINTY, DEFAULT)
+    batch = run_chunk(runs, s)
+    for r, row in zip(runs, batch):
+        alone = run_one(r, s)
+        strip = {k: v for k, v in alone.items() if k not in ("wall_s", "realtime_factor")}
+        assert {k: v for k, v in row.items() if k not in ("wall_s", "realtime_factor")} == strip
+        assert row["wall_s"] > 0

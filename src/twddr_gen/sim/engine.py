@@ -52,8 +52,9 @@ import ctypes
 import gc
 import math
 import time
+from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,6 +79,7 @@ __all__ = [
     "wheel_slip_ratio",
     "Trajectory",
     "simulate",
+    "simulate_batch",
     "substeps",
     "at_supply",
 ]
@@ -448,7 +450,8 @@ def simulate(
         (the reference). ``None`` (default): C where it was built and can run this run
         (:func:`.cloop.unsupported`: the cascade, estimator ``none`` or ``complementary``),
         unless ``use_c`` is False or the compiled model is missing; ``True`` demands it (RuntimeError where it cannot);
-        ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False).
+        ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False). Where it
+        was wanted and could not run, ``extras["c_loop_declined"]`` says why.
     precision : {"double", "float"}
         The C loop's controller build (``"float"``: the controller and estimator in
         single precision, as on a microcontroller without a double unit; the plant stays
@@ -494,8 +497,9 @@ def simulate(
     if target_xy is None and target is not None:
         target_xy = _target_positions(target, t_samples)
 
+    declined = None  # why the C loop, wanted, did not run (logged in extras)
     if c_loop is not False and use_c is not False and model.c_library() is not None:
-        why = cloop.unsupported(cascade, estimator, delay_samples, z0)
+        why = declined = cloop.unsupported(cascade, estimator, delay_samples, z0)
         if why is None and cloop.library(precision) is not None:
             return _c_loop_trajectory(
                 cascade, n, nsub, h, params, z0, planner, target_xy, v_ref, theta_dot_ref, f_d, tau_d,
@@ -653,6 +657,8 @@ def simulate(
     states = states_all[: end + 1].copy()
     inputs = _view(U).reshape(n, _NU)[:end].copy()
     extras: dict[str, Any] = {}
+    if declined:
+        extras["c_loop_declined"] = declined
     if sensed is not None:
         extras.update(sensed.logs(end))
     plant_inputs = inputs
@@ -754,6 +760,12 @@ def _c_loop_trajectory(
                         delay_samples=delay_samples, sensors=sensors, estimator=estimator,
                         sensor_seed=sensor_seed, loads=derived, mu=mu, precision=precision)
     if progress is None:
+        batch = _BATCH.get()
+        if batch is not None:  # simulate_batch runs it with the others, then assembles it
+            pending = _Pending(run, time.perf_counter() - t_wall0, (cascade, params, motor, wheel_loads, mu, ts, n,
+                                                                     target_xy, precision))
+            batch.append(pending)
+            return cast(Trajectory, pending)
         cloop.execute([run])
     else:
         chunk = max(1, int(round(progress_every_s / ts)))
@@ -764,13 +776,54 @@ def _c_loop_trajectory(
             if run.reason != cloop.RUNNING or k0 >= n:
                 break
             progress(k0 * ts, n * ts)
-    return _c_assemble(run, cascade, params, motor, wheel_loads, mu, ts, n, t_wall0, target_xy, precision)
+    return _c_assemble(run, cascade, params, motor, wheel_loads, mu, ts, n, target_xy, precision,
+                       t_wall0=t_wall0)
+
+
+#: The runs :func:`simulate` defers while :func:`simulate_batch` collects them (context-local).
+_BATCH: ContextVar[list["_Pending"] | None] = ContextVar("twddr_batch", default=None)
+
+
+@dataclass
+class _Pending:
+    """A C-loop run prepared by :func:`simulate` inside :func:`simulate_batch`, not yet run."""
+
+    run: cloop.LoopRun
+    spent_s: float  #: wall time spent on it so far [s]
+    rest: tuple[Any, ...]  #: the other arguments of _c_assemble
+
+    def trajectory(self, share_s: float) -> Trajectory:
+        """Its Trajectory once run; ``share_s``: its share of the batch call's wall time [s]."""
+        return _c_assemble(self.run, *self.rest, spent_s=self.spent_s + share_s, t_wall0=time.perf_counter())
+
+
+def simulate_batch(calls: Sequence[tuple[Sequence[Any], dict[str, Any]]]) -> list[Trajectory]:
+    """Several runs of :func:`simulate` (each ``(args, kwargs)``), the C-loop ones in one call.
+
+    Each run is set up as :func:`simulate` sets it up; those the C loop runs (without a
+    ``progress`` callback) go together into one ``twddr_loop_batch`` call
+    (:func:`.cloop.execute`), the others run as they would alone. The trajectories are those
+    of the runs one by one (``tests/test_cloop.py``); each run's ``wall_s`` is its own setup
+    and assembly plus its share of the batch call, in proportion to its control intervals.
+    """
+    pending: list[_Pending] = []
+    token = _BATCH.set(pending)
+    try:
+        results: list[Any] = [simulate(*args, **kwargs) for args, kwargs in calls]
+    finally:
+        _BATCH.reset(token)
+    t0 = time.perf_counter()
+    cloop.execute([p.run for p in pending])
+    batch_s = time.perf_counter() - t0
+    steps = sum(max(1, p.run.end) for p in pending) or 1
+    return [r.trajectory(batch_s * max(1, r.run.end) / steps) if isinstance(r, _Pending) else r for r in results]
 
 
 def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Motor | None, wheel_loads: WheelLoads,
-                mu: float, ts: float, n: int, t_wall0: float, target_xy: NDArray[np.float64] | None,
-                precision: str) -> Trajectory:
-    """The :class:`Trajectory` of a finished C-loop run (the tail of :func:`simulate`)."""
+                mu: float, ts: float, n: int, target_xy: NDArray[np.float64] | None, precision: str, *,
+                t_wall0: float, spent_s: float = 0.0) -> Trajectory:
+    """The :class:`Trajectory` of a finished C-loop run (the tail of :func:`simulate`); its wall
+    time is ``spent_s`` plus the time since ``t_wall0``."""
     end = run.end
     reason = {cloop.RUNNING: "completed", cloop.FELL: "fell", cloop.NON_FINITE: "non-finite"}[run.reason]
     a = run.arrays
@@ -805,7 +858,7 @@ def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Mot
         saturated = np.asarray((np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1), dtype=np.bool_)
     if motor is not None:
         saturated = np.asarray(saturated | at_supply(extras["voltages"], motor), dtype=np.bool_)
-    wall = time.perf_counter() - t_wall0
+    wall = spent_s + time.perf_counter() - t_wall0
     t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
     fall_time = None
     if reason == "fell":

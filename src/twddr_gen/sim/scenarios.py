@@ -32,7 +32,7 @@ equal 7.1's).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import Cascade
@@ -40,9 +40,9 @@ from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Tar
 from ..params import Motor, Params
 from .contact import PLANTS, simulate_contact
 from .disturbances import FORCE_STREAM, TORQUE_STREAM, ImpulseTrain, rng_for
-from .engine import Trajectory, simulate
+from .engine import Trajectory, simulate, simulate_batch
 
-__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "run_scenario"]
+__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "run_scenario", "run_scenarios"]
 
 #: Run ids, in the paper's order.
 SCENARIO_IDS: tuple[str, ...] = ("7.1", "7.2", "7.3a", "7.3b", "7.3c", "7.3d", "7.4ccw", "7.4cw", "7.5")
@@ -176,6 +176,28 @@ def run_scenario(
     s = SimSettings() if settings is None else settings
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
+    args, common = _simulate_call(scenario, s, params, progress, progress_every_s, motor)
+    if plant == "mujoco":
+        return simulate_contact(*args, **common)
+    return simulate(*args, max_step_s=s.max_step_s, use_c=use_c, **common)
+
+
+def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], motor: Motor | None = None
+                  ) -> list[Trajectory]:
+    """Several ``(scenario, settings, params)`` on the rolling plant (driven through ``motor`` when
+    given), the runs the C loop can run in one batch call (:func:`~.engine.simulate_batch`);
+    each trajectory is :func:`run_scenario`'s."""
+    calls = []
+    for scenario, s, params in items:
+        args, common = _simulate_call(scenario, s, params, None, 10.0, motor)
+        calls.append((args, dict(common, max_step_s=s.max_step_s)))
+    return simulate_batch(calls)
+
+
+def _simulate_call(scenario: Scenario, s: SimSettings, params: Params | None,
+                   progress: Callable[[float, float], None] | None, progress_every_s: float,
+                   motor: Motor | None) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    """The positional and keyword arguments of the run's simulate (or simulate_contact) call."""
     cascade = Cascade(s.gains, s.actuator, s.sample_time_s, velocity_loop=scenario.velocity_loop,
                       yaw_rate_loop=scenario.yaw_rate_loop)
     planner = Planner(s.planner) if scenario.uses_planner else None
@@ -191,6 +213,4 @@ def run_scenario(
         delay_samples=s.delay_samples,
     )
     common.update(sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed)
-    if plant == "mujoco":
-        return simulate_contact(cascade, scenario.duration_s, params, **common)
-    return simulate(cascade, scenario.duration_s, params, max_step_s=s.max_step_s, use_c=use_c, **common)
+    return (cascade, scenario.duration_s, params), common

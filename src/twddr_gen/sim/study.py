@@ -26,7 +26,7 @@ from ..config.settings import SimSettings
 from ..config.uncertainty import MOMENT_NAMES, Uncertainty
 from ..params import PARAM_NAMES, Motor, Params
 from .metrics import compute_metrics
-from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario
+from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario, run_scenarios
 
 __all__ = [
     "DISTURBANCE_STREAM",
@@ -104,6 +104,11 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
     sc = build_scenario(run.scenario, s)
     t0 = time.perf_counter()
     traj = run_scenario(sc, s, run.params, plant=plant, motor=motor)
+    return _row(run, sc, traj, s, t0, 0.0)
+
+
+def _row(run: Run, sc: Any, traj: Any, s: SimSettings, t0: float, spent_s: float) -> dict[str, Any]:
+    """A run's row from its trajectory; ``wall_s`` is ``spent_s`` plus the time since ``t0``."""
     entry = compute_metrics(sc, traj, s)
     m = entry["metrics"]
     row: dict[str, Any] = {"scenario": run.scenario, "run": run.run, "seed": run.seed}
@@ -116,7 +121,7 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
         # every metric under its metrics.json name, except the definition texts
         if key not in row and not (isinstance(value, str) and (key.endswith("_band") or key == "normal_load")):
             row[key] = value
-    wall = time.perf_counter() - t0
+    wall = spent_s + time.perf_counter() - t0
     row["wall_s"] = round(wall, 5)
     row["realtime_factor"] = round(traj.simulated_s / wall, 1) if wall > 0 else None
     return row
@@ -125,8 +130,23 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
 def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling",
               motor: Motor | None = None) -> list[dict[str, Any]]:
     """The rows of a chunk of runs, in order (what one task on a worker does), on ``plant``,
-    driven through ``motor`` when given."""
-    return [run_one(r, settings, plant, motor) for r in runs]
+    driven through ``motor`` when given.
+
+    On the rolling plant the chunk's runs go to the compiled loop in one batch call
+    (:func:`~.scenarios.run_scenarios`; the rows are :func:`run_one`'s, each ``wall_s`` the
+    run's own setup, metrics and share of the batch call).
+    """
+    if plant != "rolling":
+        return [run_one(r, settings, plant, motor) for r in runs]
+    items, setup = [], []
+    for r in runs:
+        t0 = time.perf_counter()
+        s = settings.replace(seed=r.seed)
+        items.append((build_scenario(r.scenario, s), s, r.params))
+        setup.append(time.perf_counter() - t0)
+    trajs = run_scenarios(items, motor)
+    return [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
+            for r, (sc, s, _), traj, spent in zip(runs, items, trajs, setup)]
 
 
 def chunks(runs: Sequence[Run], size: int) -> list[list[Run]]:

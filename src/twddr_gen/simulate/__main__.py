@@ -65,7 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mu", type=float, default=None,
                    help="friction coefficient for the slip flag (default: the profile's, 1)")
     p.add_argument("--integrator", choices=("auto", "c", "python"), default="auto",
-                   help="compiled C RK4 step (auto: when built) or the Python fallback")
+                   help="the whole loop in C (auto: where built and the run allows: the cascade, exact states "
+                        "or the complementary estimator; elsewhere the Python loop with the C RK4) or the "
+                        "Python loop, the reference (python: with the Python RK4)")
     p.add_argument("--plant", choices=PLANTS, default="rolling",
                    help="rolling: the derived model (default); mujoco: the robot with contacts (MuJoCo), "
                         "where wheels can slip, lift and the robot roll over")

@@ -67,6 +67,11 @@ def _limits_text(s: SimSettings) -> str:
     return "; ".join(parts)
 
 
+#: How each Trajectory.path is named in the reports.
+_PATHS = {"c-loop": "the whole loop in C", "c-loop-float": "the whole loop in C, float controller",
+          "c": "Python loop, compiled C RK4", "python": "Python loop, Python RK4"}
+
+
 def _header(settings: SimSettings, params: Params, gains_source: str, params_source: str,
             path: str, profile_name: str | None = None) -> list[str]:
 
@@ -76,7 +81,7 @@ def _header(settings: SimSettings, params: Params, gains_source: str, params_sou
                  f"steps of {TIMESTEP_S * 1e3:g} ms")
     else:
         plant = (f"plant: {ns} RK4 step(s) of {settings.sample_time_s / ns * 1e3:g} ms per sample on the generated "
-                 f"model (`{'compiled C' if path == 'c' else 'Python fallback'}`)")
+                 f"model (`{_PATHS.get(path, path)}`)")
     return [
         *([f"- profile: `{profile_name}` (`twddr_gen/data/profiles/` or the file given)"] if profile_name else []),
         f"- gains: {gains_source}; robot parameters: {params_source}",
@@ -87,6 +92,12 @@ def _header(settings: SimSettings, params: Params, gains_source: str, params_sou
         f"moving target: R = {settings.moving_target.radius_m:g} m at {settings.moving_target.speed_m_s:g} m/s",
         f"- limits: {_limits_text(settings)}",
     ]
+
+
+def _declined(traj: Any) -> str:
+    """``"; Python loop: <why>"`` where the C loop could not run the run (engine.simulate), else ``""``."""
+    why = traj.extras.get("c_loop_declined")
+    return f"; Python loop: the C loop does not run {why}" if why else ""
 
 
 def run_experiments(
@@ -162,7 +173,8 @@ def run_experiments(
             plot_run(sc, traj, tmp / f"{sc.run_id}.png",
                      subtitle=f"gains: {gains_source}; {traj.message}")
             print(f"{sc.run_id:7s} {sc.title}: {traj.message}; {entry['verdict']} "
-                  f"[{traj.wall_s:.2f} s wall, {traj.realtime_factor:.0f}x real time]", file=log, flush=True)
+                  f"[{traj.wall_s:.2f} s wall, {traj.realtime_factor:.0f}x real time"
+                  f"{_declined(traj)}]", file=log, flush=True)
 
         checks = loop_checks(s.gains, p, s.sample_time_s, s.max_step_s, use_c)
         notes = describe_loop_checks(checks, s.sample_time_s)
