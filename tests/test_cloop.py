@@ -26,7 +26,6 @@ from twddr_gen.controllers.pid import PID, PIDGains
 from twddr_gen.controllers.planner import Planner, PlannerSettings
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.sim import cloop
-from twddr_gen.sim import scenarios as scenarios_module
 from twddr_gen.sim.engine import simulate, state_vector
 from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from twddr_gen.sim.study import plan_runs, run_chunk, run_one
@@ -56,20 +55,14 @@ def _close(name: str, got: np.ndarray, ref: np.ndarray) -> None:
     assert err <= RTOL, f"{name}: relative error {err:.2e} > {RTOL:g}"
 
 
-def _runs(profile: str, scenario: str, monkeypatch: pytest.MonkeyPatch):
+def _runs(profile: str, scenario: str):
     """One scenario of a profile (on its robot) through the C loop and through the Python loop."""
     prof = load_profile(profile)
     s = prof.settings
     path = profile_robot(prof)
     params, motor = (load_robot(path)[:2] if path else (None, None))
     sc = build_scenario(scenario, s)
-    out = []
-    for c_loop in (True, False):
-        def sim(*args, _c=c_loop, **kw):
-            return simulate(*args, c_loop=_c, **kw)
-        monkeypatch.setattr(scenarios_module, "simulate", sim)
-        out.append(run_scenario(sc, s, params, motor=motor))
-    return out
+    return [run_scenario(sc, s, params, motor=motor, c_loop=c_loop) for c_loop in (True, False)]
 
 
 def _assert_same(c, py) -> None:
@@ -89,10 +82,10 @@ def _assert_same(c, py) -> None:
 
 @pytest.mark.parametrize("scenario", SCENARIO_IDS)
 @pytest.mark.parametrize("profile", ["paper", "recommended", "realistic"])
-def test_c_loop_equals_python_loop(profile, scenario, monkeypatch):
+def test_c_loop_equals_python_loop(profile, scenario):
     """Every Section 7 run of every shipped profile: the same trajectory, to 1e-9 relative per
     column (floored at 1e-6); the same end (the paper's falls and its non-finite 7.2 included)."""
-    c, py = _runs(profile, scenario, monkeypatch)
+    c, py = _runs(profile, scenario)
     _assert_same(c, py)
     if profile == "realistic":  # the sensed, delayed, motor-driven path was taken
         assert "alpha_hat" in c.extras and "voltages" in c.extras

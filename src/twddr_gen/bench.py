@@ -3,9 +3,10 @@
 The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw) at
 1 kHz control (41,000 control steps, one RK4 step of 1 ms each). It prints:
 
-1. wall time and real-time factor (simulated seconds per wall second) of the fast path
-   (one compiled C RK4 step per control step, via ctypes), best and median of a few
-   repetitions;
+1. wall time and real-time factor (simulated seconds per wall second) of the whole loop in
+   C (:mod:`twddr_gen.sim.cloop`, the default; its float-controller build too) beside the
+   Python loop (the reference: one compiled C RK4 step per control step, via ctypes), best
+   and median of a few alternated repetitions;
 2. the same for the fallback (RK4 in Python over the generated pure-Python right-hand
    side), and for the fast path with the planner's NumPy ``Planner.update`` instead of
    the engine's float version, to show what each choice buys;
@@ -44,6 +45,7 @@ from .config.profiles import ProfileError, load_profile
 from .config.settings import SimSettings
 from .controllers.cascade import Cascade
 from .controllers.planner import Planner
+from .sim import cloop
 from .sim.contact import mujoco_available
 from .sim.engine import Trajectory
 from .sim.scenarios import build_scenario, run_scenario
@@ -51,9 +53,11 @@ from .sim.scenarios import build_scenario, run_scenario
 RUN_ID = "7.4ccw"
 
 
-def _run(settings: SimSettings, use_c: bool | None, plant: str = "rolling") -> Trajectory:
+def _run(settings: SimSettings, use_c: bool | None, plant: str = "rolling", c_loop: bool | None = None,
+         precision: str = "double") -> Trajectory:
     """One run of :data:`RUN_ID` under ``settings`` (the profile's cascade, limits and planner)."""
-    return run_scenario(build_scenario(RUN_ID, settings), settings, use_c=use_c, plant=plant)
+    return run_scenario(build_scenario(RUN_ID, settings), settings, use_c=use_c, plant=plant, c_loop=c_loop,
+                        precision=precision)
 
 
 def _line(label: str, walls: list[float], sim_s: float, message: str) -> str:
@@ -142,9 +146,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"compiled C model: {'loaded' if lib is not None else 'NOT available (fallback only)'}")
     print("wall time of the simulation itself (loop and ground forces; no start-up, no plotting):")
     if lib is not None:
-        runs = [_run(settings, use_c=True) for _ in range(max(1, args.repeat))]
-        print(_line("fast path: C RK4 step + float planner", [r.wall_s for r in runs], runs[-1].simulated_s,
-                    runs[-1].message))
+        kinds: list[tuple[str, dict[str, Any]]] = [("Python loop: C RK4 step + float planner", {"c_loop": False})]
+        if cloop.library() is not None:
+            kinds.insert(0, ("whole loop in C (the default)", {"c_loop": True}))
+        if cloop.library("float") is not None:
+            kinds.insert(1, ("whole loop in C, float controller", {"c_loop": True, "precision": "float"}))
+        walls: dict[str, list[float]] = {label: [] for label, _ in kinds}
+        last: dict[str, Trajectory] = {}
+        for _ in range(max(1, args.repeat)):  # alternated, so that a busy machine slows all alike
+            for label, kw in kinds:
+                last[label] = _run(settings, use_c=True, **kw)
+                walls[label].append(last[label].wall_s)
+        for label, _ in kinds:
+            print(_line(label, walls[label], last[label].simulated_s, last[label].message))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
@@ -161,14 +175,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_profile:
         prof = cProfile.Profile()
         prof.enable()
-        _run(settings, use_c=True if lib is not None else False)
+        _run(settings, use_c=True if lib is not None else False, c_loop=False)
         prof.disable()
         buf = io.StringIO()
         pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(10)
         text = buf.getvalue()
         start = text.find("   ncalls")
-        print("cProfile of one run, top 10 by own time (under the profiler everything is slower; the "
-              "ctypes call is counted in simulate's own time):")
+        print("cProfile of one run of the Python loop, top 10 by own time (under the profiler everything is "
+              "slower; the ctypes call is counted in simulate's own time):")
         print(text[start:].rstrip() if start >= 0 else text.rstrip())
     return 0
 

@@ -208,6 +208,20 @@ void twddr_loop_finish(twddr_loop *L)
         }
         if (L->ratio && L->forces && L->loads) slip_ratio(L->forces + 3 * k, L->loads + 2 * k, L->mu,
                                                           L->ratio + 2 * k);
+        if (L->flags) {
+            /* engine.py: saturated, slipped, lifted */
+            const double *tq = L->plant == TWDDR_PLANT_MOTOR ? L->torques + 2 * k : u;
+            double lim = L->torque_limit;
+            uint8_t f = 0;
+            if (lim > 0.0 && (fabs(tq[0]) >= lim || fabs(tq[1]) >= lim)) f |= 1;
+            if (L->plant == TWDDR_PLANT_MOTOR) {
+                double vm = L->v_max * (1.0 - 1e-9);
+                if (fabs(u[ITL]) >= vm || fabs(u[ITR]) >= vm) f |= 1;
+            }
+            if (L->ratio && (L->ratio[2 * k] > 1.0 || L->ratio[2 * k + 1] > 1.0)) f |= 2;
+            if (L->loads && (L->loads[2 * k] < 0.0 || L->loads[2 * k + 1] < 0.0)) f |= 4;
+            L->flags[k] = f;
+        }
     }
 }
 

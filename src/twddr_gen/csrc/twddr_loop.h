@@ -79,6 +79,11 @@ typedef struct {
     double *currents;       /* [n][2] armature currents [A] (motor plant, twddr_loop_finish; NULL: skip) */
     double *ratio;          /* [n][2] horizontal force over mu times the load per wheel (engine.wheel_slip_ratio;
                              * twddr_loop_finish, needs forces and loads; NULL: skip) */
+    uint8_t *flags;         /* [n] per sample (twddr_loop_finish; NULL: skip): bit 0 saturated (a wheel torque at
+                             * the torque limit, or a motor's voltage at V_max to 1e-9 of it), bit 1 slipped (a
+                             * ratio above 1; needs ratio), bit 2 lifted (a load below 0; needs loads) */
+    double torque_limit;    /* the saturation test's limit [N m] (0: none) */
+    double v_max;           /* the saturation test's supply voltage [V] (motor plant) */
     /* ------------------------------------------------------------------ state */
     int k;                  /* next interval to run */
     int end;                /* completed intervals */

@@ -109,6 +109,7 @@ def _structs(real: Any) -> dict[str, Any]:
                                         "theta_des", "alpha_ref", "alpha_hat", "v_hat", "theta_dot_hat", "imu")]
         _fields_ += [("counts", _PI64)]
         _fields_ += [(n, _PD) for n in ("forces", "loads", "currents", "ratio")]
+        _fields_ += [("flags", ctypes.POINTER(ctypes.c_uint8)), ("torque_limit", _D), ("v_max", _D)]
         _fields_ += [("k", ctypes.c_int), ("end", ctypes.c_int), ("reason", ctypes.c_int), ("phi", _D * 2),
                      ("phid", _D * 2)]
 
@@ -206,10 +207,14 @@ def _fill_planner(dst: Any, p: Planner) -> None:
     dst.v_floor = p._v_floor
 
 
+_POINTERS: dict[np.dtype[Any], Any] = {np.dtype(np.int64): _PI64, np.dtype(np.uint8): ctypes.POINTER(ctypes.c_uint8),
+             np.dtype(np.float64): _PD}
+
+
 def _ptr(a: NDArray[Any] | None) -> Any:
     if a is None:
         return None
-    return a.ctypes.data_as(_PI64 if a.dtype == np.int64 else _PD)
+    return a.ctypes.data_as(_POINTERS[a.dtype])
 
 
 @dataclass
@@ -265,21 +270,24 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         _fill_planner(L.planner, planner)
     L.delay.samples = int(delay_samples)
     sensed = estimator is not None and estimator.kind != "none"
+    # Every row below the run's end is written by the C loop (the rest is never read): empty, not zeros.
     a: dict[str, NDArray[Any]] = {
-        "states": np.empty((n + 1, _NX)), "inputs": np.zeros((n, _NU)), "v_sp": np.empty(n),
+        "states": np.empty((n + 1, _NX)), "inputs": np.empty((n, _NU)), "v_sp": np.empty(n),
         "theta_dot_sp": np.empty(n), "theta_des": np.empty(n), "alpha_ref": np.empty(n),
-        "forces": np.zeros((n, 3)), "f_d": np.ascontiguousarray(f_d, dtype=float),
-        "tau_d": np.ascontiguousarray(tau_d, dtype=float)}
+        "forces": np.empty((n, 3)), "f_d": np.ascontiguousarray(f_d, dtype=float),
+        "tau_d": np.ascontiguousarray(tau_d, dtype=float), "flags": np.empty(n, dtype=np.uint8)}
     a["states"][0] = z0
+    L.torque_limit = cascade.torque_limit_Nm or 0.0
     if loads:
-        a["loads"] = np.zeros((n, 2))
-        a["ratio"] = np.zeros((n, 2))
+        a["loads"] = np.empty((n, 2))
+        a["ratio"] = np.empty((n, 2))
         L.mu = float(mu)
     if target_xy is not None and planner is not None:
         a["target"] = np.ascontiguousarray(target_xy, dtype=float)
     if motor is not None:
-        a["torques"] = np.zeros((n, 2))
-        a["currents"] = np.zeros((n, 2))
+        a["torques"] = np.empty((n, 2))
+        a["currents"] = np.empty((n, 2))
+        L.v_max = float(motor.V_max)
     if sensed:
         assert estimator is not None
         sensors = sensors or SensorSettings()

@@ -845,19 +845,16 @@ def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Mot
     else:
         loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
     forces = a["forces"][:end]
+    flags = a["flags"][:end]  # bit 0 saturated, bit 1 slipped, bit 2 lifted (the C side's, as below)
+    saturated: NDArray[np.bool_] = (flags & 1).astype(np.bool_)
     if "ratio" in a:
         ratio = a["ratio"][:end]
+        slipped: NDArray[np.bool_] = (flags & 2).astype(np.bool_)
+        lifted: NDArray[np.bool_] = (flags & 4).astype(np.bool_)
     else:
         ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
-    slipped: NDArray[np.bool_] = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)
-    lifted: NDArray[np.bool_] = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
-    lim = cascade.torque_limit_Nm
-    if lim is None:
-        saturated: NDArray[np.bool_] = np.zeros(end, dtype=np.bool_)
-    else:
-        saturated = np.asarray((np.abs(inputs[:, [_TAU_L, _TAU_R]]) >= lim).any(axis=1), dtype=np.bool_)
-    if motor is not None:
-        saturated = np.asarray(saturated | at_supply(extras["voltages"], motor), dtype=np.bool_)
+        slipped = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)
+        lifted = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
     wall = spent_s + time.perf_counter() - t_wall0
     t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
     fall_time = None

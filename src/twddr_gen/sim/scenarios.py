@@ -157,6 +157,8 @@ def run_scenario(
     progress_every_s: float = 10.0,
     motor: Motor | None = None,
     plant: str = "rolling",
+    c_loop: bool | None = None,
+    precision: str = "double",
 ) -> Trajectory:
     """Simulate one scenario: cascade and planner from ``settings``, robot from ``params``
     (driven through ``motor`` when given: :func:`~twddr_gen.sim.engine.simulate`).
@@ -164,7 +166,8 @@ def run_scenario(
     ``plant`` is one of :data:`~.contact.PLANTS`: ``"rolling"`` (the derived model,
     :func:`.engine.simulate`, the default) or ``"mujoco"`` (the robot with contacts,
     :func:`.contact.simulate_contact`; ``use_c`` and ``max_step_s`` do not apply to it); a
-    ``motor`` drives the wheels on either plant.
+    ``motor`` drives the wheels on either plant. ``c_loop`` and ``precision``: the whole loop in
+    C or the Python loop, and the C controller's build (:func:`~.engine.simulate`; rolling plant only).
 
     Raises
     ------
@@ -179,7 +182,7 @@ def run_scenario(
     args, common = _simulate_call(scenario, s, params, progress, progress_every_s, motor)
     if plant == "mujoco":
         return simulate_contact(*args, **common)
-    return simulate(*args, max_step_s=s.max_step_s, use_c=use_c, **common)
+    return simulate(*args, max_step_s=s.max_step_s, use_c=use_c, c_loop=c_loop, precision=precision, **common)
 
 
 def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], motor: Motor | None = None
