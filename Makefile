@@ -15,6 +15,9 @@
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster
 #   make figures          make demo, copy the README's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations
+#   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror,
+#                         double and float), a software-in-the-loop run, the replay of test vectors, callgrind
+#                         instruction counts and the stack per function -> out/firmware/
 #   make clean            remove the venv, build files and out/
 
 PYTHON ?= python3
@@ -23,7 +26,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
+.PHONY: firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
 
 venv: $(STAMP)
 
@@ -125,3 +128,36 @@ docs: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache
+
+# The C controller (src/twddr_gen/csrc/twddr_control.[ch]) as a firmware build would compile it, for double and
+# for float (-DTWDDR_FLOAT), every compile line echoed; its configuration and test vectors from the profile
+# (python -m twddr_gen.firmware); a software-in-the-loop program (the controller against the generated plant,
+# 7.3a) and the replay of the vectors in both builds (double to 1e-9, float to 1e-3 of each column's largest
+# value); callgrind's instructions per control step (the difference of two run lengths, so start-up cancels)
+# where valgrind is installed; the stack of each controller function (gcc -fstack-usage).
+FW := out/firmware
+CSRC := src/twddr_gen/csrc
+FWFLAGS := -std=c99 -Wall -Wextra -pedantic -Werror -O2
+firmware: $(STAMP)
+	$(PY) -m twddr_gen.firmware --out $(FW)
+	gcc $(FWFLAGS) -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control.o
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control_float.o
+	gcc $(FWFLAGS) -I$(CSRC) -I$(FW) -Igenerated $(CSRC)/firmware/twddr_sil.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_sil
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW) -Igenerated $(CSRC)/firmware/twddr_sil.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_sil_float
+	gcc $(FWFLAGS) -I$(CSRC) -I$(FW) $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW) $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay_float
+	$(FW)/twddr_sil
+	$(FW)/twddr_sil_float
+	$(FW)/twddr_replay $(FW)/vectors.txt 1e-9
+	$(FW)/twddr_replay_float $(FW)/vectors.txt 1e-3
+	@echo "stack per function [bytes] (gcc -fstack-usage, double build):"; sed 's/^/  /' $(FW)/twddr_control.su
+	@echo "stack per function [bytes] (float build):"; sed 's/^/  /' $(FW)/twddr_control_float.su
+	@if command -v valgrind >/dev/null 2>&1; then \
+	  for build in twddr_sil twddr_sil_float; do for mode in controller loop; do \
+	    for n in 1000 11000; do \
+	      valgrind --tool=callgrind --callgrind-out-file=$(FW)/callgrind.$$build.$$mode.$$n $(FW)/$$build $$n $$mode >/dev/null 2>&1 || exit 1; \
+	    done; \
+	    a=$$(sed -n 's/^summary: //p' $(FW)/callgrind.$$build.$$mode.1000); b=$$(sed -n 's/^summary: //p' $(FW)/callgrind.$$build.$$mode.11000); \
+	    echo "callgrind: $$build $$mode: $$(( (b - a) / 10000 )) instructions per control step"; \
+	  done; done; \
+	else echo "callgrind: valgrind is not installed; no instruction counts"; fi

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+import shutil
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -282,3 +285,30 @@ def test_study_chunk_in_one_batch_gives_the_rows_of_runs_one_by_one():
         strip = {k: v for k, v in alone.items() if k not in ("wall_s", "realtime_factor")}
         assert {k: v for k, v in row.items() if k not in ("wall_s", "realtime_factor")} == strip
         assert row["wall_s"] > 0
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_firmware_vectors_replay_in_c_double_and_float(tmp_path):
+    """The exported configuration and test vectors (python -m twddr_gen.firmware, 2 s of 7.3a) replay
+    through the C controller built with -std=c99 -Wall -Wextra -pedantic -Werror: the double build
+    to 1e-9 of each column's largest value, the float build to 1e-3; a corrupted vector fails."""
+    from twddr_gen.firmware import main as firmware_main
+
+    out = tmp_path / "fw"
+    assert firmware_main(["--duration", "2", "--out", str(out)]) == 0
+    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
+    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}"]
+    for define, rtol in (([], "1e-9"), (["-DTWDDR_FLOAT"], "1e-3")):
+        exe = out / f"replay{len(define)}"
+        subprocess.run(["gcc", *flags, *define, str(csrc / "firmware" / "twddr_replay.c"), str(csrc / "twddr_control.c"),
+                        "-lm", "-o", str(exe)], check=True)
+        done = subprocess.run([str(exe), str(out / "vectors.txt"), rtol], capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert "passed" in done.stdout
+    lines = (out / "vectors.txt").read_text().splitlines()
+    cols = lines[500].split()
+    cols[-1] = repr(float(cols[-1]) + 1.0)  # one torque off by 1 N m
+    lines[500] = " ".join(cols)
+    (out / "bad.txt").write_text("\n".join(lines) + "\n")
+    done = subprocess.run([str(out / "replay0"), str(out / "bad.txt"), "1e-9"], capture_output=True, text=True)
+    assert done.returncode == 1 and "ABOVE THE TOLERANCE" in done.stdout

@@ -32,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sim", ("twddr_gen.sim",)),
     ("linear", ("twddr_gen.linear",)),
     ("commands", ("twddr_gen.simulate", "twddr_gen.tune", "twddr_gen.report", "twddr_gen.bench",
-                  "twddr_gen.measured", "twddr_gen.robust")),
+                  "twddr_gen.measured", "twddr_gen.robust", "twddr_gen.firmware")),
 )
 RANK = {name: i for i, (name, _) in enumerate(LAYERS)}
 #: Layers of equal standing: neither may import the other.
