@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -236,8 +237,8 @@ def test_progress_is_reported_at_the_same_times():
 
 def test_float_build_stays_close_to_the_double_build_over_7_1():
     """7.1 with the recommended profile, the controller in float (the plant double): upright, and
-    its pitch within 1e-4 rad and its position within 1 cm of the double build's over the 10 s
-    (the README states the figures)."""
+    its pitch within 1e-5 rad and its position within 1e-4 m of the double build's over the 10 s
+    (measured: 1.0e-7 rad and 2.2e-7 m, the README's figures; the bounds leave a factor 100)."""
     if cloop.library("float") is None:
         pytest.skip("the float build is not built")
     s = load_profile("recommended").settings
@@ -246,8 +247,8 @@ def test_float_build_stays_close_to_the_double_build_over_7_1():
                         sc.duration_s, force=sc.force, precision=p) for p in cloop.PRECISIONS}
     d, f = runs["double"], runs["float"]
     assert f.path == "c-loop-float" and not f.fell and not d.fell
-    assert np.abs(f["alpha"] - d["alpha"]).max() < 1e-4
-    assert np.abs(f["x"] - d["x"]).max() < 1e-2
+    assert np.abs(f["alpha"] - d["alpha"]).max() < 1e-5
+    assert np.abs(f["x"] - d["x"]).max() < 1e-4
     assert np.abs(f["alpha"] - d["alpha"]).max() > 0  # it is a different build
 
 
@@ -312,3 +313,42 @@ def test_firmware_vectors_replay_in_c_double_and_float(tmp_path):
     (out / "bad.txt").write_text("\n".join(lines) + "\n")
     done = subprocess.run([str(out / "replay0"), str(out / "bad.txt"), "1e-9"], capture_output=True, text=True)
     assert done.returncode == 1 and "ABOVE THE TOLERANCE" in done.stdout
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_path):
+    """The README's firmware main loop compiles with -std=c99 -Wall -Wextra -pedantic -Werror and,
+    against stub drivers (a constant 0.01 rad lean at the origin, target (10, 10)), gives after 100
+    ticks the wheel torques of the Python planner and cascade of the same profile (to 1e-12 N m)."""
+    from twddr_gen.firmware import main as firmware_main
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("## The controller in C: firmware, and the whole loop compiled", 1)[1]
+    code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
+    out = tmp_path / "fw"
+    assert firmware_main(["--duration", "0.1", "--out", str(out)]) == 0
+    (out / "loop.c").write_text(code)
+    (out / "stubs.c").write_text(
+        '#include <stdio.h>\n#include <stdlib.h>\n#include "twddr_control.h"\n'
+        "void control_task(twddr_real target_x, twddr_real target_y);\n"
+        "static int ticks;\nstatic twddr_real last_l, last_r;\n"
+        'void wait_for_tick(void) { if (++ticks > 100) { printf("%.17g %.17g\\n", (double)last_l, (double)last_r); '
+        "exit(0); } }\n"
+        "void read_estimates(twddr_real *a, twddr_real *v, twddr_real *w, twddr_real pose[3])\n"
+        "{ *a = 0.01; *v = 0; *w = 0; pose[0] = pose[1] = pose[2] = 0; }\n"
+        "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
+        "int main(void) { control_task(10, 10); return 1; }\n")
+    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
+    exe = out / "loop"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
+                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
+                   check=True)
+    tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    s = load_profile("recommended").settings
+    c, pl = Cascade(s.gains, s.actuator, s.sample_time_s), Planner(s.planner)
+    c.reset(0.01, 0.0, 0.0)
+    pl.reset(0.0)
+    for _ in range(100):
+        vsp, wsp = pl.step(10.0, 10.0, 0.0, 0.0, 0.0, 0.0)
+        ref = c.update(vsp, wsp, 0.01, 0.0, 0.0)
+    assert (tl, tr) == pytest.approx(ref, abs=1e-12) and abs(ref[0]) > 1e-3

@@ -94,7 +94,7 @@ def test_json_layout(small: RegionOfAttraction, tmp_path: Path) -> None:
     assert set(d["criteria"]) == {"alpha_band_rad", "alpha_dot_band_rad_s", "settle_s", "duration_s", "text"}
     assert d["criteria"]["alpha_band_rad"] == 0.05 and d["criteria"]["settle_s"] == 3.0
     assert d["saturation_estimate"]["alpha0_rad"] == pytest.approx(160.0 / load_profile("recommended").settings.gains.pitch.kp)
-    assert d["torque_limit_Nm"] == 80.0 and d["profile"] == "recommended" and d["path"] in ("c", "python")
+    assert d["torque_limit_Nm"] == 80.0 and d["profile"] == "recommended" and d["path"] in ("c-loop", "c", "python")
 
 
 def test_initial_pitch_command_is_the_cascades_first_command() -> None:

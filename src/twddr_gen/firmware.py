@@ -74,7 +74,7 @@ def c_initializer(struct: Any, indent: int = 4) -> str:
         value = getattr(struct, name)
         if isinstance(value, ctypes.Structure):
             lines.append(f"{pad}.{name} = {c_initializer(value, indent + 4)},")
-        elif isinstance(value, ctypes.Array) or isinstance(value, ctypes._Pointer):  # type: ignore[attr-defined]
+        elif isinstance(value, (ctypes.Array, ctypes._Pointer)):
             continue  # buffers and state arrays: zero
         elif ftype in (ctypes.c_int, ctypes.c_int64, ctypes.c_uint8):
             lines.append(f"{pad}.{name} = {int(value)},")
@@ -134,6 +134,7 @@ def vectors(settings: Any, params: Any, duration_s: float) -> np.ndarray:
                   max_step_s=settings.max_step_s, c_loop=False)
     n = len(tr.inputs)
     z = tr.states[:n]
+    assert tr.target is not None, "a planner run logs its target"
     cols = [tr.target[:, 0], tr.target[:, 1]] + [z[:, model.STATES.index(k)] for k in
                                                   ("x", "y", "theta", "alpha", "v", "theta_dot")]
     cols += [tr.v_sp, tr.theta_dot_sp, tr.input("tau_L"), tr.input("tau_R")]

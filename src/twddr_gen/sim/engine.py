@@ -797,19 +797,27 @@ class _Pending:
         return _c_assemble(self.run, *self.rest, spent_s=self.spent_s + share_s, t_wall0=time.perf_counter())
 
 
-def simulate_batch(calls: Sequence[tuple[Sequence[Any], dict[str, Any]]]) -> list[Trajectory]:
+def simulate_batch(calls: Sequence[tuple[Sequence[Any], dict[str, Any]]],
+                   spent_s: Sequence[float] | None = None) -> list[Trajectory]:
     """Several runs of :func:`simulate` (each ``(args, kwargs)``), the C-loop ones in one call.
 
     Each run is set up as :func:`simulate` sets it up; those the C loop runs (without a
     ``progress`` callback) go together into one ``twddr_loop_batch`` call
     (:func:`.cloop.execute`), the others run as they would alone. The trajectories are those
-    of the runs one by one (``tests/test_cloop.py``); each run's ``wall_s`` is its own setup
-    and assembly plus its share of the batch call, in proportion to its control intervals.
+    of the runs one by one (``tests/test_cloop.py``); each run's ``wall_s`` is its own
+    :func:`simulate` call (setup) and assembly plus its share of the batch call, in proportion
+    to its control intervals, plus ``spent_s[i]`` (the caller's time on run ``i`` before).
     """
     pending: list[_Pending] = []
+    results: list[Any] = []
     token = _BATCH.set(pending)
     try:
-        results: list[Any] = [simulate(*args, **kwargs) for args, kwargs in calls]
+        for i, (args, kwargs) in enumerate(calls):
+            t0 = time.perf_counter()
+            r = simulate(*args, **kwargs)
+            if isinstance(r, _Pending):
+                r.spent_s = time.perf_counter() - t0 + (spent_s[i] if spent_s is not None else 0.0)
+            results.append(r)
     finally:
         _BATCH.reset(token)
     t0 = time.perf_counter()

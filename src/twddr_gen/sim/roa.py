@@ -244,7 +244,7 @@ def run_point(settings: SimSettings, params: Params | None, alpha0_rad: float, a
     Returns
     -------
     (RunPoint, str)
-        The outcome and the path the run took (``"c"`` or ``"python"``).
+        The outcome and the path the run took (``"c-loop"``, ``"c"`` or ``"python"``: :attr:`~twddr_gen.sim.engine.Trajectory.path`).
     """
     crit = RecoveryCriteria() if criteria is None else criteria
     s = settings
@@ -370,7 +370,7 @@ class RegionOfAttraction:
     wall_s : float
         Wall time of the runs [s].
     path : str
-        ``"c"`` (compiled RK4) or ``"python"``.
+        ``"c-loop"`` (the whole loop in C), ``"c"`` (compiled RK4) or ``"python"``.
     symmetric : bool
         Mirror pairs were run once (module docstring).
     profile : str

@@ -31,6 +31,7 @@ equal 7.1's).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -190,11 +191,13 @@ def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], 
     """Several ``(scenario, settings, params)`` on the rolling plant (driven through ``motor`` when
     given), the runs the C loop can run in one batch call (:func:`~.engine.simulate_batch`);
     each trajectory is :func:`run_scenario`'s."""
-    calls = []
+    calls, spent = [], []
     for scenario, s, params in items:
+        t0 = time.perf_counter()
         args, common = _simulate_call(scenario, s, params, None, 10.0, motor)
         calls.append((args, dict(common, max_step_s=s.max_step_s)))
-    return simulate_batch(calls)
+        spent.append(time.perf_counter() - t0)
+    return simulate_batch(calls, spent)
 
 
 def _simulate_call(scenario: Scenario, s: SimSettings, params: Params | None,
