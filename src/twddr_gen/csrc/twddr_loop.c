@@ -183,7 +183,11 @@ static void slip_ratio(const double f[3], const double N[2], double mu, double o
     int i;
     for (i = 0; i < 2; ++i) {
         double share = total > 0 ? (N[i] > 0.0 ? N[i] : 0.0) / total : 0.5;
-        double horizontal = hypot(f[i], f[2] * share);
+        double a = fabs(f[i]), b = fabs(f[2] * share);
+        /* NumPy's hypot to an ulp at a third of its cost; hypot itself where squares would over- or
+         * underflow (a diverging run's forces) */
+        double horizontal = (a < 1e150 && b < 1e150 && (a > 1e-150 || b > 1e-150)) ? sqrt(a * a + b * b)
+                                                                                    : hypot(a, b);
         out[i] = N[i] > 0 ? horizontal / (mu * N[i]) : (horizontal > 0 ? HUGE_VAL : 0.0);
     }
 }

@@ -109,10 +109,13 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         n_workers = len(client.scheduler_info()["workers"]) or workers
         order = sorted(range(len(runs)), key=lambda k: (runs[k].run, k))  # interleave the scenarios
         parts = chunks([runs[k] for k in order], size or chunk_size(len(runs), n_workers))
-        settings_future = client.scatter(settings, broadcast=True)
         client.run(_warm)  # the workers' start-up (imports, the compiled loop), not the study's time
         t0 = time.perf_counter()
-        futures = client.map(task, parts, settings=settings_future, pure=False)
+        # The settings go by value in each task (a few kB), not scattered: a worker that dies may
+        # hold a finished chunk the client has not fetched yet, and the scheduler can recompute it
+        # only from what it holds itself (a scattered value that lived on that worker is lost, and
+        # the chunk is cancelled; the compiled loop finishes chunks fast enough to make it likely).
+        futures = client.map(task, parts, settings=settings, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[list[dict[str, Any]] | None] = [None] * len(parts)
         done = 0
