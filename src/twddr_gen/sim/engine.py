@@ -449,8 +449,8 @@ def simulate(
         The whole loop in C (:mod:`.cloop`: one call runs the run), or the Python loop below
         (the reference). ``None`` (default): C where it was built and can run this run
         (:func:`.cloop.unsupported`: the cascade, estimator ``none`` or ``complementary``),
-        unless ``use_c`` is False or the compiled model is missing; ``True`` demands it (RuntimeError where it cannot);
-        ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False). Where it
+        unless ``use_c`` is False or the compiled model is missing; ``True`` demands it
+        (RuntimeError where it cannot); ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False). Where it
         was wanted and could not run, ``extras["c_loop_declined"]`` says why.
     precision : {"double", "float"}
         The C loop's controller build (``"float"``: the controller and estimator in
@@ -748,10 +748,11 @@ def _c_loop_trajectory(
     estimator: EstimatorSettings | None, sensor_seed: int, wheel_loads: WheelLoads, mu: float,
     progress: Callable[[float, float], None] | None, progress_every_s: float, precision: str,
 ) -> Trajectory:
-    """:func:`simulate`'s run in the C loop (:mod:`.cloop`), assembled as the Python loop assembles
-    its own (the same post-processing: slip ratio, flags, saturation, message); the ground forces,
-    the derived loads and a motor run's currents come from the C side, evaluated at each sample
-    from the logged state and held input as the Python loop's post-processing evaluates them."""
+    """:func:`simulate`'s run in the C loop (:mod:`.cloop`), assembled into the Trajectory the Python
+    loop would give; the ground forces, the derived loads, the slip ratios, the saturation, slip
+    and lift flags and a motor run's currents come from the C side, evaluated at each sample from
+    the logged state and held input as the Python loop's post-processing evaluates them (with
+    another ``wheel_loads`` function, the loads, ratios and those two flags are NumPy's)."""
     ts = cascade.sample_time_s
     t_wall0 = time.perf_counter()
     derived = wheel_loads is derived_wheel_loads
