@@ -32,6 +32,7 @@ from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.sim import cloop
 from twddr_gen.sim.engine import simulate, state_vector
 from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from twddr_gen.sim import study as study_module
 from twddr_gen.sim.study import plan_runs, run_chunk, run_one
 from twddr_gen.config.uncertainty import DEFAULT_UNCERTAINTY
 
@@ -274,9 +275,12 @@ def test_batch_equals_runs_one_by_one():
 
 
 
-def test_study_chunk_in_one_batch_gives_the_rows_of_runs_one_by_one():
-    """run_chunk (one batch call for the chunk) gives run_one's rows, timing columns aside, for a
-    mix of scenarios and sampled robots; every row's wall_s is positive."""
+@pytest.mark.parametrize("batch_steps", [200_000, 2500])
+def test_study_chunk_in_batches_gives_the_rows_of_runs_one_by_one(batch_steps, monkeypatch):
+    """run_chunk (batch calls of the chunk's runs: one, or several of at most 2500 steps) gives
+    run_one's rows, timing columns aside, for a mix of scenarios and sampled robots; every row's
+    wall_s is positive."""
+    monkeypatch.setattr(study_module, "BATCH_STEPS", batch_steps)
     s = load_profile("recommended").settings
     s = s.replace(run_lengths=s.run_lengths.scaled(0.2))
     runs = plan_runs(["7.1", "7.2", "7.3a"], 3, 5, DEFAULT_UNCERTAINTY, DEFAULT)

@@ -35,6 +35,7 @@ __all__ = [
     "plan_runs",
     "run_one",
     "run_chunk",
+    "BATCH_STEPS",
     "chunks",
     "wilson_interval",
     "summarize",
@@ -44,6 +45,8 @@ __all__ = [
 DISTURBANCE_STREAM, PARAMS_STREAM = 0, 1
 #: Row columns that are not metrics (identity, sampled robot, timing, settings).
 _NOT_METRICS = frozenset(("run", "seed", "wall_s", "realtime_factor", "mu") + PARAM_NAMES + MOMENT_NAMES)
+#: Control steps of the runs that go to the compiled loop together (about 40 MB of logs).
+BATCH_STEPS = 200_000
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 
@@ -132,21 +135,28 @@ def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling"
     """The rows of a chunk of runs, in order (what one task on a worker does), on ``plant``,
     driven through ``motor`` when given.
 
-    On the rolling plant the chunk's runs go to the compiled loop in one batch call
-    (:func:`~.scenarios.run_scenarios`; the rows are :func:`run_one`'s, each ``wall_s`` the
-    run's own setup, metrics and share of the batch call).
+    On the rolling plant the chunk's runs go to the compiled loop in batch calls of at most
+    :data:`BATCH_STEPS` control steps together (:func:`~.scenarios.run_scenarios`; a batch
+    holds every log of its runs at once, about 0.2 kB a step), the rows :func:`run_one`'s,
+    each ``wall_s`` the run's own setup, metrics and share of its batch call.
     """
     if plant != "rolling":
         return [run_one(r, settings, plant, motor) for r in runs]
-    items, setup = [], []
-    for r in runs:
+    rows: list[dict[str, Any]] = []
+    batch: list[tuple[Run, Any, SimSettings, float]] = []
+    steps = 0
+    for i, r in enumerate(runs):
         t0 = time.perf_counter()
         s = settings.replace(seed=r.seed)
-        items.append((build_scenario(r.scenario, s), s, r.params))
-        setup.append(time.perf_counter() - t0)
-    trajs = run_scenarios(items, motor)
-    return [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
-            for r, (sc, s, _), traj, spent in zip(runs, items, trajs, setup)]
+        sc = build_scenario(r.scenario, s)
+        batch.append((r, sc, s, time.perf_counter() - t0))
+        steps += int(sc.duration_s / s.sample_time_s) + 1
+        if steps >= BATCH_STEPS or i == len(runs) - 1:
+            trajs = run_scenarios([(sc, s, r.params) for r, sc, s, _ in batch], motor)
+            rows += [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
+                     for (r, sc, s, spent), traj in zip(batch, trajs)]
+            batch, steps = [], 0
+    return rows
 
 
 def chunks(runs: Sequence[Run], size: int) -> list[list[Run]]:
