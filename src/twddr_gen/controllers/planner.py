@@ -589,7 +589,8 @@ class Planner:
         .. math::
 
             e_	heta = 	heta_{des} - 	heta - 2\pi\,\operatorname{round}\!\left(
-                rac{	heta_{des} - 	heta}{2\pi}ight) \in [-\pi, \pi],
+                rac{	heta_{des} - 	heta}{2\pi}
+ight) \in [-\pi, \pi],
 
         the misalignment between the heading and the direction of the field. The two
         angles themselves stay continuous: :math:`	heta` is the integrated yaw, and
@@ -619,7 +620,9 @@ class Planner:
         else:  # the truncated cone of Fig. 7
             q = self._v_far / n if n > self._rho else (self._v_near / n if n > 0.0 else 0.0)
             fx, fy = ex * q, ey * q
-        v_sp = math.hypot(fx, fy)  # eq. (64)
+        # eq. (64); sqrt of the sum of squares, not math.hypot: Python's hypot is its own algorithm and
+        # differs from C's in the last bit now and then, and the C loop must give the same bits
+        v_sp = math.sqrt(fx * fx + fy * fy)
         if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
             self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
         e_theta = math.remainder(self.theta_des - theta, _TWO_PI)  # the short way (Notes)

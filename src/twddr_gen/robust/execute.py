@@ -24,7 +24,9 @@ from typing import Any, Callable, Sequence
 
 from distributed import Client, LocalCluster, as_completed
 
+from .. import model
 from ..config.settings import SimSettings
+from ..sim import cloop
 from ..sim.study import Run, chunks, run_chunk
 
 __all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "execute"]
@@ -46,6 +48,14 @@ class StudyRun:
     workers: int
     scheduler: str  #: "LocalCluster" or the address
     chunks: int
+
+
+def _warm() -> None:
+    """On each worker before the study: import the simulation and load the compiled loop and the
+    generated model (what a worker's first chunk would otherwise pay inside the study's wall)."""
+    model.generated_module()
+    model.c_library()
+    cloop.library()
 
 
 def chunk_size(n_runs: int, workers: int, per_worker: int = 4, most: int = 200) -> int:
@@ -99,9 +109,13 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         n_workers = len(client.scheduler_info()["workers"]) or workers
         order = sorted(range(len(runs)), key=lambda k: (runs[k].run, k))  # interleave the scenarios
         parts = chunks([runs[k] for k in order], size or chunk_size(len(runs), n_workers))
-        settings_future = client.scatter(settings, broadcast=True)
+        client.run(_warm)  # the workers' start-up (imports, the compiled loop), not the study's time
         t0 = time.perf_counter()
-        futures = client.map(task, parts, settings=settings_future, pure=False)
+        # The settings go by value in each task (a few kB), not scattered: a worker that dies may
+        # hold a finished chunk the client has not fetched yet, and the scheduler can recompute it
+        # only from what it holds itself (a scattered value that lived on that worker is lost, and
+        # the chunk is cancelled; the compiled loop finishes chunks fast enough to make it likely).
+        futures = client.map(task, parts, settings=settings, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[list[dict[str, Any]] | None] = [None] * len(parts)
         done = 0

@@ -31,8 +31,9 @@ equal 7.1's).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import Cascade
@@ -42,9 +43,10 @@ from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Tar
 from ..params import Motor, Params
 from .contact import PLANTS, simulate_contact
 from .disturbances import FORCE_STREAM, TORQUE_STREAM, ImpulseTrain, rng_for
-from .engine import Trajectory, simulate
+from .engine import Trajectory, simulate, simulate_batch
 
-__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "build_controller", "run_scenario"]
+__all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "build_controller", "run_scenario",
+           "run_scenarios"]
 
 #: Run ids, in the paper's order.
 SCENARIO_IDS: tuple[str, ...] = ("7.1", "7.2", "7.3a", "7.3b", "7.3c", "7.3d", "7.4ccw", "7.4cw", "7.5")
@@ -183,6 +185,8 @@ def run_scenario(
     motor: Motor | None = None,
     plant: str = "rolling",
     kalman: KalmanGain | None = None,
+    c_loop: bool | None = None,
+    precision: str = "double",
 ) -> Trajectory:
     """Simulate one scenario: controller (:func:`build_controller`: the cascade or the LQR) and
     planner from ``settings``, robot from ``params``
@@ -194,6 +198,8 @@ def run_scenario(
     ``motor`` drives the wheels on either plant. ``kalman``: the designed filter of an
     estimator ``"kalman"`` (:func:`twddr_gen.linear.estimation.kalman_for`; designed on the
     nominal robot, so a sampled robot runs the firmware's filter).
+    ``c_loop`` and ``precision``: the whole loop in
+    C or the Python loop, and the C controller's build (:func:`~.engine.simulate`; rolling plant only).
 
     Raises
     ------
@@ -205,6 +211,31 @@ def run_scenario(
     s = SimSettings() if settings is None else settings
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
+    args, common = _simulate_call(scenario, s, params, progress, progress_every_s, motor, kalman)
+    if plant == "mujoco":
+        return simulate_contact(*args, **common)
+    return simulate(*args, max_step_s=s.max_step_s, use_c=use_c, c_loop=c_loop, precision=precision, **common)
+
+
+def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], motor: Motor | None = None,
+                  kalman: KalmanGain | None = None) -> list[Trajectory]:
+    """Several ``(scenario, settings, params)`` on the rolling plant (driven through ``motor`` when
+    given), the runs the C loop can run in one batch call (:func:`~.engine.simulate_batch`);
+    each trajectory is :func:`run_scenario`'s."""
+    calls, spent = [], []
+    for scenario, s, params in items:
+        t0 = time.perf_counter()
+        args, common = _simulate_call(scenario, s, params, None, 10.0, motor, kalman)
+        calls.append((args, dict(common, max_step_s=s.max_step_s)))
+        spent.append(time.perf_counter() - t0)
+    return simulate_batch(calls, spent)
+
+
+def _simulate_call(scenario: Scenario, s: SimSettings, params: Params | None,
+                   progress: Callable[[float, float], None] | None, progress_every_s: float,
+                   motor: Motor | None, kalman: KalmanGain | None = None
+                   ) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    """The positional and keyword arguments of the run's simulate (or simulate_contact) call."""
     cascade = build_controller(scenario, s, motor)
     planner = Planner(s.planner) if scenario.uses_planner else None
     common: dict[str, Any] = dict(
@@ -219,6 +250,4 @@ def run_scenario(
         delay_samples=s.delay_samples,
     )
     common.update(sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed, kalman=kalman)
-    if plant == "mujoco":
-        return simulate_contact(cascade, scenario.duration_s, params, **common)
-    return simulate(cascade, scenario.duration_s, params, max_step_s=s.max_step_s, use_c=use_c, **common)
+    return (cascade, scenario.duration_s, params), common

@@ -27,7 +27,7 @@ from ..config.uncertainty import MOMENT_NAMES, Uncertainty
 from ..controllers.estimators import KalmanGain
 from ..params import PARAM_NAMES, Motor, Params
 from .metrics import compute_metrics
-from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario
+from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario, run_scenarios
 
 __all__ = [
     "DISTURBANCE_STREAM",
@@ -36,6 +36,7 @@ __all__ = [
     "plan_runs",
     "run_one",
     "run_chunk",
+    "BATCH_STEPS",
     "chunks",
     "wilson_interval",
     "summarize",
@@ -45,6 +46,8 @@ __all__ = [
 DISTURBANCE_STREAM, PARAMS_STREAM = 0, 1
 #: Row columns that are not metrics (identity, sampled robot, timing, settings).
 _NOT_METRICS = frozenset(("run", "seed", "wall_s", "realtime_factor", "mu") + PARAM_NAMES + MOMENT_NAMES)
+#: Control steps of the runs that go to the compiled loop together (about 40 MB of logs).
+BATCH_STEPS = 200_000
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 
@@ -108,6 +111,11 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
     sc = build_scenario(run.scenario, s)
     t0 = time.perf_counter()
     traj = run_scenario(sc, s, run.params, plant=plant, motor=motor, kalman=kalman)
+    return _row(run, sc, traj, s, t0, 0.0)
+
+
+def _row(run: Run, sc: Any, traj: Any, s: SimSettings, t0: float, spent_s: float) -> dict[str, Any]:
+    """A run's row from its trajectory; ``wall_s`` is ``spent_s`` plus the time since ``t0``."""
     entry = compute_metrics(sc, traj, s)
     m = entry["metrics"]
     row: dict[str, Any] = {"scenario": run.scenario, "run": run.run, "seed": run.seed}
@@ -120,7 +128,7 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
         # every metric under its metrics.json name, except the definition texts
         if key not in row and not (isinstance(value, str) and (key.endswith("_band") or key == "normal_load")):
             row[key] = value
-    wall = time.perf_counter() - t0
+    wall = spent_s + time.perf_counter() - t0
     row["wall_s"] = round(wall, 5)
     row["realtime_factor"] = round(traj.simulated_s / wall, 1) if wall > 0 else None
     return row
@@ -129,8 +137,30 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
 def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling",
               motor: Motor | None = None, kalman: KalmanGain | None = None) -> list[dict[str, Any]]:
     """The rows of a chunk of runs, in order (what one task on a worker does), on ``plant``,
-    driven through ``motor`` when given, ``kalman`` as :func:`run_one`."""
-    return [run_one(r, settings, plant, motor, kalman) for r in runs]
+    driven through ``motor`` when given, ``kalman`` as :func:`run_one`.
+
+    On the rolling plant the chunk's runs go to the compiled loop in batch calls of at most
+    :data:`BATCH_STEPS` control steps together (:func:`~.scenarios.run_scenarios`; a batch
+    holds every log of its runs at once, about 0.2 kB a step), the rows :func:`run_one`'s,
+    each ``wall_s`` the run's own setup, metrics and share of its batch call.
+    """
+    if plant != "rolling":
+        return [run_one(r, settings, plant, motor, kalman) for r in runs]
+    rows: list[dict[str, Any]] = []
+    batch: list[tuple[Run, Any, SimSettings, float]] = []
+    steps = 0
+    for i, r in enumerate(runs):
+        t0 = time.perf_counter()
+        s = settings.replace(seed=r.seed)
+        sc = build_scenario(r.scenario, s)
+        batch.append((r, sc, s, time.perf_counter() - t0))
+        steps += int(sc.duration_s / s.sample_time_s) + 1
+        if steps >= BATCH_STEPS or i == len(runs) - 1:
+            trajs = run_scenarios([(sc, s, r.params) for r, sc, s, _ in batch], motor, kalman)
+            rows += [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
+                     for (r, sc, s, spent), traj in zip(batch, trajs)]
+            batch, steps = [], 0
+    return rows
 
 
 def chunks(runs: Sequence[Run], size: int) -> list[list[Run]]:
