@@ -98,7 +98,7 @@ def _header(settings: SimSettings, params: Params, gains_source: str, params_sou
 def _declined(traj: Any) -> str:
     """``"; Python loop: <why>"`` where the C loop could not run the run (engine.simulate), else ``""``."""
     why = traj.extras.get("c_loop_declined")
-    return f"; Python loop: the C loop does not run {why}" if why else ""
+    return f"; Python loop: the C loop does not run this one ({why})" if why else ""
 
 
 def run_experiments(
