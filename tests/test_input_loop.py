@@ -15,6 +15,7 @@ from twddr_gen.config.sensors import EstimatorSettings, SensorSettings
 from twddr_gen.linear.estimation import kalman_design, kalman_for
 from twddr_gen.linear.input_loop import InputLoopSetup, analyse_input_loop, input_loop
 from twddr_gen.linear.loops import velocity_loop, yaw_rate_loop
+from twddr_gen.linear.lqr import analyse_controller, lqr_controller, plant_model
 from twddr_gen.linear.sampled import sampled_closed_loop, sampled_setup
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.sim.scenarios import build_scenario, run_scenario
@@ -113,3 +114,30 @@ def test_bad_setups_are_refused_in_one_line():
         with pytest.raises(ValueError, match=match) as err:
             InputLoopSetup(REC.gains, REC.sample_time_s, **kw)
         assert "\n" not in str(err.value)
+
+
+def test_the_lqr_loop_closes_as_its_own_analysis_and_obeys_the_separation_principle():
+    """The recommended profile's LQR: on exact states without delay the closed loop's nonzero
+    eigenvalues are those linear.lqr.analyse_controller finds on its own sampled plant (1e-8);
+    on the Kalman filter (LQG) they are those and the filter's own (1e-7)."""
+    lqr = load_profile("recommended").settings.lqr
+    ts = REC.sample_time_s
+    exact = input_loop(InputLoopSetup(REC.gains, ts, DEFAULT, None, 0, "none", lqr=lqr), None)
+    Phi, Gamma, _ = plant_model(DEFAULT, ts, None)
+    theirs = analyse_controller(lqr_controller(lqr), Phi, Gamma, "LQR").eigenvalues
+    mine = _nonzero_eigs(exact.A)
+    theirs = theirs[np.abs(theirs) > 1e-9]
+    assert mine.size == theirs.size
+    for z in theirs:
+        assert np.min(np.abs(mine - z)) < 1e-8
+    d = kalman_design(REC.sensors, EstimatorSettings("kalman"), ts, DEFAULT, None)
+    lqg = input_loop(InputLoopSetup(REC.gains, ts, DEFAULT, None, 0, "kalman", REC.sensors, EstimatorSettings("kalman"),
+                                    d.gain, lqr=lqr), None)
+    expected = np.concatenate([mine, d.poles[np.abs(d.poles) > 1e-9]])
+    got = _nonzero_eigs(lqg.A)
+    assert got.size == expected.size
+    for z in expected:
+        assert np.min(np.abs(got - z)) < 1e-7
+    with pytest.raises(ValueError, match="does not fit the robot") as err:
+        InputLoopSetup(REC.gains, ts, REAL_PARAMS, REAL_MOTOR, lqr=lqr)
+    assert "\n" not in str(err.value)

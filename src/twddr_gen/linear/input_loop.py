@@ -18,11 +18,13 @@ time :math:`T_s` (``python-control`` systems with ``dt = T_s`` joined by
   compensation included) or the ``kalman`` filter exactly as
   :class:`~twddr_gen.controllers.estimators.SteadyKalman` runs it (predicting with the
   commands it applied);
-* **cascade**: the three discrete PIDs exactly as they run
-  (:func:`.pid.sampled_pid`; the velocity loop closed, set points zero), ``tau_L = (u -
-  phi)/2``, ``tau_R = (u + phi)/2``; the limits are not in a linear model;
-* **motor driver** (a motor-driven robot): ``V = R_a tau / (n_g K_t) + K_b n_g w``, ``w`` the
-  encoders' rate (the true one without an estimator);
+* **controller**: the cascade, its three discrete PIDs exactly as they run (the velocity loop
+  closed, set points zero; :func:`.lqr.cascade_controller`), ``tau_L = (u - phi)/2``,
+  ``tau_R = (u + phi)/2``; or the LQR (:func:`.lqr.lqr_controller`, its integrators, on the
+  pitch rate too: with an estimator the gyro's or the Kalman filter's), commanding torques or
+  a motor robot's voltages itself; the limits are not in a linear model;
+* **motor driver** (a motor-driven robot under the cascade): ``V = R_a tau / (n_g K_t) + K_b n_g w``,
+  ``w`` the encoders' rate (the true one without an estimator);
 * **delay**: ``delay_samples`` samples between the command and the plant.
 
 The loop is broken at the plant input in the two channels a balancing robot has: the sum
@@ -54,11 +56,12 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
 from ..config.sensors import EstimatorSettings, SensorSettings
-from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
+from ..controllers.cascade import LoopGains
 from ..controllers.estimators import KalmanGain
+from ..controllers.lqr import LQR_INPUTS, LQRGains
 from ..params import DEFAULT, Motor, Params
 from .estimation import KALMAN_OUTPUTS, measurement_model, measurement_noise, plant_matrices
-from .pid import sampled_pid
+from .lqr import cascade_controller, lqr_controller
 
 __all__ = ["InputLoopSetup", "ChannelMargins", "InputLoopResult", "input_loop", "analyse_input_loop",
            "CHANNELS", "ESTIMATOR_CHOICES"]
@@ -79,7 +82,7 @@ class InputLoopSetup:
     ``at_torque`` (a motor-driven robot): break the loop at the wheel torques the driver is
     asked for instead of at the voltages, the plant then the driven one
     (:func:`twddr_gen.model.driven_linear_matrices`: a perfect back-EMF cancellation), the
-    loop the tuner designs.
+    loop the tuner designs. ``lqr``: the LQR instead of the cascade (``gains`` then unused).
     """
 
     gains: LoopGains
@@ -92,6 +95,7 @@ class InputLoopSetup:
     estimator_settings: EstimatorSettings = EstimatorSettings()
     kalman: KalmanGain | None = None
     at_torque: bool = False
+    lqr: LQRGains | None = None
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATOR_CHOICES:
@@ -101,6 +105,9 @@ class InputLoopSetup:
         if self.at_torque and self.estimator == "kalman":
             raise ValueError("at_torque with the Kalman filter: the firmware's filter predicts with the voltages; "
                              "break a Kalman loop at the plant input (at_torque=False)")
+        if self.lqr is not None and (self.lqr.inputs == "voltage") != (self.motor is not None and not self.at_torque):
+            raise ValueError(f"lqr.inputs = {self.lqr.inputs!r} does not fit the robot; design the LQR for it "
+                             "(python -m twddr_gen.tune --method lqr)")
         if not (isinstance(self.delay_samples, int) and self.delay_samples >= 0):
             raise ValueError(f"delay_samples = {self.delay_samples!r} must be an integer >= 0")
 
@@ -150,25 +157,24 @@ def _plant(setup: InputLoopSetup) -> ct.StateSpace:
     # states: alpha, alpha_dot, v, theta_dot, then the commands held over the sample before
     A = np.block([[Ad, np.zeros((4, 2))], [np.zeros((2, 6))]])
     B = np.vstack([np.hstack([Bd, np.zeros((4, 4))]), np.hstack([np.eye(2), np.zeros((2, 4))])])
-    truth = np.zeros((3, 6))
-    truth[0, 0] = truth[1, 2] = truth[2, 3] = 1.0  # alpha, v, theta_dot
+    truth = np.zeros((4, 6))
+    truth[0, 0] = truth[1, 2] = truth[2, 3] = truth[3, 1] = 1.0  # alpha, v, theta_dot, alpha_dot
     enc = np.hstack([Cm[2:4], np.zeros((2, 2))])  # the encoders' rates without their noise
     C = np.vstack([np.hstack([Cm, Dm]), truth, enc])
-    D = np.vstack([np.hstack([np.zeros((4, 2)), np.eye(4)]), np.zeros((5, 6))])
+    D = np.vstack([np.hstack([np.zeros((4, 2)), np.eye(4)]), np.zeros((6, 6))])
     return ct.ss(A, B, C, D, ts, inputs=["w_L", "w_R", *_NOISE],
-                 outputs=[*_Y, "true_alpha", "true_v", "true_theta_dot", "true_enc_L", "true_enc_R"], name="plant")
+                 outputs=[*_Y, "true_alpha", "true_v", "true_theta_dot", "true_alpha_dot", "true_enc_L",
+                          "true_enc_R"], name="plant")
 
 
 def _estimator(setup: InputLoopSetup) -> ct.StateSpace:
     ts = setup.sample_time_s
     p = setup.params
-    outs = ["alpha_hat", "v_hat", "theta_dot_hat", "enc_L", "enc_R"]
+    # what the controller reads (the contract's state names) and the encoders' rates (for a driver)
+    outs = ["alpha", "v", "theta_dot", "alpha_dot", "enc_L", "enc_R"]
     if setup.estimator == "none":
-        D = np.zeros((5, 5))
-        for i in range(5):
-            D[i, i] = 1.0
-        return ct.ss(np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((5, 0)), D, ts,
-                     inputs=["true_alpha", "true_v", "true_theta_dot", "true_enc_L", "true_enc_R"],
+        return ct.ss(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((6, 0)), np.eye(6), ts,
+                     inputs=["true_alpha", "true_v", "true_theta_dot", "true_alpha_dot", "true_enc_L", "true_enc_R"],
                      outputs=outs, name="estimator")
     if setup.estimator == "complementary":
         es = setup.estimator_settings
@@ -189,8 +195,8 @@ def _estimator(setup: InputLoopSetup) -> ct.StateSpace:
         vlp_y = beta * v_row
         A = np.vstack([alpha_s, vlp_s])
         B = np.vstack([alpha_y, vlp_y])
-        C = np.vstack([alpha_s, np.zeros((4, 2))])
-        D = np.vstack([alpha_y, v_row, w_row, [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        C = np.vstack([alpha_s, np.zeros((5, 2))])
+        D = np.vstack([alpha_y, v_row, w_row, [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         return ct.ss(A, B, C, D, ts, inputs=list(_Y), outputs=outs, name="estimator")
     kf = setup.kalman
     assert kf is not None
@@ -205,30 +211,31 @@ def _estimator(setup: InputLoopSetup) -> ct.StateSpace:
     M = np.eye(n) - Lk @ Ck
     post_s = np.hstack([M, -Lk @ Dk])  # x_{k|k} over the states
     post_y = Lk  # over y
-    rows = [kf.states.index(s) for s in ("alpha", "v", "theta_dot")]
+    rows = [kf.states.index(s) for s in ("alpha", "v", "theta_dot", "alpha_dot")]
     A = np.vstack([np.hstack([Ak @ post_s[:, :n], Ak @ post_s[:, n:]]), np.zeros((2, n + 2))])
     B = np.vstack([np.hstack([Ak @ post_y, Bk]), np.hstack([np.zeros((2, 4)), np.eye(2)])])
     C = np.vstack([post_s[rows], np.zeros((2, n + 2))])
-    D = np.vstack([np.hstack([post_y[rows], np.zeros((3, 2))]),
+    D = np.vstack([np.hstack([post_y[rows], np.zeros((4, 2))]),
                    np.hstack([np.eye(4)[2:4], np.zeros((2, 2))])])
     return ct.ss(A, B, C, D, ts, inputs=[*_Y, "a_L", "a_R"], outputs=outs, name="estimator")
 
 
-def _cascade(setup: InputLoopSetup) -> list[ct.StateSpace]:
-    ts, g = setup.sample_time_s, setup.gains
-    vel = sampled_pid(g.velocity, ts, VELOCITY_SIGN, "v_sp", "v_hat", "alpha_ref", "velocity_pid")
-    pitch = sampled_pid(g.pitch, ts, PITCH_SIGN, "alpha_ref", "alpha_hat", "u", "pitch_pid")
-    yaw = sampled_pid(g.yaw_rate, ts, YAW_RATE_SIGN, "theta_dot_sp", "theta_dot_hat", "phi", "yaw_pid")
-    share = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[0.5, -0.5], [0.5, 0.5]]), ts,
-                  inputs=["u", "phi"], outputs=["tau_L", "tau_R"], name="share")
+def _controller(setup: InputLoopSetup) -> list[ct.StateSpace]:
+    """The controller (the cascade or the LQR) and its zero set points."""
+    ts = setup.sample_time_s
+    ctrl = cascade_controller(setup.gains, ts) if setup.lqr is None else lqr_controller(setup.lqr)
     zero = ct.ss(np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((2, 0)), np.zeros((2, 0)), ts,
                  inputs=[], outputs=["v_sp", "theta_dot_sp"], name="set_points")
-    return [vel, pitch, yaw, share, zero]
+    return [ctrl, zero]
 
 
 def _driver(setup: InputLoopSetup) -> ct.StateSpace:
     ts = setup.sample_time_s
     m = setup.motor
+    if setup.lqr is not None:  # the LQR commands the plant's own inputs
+        names = list(LQR_INPUTS[setup.lqr.inputs])
+        return ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.eye(2), ts,
+                     inputs=names, outputs=["c_L", "c_R"], name="driver")
     if m is None or setup.at_torque:
         D = np.hstack([np.eye(2), np.zeros((2, 2))])
     else:
@@ -262,7 +269,7 @@ def input_loop(setup: InputLoopSetup, broken: str | None) -> ct.StateSpace:
     the closed loop, inputs the four sensor noises, outputs the commands ``a_L, a_R`` and
     their sum and difference ``a_u, a_phi``."""
     ts = setup.sample_time_s
-    blocks = [_plant(setup), _estimator(setup), *_cascade(setup), _driver(setup), _delay(setup)]
+    blocks = [_plant(setup), _estimator(setup), *_controller(setup), _driver(setup), _delay(setup)]
     to_plant = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[0.5, -0.5], [0.5, 0.5]]), ts,
                      inputs=["w_u", "w_phi"], outputs=["w_L", "w_R"], name="to_plant")
     from_ctrl = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[1.0, 1.0], [-1.0, 1.0]]), ts,

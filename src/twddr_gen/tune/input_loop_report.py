@@ -9,6 +9,7 @@ from typing import Sequence
 from ..config.sensors import EstimatorSettings
 from ..config.settings import SimSettings
 from ..controllers.cascade import LoopGains
+from ..controllers.lqr import LQRGains
 from ..linear.estimation import KALMAN_OUTPUTS, kalman_design
 from ..linear.input_loop import CHANNELS, InputLoopResult, InputLoopSetup, analyse_input_loop
 from ..params import Motor, Params
@@ -20,13 +21,14 @@ _SENSOR_NAMES = {"gyro_y": "gyro", "accel_x": "accelerometer", "wheel_rate_L": "
                  "wheel_rate_R": "right encoder"}
 
 
-def input_loop_rows(gains: LoopGains, settings: SimSettings, params: Params, motor: Motor | None = None
-                    ) -> list[tuple[str, InputLoopResult]]:
+def input_loop_rows(gains: LoopGains, settings: SimSettings, params: Params, motor: Motor | None = None,
+                    lqr: LQRGains | None = None) -> list[tuple[str, InputLoopResult]]:
     """The configurations the section shows, each analysed: exact states without delay (the
     design's own loop; for a motor-driven robot also broken at the torques the driver is asked
     for, the loop the tuner designs), exact states with the profile's delay (one sample where it has none),
     and with that delay each estimator on the profile's sensors (the Kalman filter designed
-    from the profile's estimator settings)."""
+    from the profile's estimator settings). ``lqr``: the LQR instead of the cascade (LQG where
+    it reads the Kalman filter)."""
     ts = settings.sample_time_s
     delay = settings.delay_samples or 1
     es = settings.estimator
@@ -34,7 +36,7 @@ def input_loop_rows(gains: LoopGains, settings: SimSettings, params: Params, mot
         "kalman", process_force_N=es.process_force_N, process_torque_Nm=es.process_torque_Nm,
         process_wheel_torque_Nm=es.process_wheel_torque_Nm), ts, params, motor).gain
     rows = []
-    if motor is not None:
+    if motor is not None and lqr is None:
         rows.append(("exact states, no delay, broken at the torques the driver is asked for (the tuner's loop)",
                      analyse_input_loop(InputLoopSetup(gains, ts, params, motor, 0, "none", settings.sensors, es,
                                                        at_torque=True))))
@@ -43,7 +45,7 @@ def input_loop_rows(gains: LoopGains, settings: SimSettings, params: Params, mot
                           (f"complementary filter, {delay} sample delay", delay, "complementary"),
                           (f"Kalman filter, {delay} sample delay", delay, "kalman")):
         setup = InputLoopSetup(gains, ts, params, motor, d, est, settings.sensors, es,
-                               kalman if est == "kalman" else None)
+                               kalman if est == "kalman" else None, lqr=lqr)
         rows.append((label + (" (the profile's)" if est == es.kind and d == settings.delay_samples else ""),
                      analyse_input_loop(setup)))
     return rows
@@ -69,17 +71,23 @@ def _row(label: str, r: InputLoopResult) -> str:
 
 
 def input_loop_section(gains: LoopGains, settings: SimSettings, params: Params, motor: Motor | None = None,
-                       rows: Sequence[tuple[str, InputLoopResult]] | None = None) -> Section:
+                       rows: Sequence[tuple[str, InputLoopResult]] | None = None,
+                       lqr: LQRGains | None = None) -> Section:
     """The section (module docstring): margins per channel, the closed loop's spectral radius,
-    and the command noise each sensor causes."""
-    rows = list(rows) if rows is not None else input_loop_rows(gains, settings, params, motor)
+    and the command noise each sensor causes; of the cascade with ``gains``, or of the LQR
+    ``lqr``."""
+    rows = list(rows) if rows is not None else input_loop_rows(gains, settings, params, motor, lqr)
     unit = rows[-1][1].unit
     what = "voltages" if motor is not None else "torques"
+    if lqr is not None:
+        what = "voltages" if lqr.inputs == "voltage" else "torques"
     lines = [
-        "The designed gains as the firmware runs them: one discrete-time linear model at the sample time "
+        ("The LQR" if lqr is not None else "The designed gains")
+        + " as the firmware runs them: one discrete-time linear model at the sample time "
         f"({settings.sample_time_s * 1e3:g} ms) of the zero-order-hold plant, the sensors' linear model, the "
         "estimator, the three PIDs exactly as they run, "
-        + ("the motor driver (inverted motor law with the encoders' back-EMF), " if motor is not None else "")
+        + ("the motor driver (inverted motor law with the encoders' back-EMF), " if motor is not None and lqr is None
+           else "")
         + "and the computation delay (`twddr_gen.linear.input_loop`). The loop is broken at the plant input "
         f"(the wheel {what}) in the balance channel (the sum of the two wheels' commands) and in the yaw "
         "channel (their difference), the other closed; gain margins up / down in dB, the smallest phase "
@@ -103,4 +111,7 @@ def input_loop_section(gains: LoopGains, settings: SimSettings, params: Params, 
             n = r.noise[sensor]
             lines.append(f"| {label} | {_SENSOR_NAMES.get(sensor, 'all together')} | {_n(n['balance'])} | "
                          f"{_n(n['yaw'])} | {_n(n['wheel'])} |")
-    return Section("At the plant input: delay, estimators and command noise", "\n".join(lines) + "\n")
+    title = "At the plant input: delay, estimators and command noise"
+    if lqr is not None:
+        title += " (the LQR; on the Kalman filter: LQG)"
+    return Section(title, "\n".join(lines) + "\n")

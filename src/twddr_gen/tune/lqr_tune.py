@@ -39,6 +39,7 @@ from ..model import model_id
 from ..params import Motor, Params
 from ..sim.metrics import compute_metrics
 from ..sim.scenarios import build_scenario, run_scenario
+from .input_loop_report import input_loop_section
 
 __all__ = ["LQRTuneResult", "run_lqr_tune", "write_lqr_outputs", "NONLINEAR_CHECKS"]
 
@@ -235,6 +236,8 @@ def write_lqr_outputs(r: LQRTuneResult, out_dir: str | Path, command: str, profi
                       ) -> Path:
     """Write ``lqr.json``, ``gains.toml``, ``report.md``, ``lqr_steps.png`` (and ``profile.toml``), all or nothing."""
     out_dir = Path(out_dir)
+    # the LQR as the firmware runs it: with the delay, each estimator (LQG on the Kalman filter)
+    plant_input = input_loop_section(r.settings.gains, r.settings, r.params, r.motor, lqr=r.design.gains)
     comment = (f"Designed by `{command}` for {r.params_source}; Bryson limits in [lqr.limits], input limit "
                f"{r.design.input_max:g} {r.design.input_unit}.")
     with output_folder(out_dir) as tmp:
@@ -248,6 +251,7 @@ def write_lqr_outputs(r: LQRTuneResult, out_dir: str | Path, command: str, profi
             f"Command: `{command}`. Model {model_id()}. Wall time {r.seconds:.1f} s.", "",
             "## LQR beside the PID cascade", "",
             lqr_report_section(r),
-            "![steps](lqr_steps.png)", ""])
+            "![steps](lqr_steps.png)", "",
+            f"## {plant_input.title}", "", plant_input.body])
         (tmp / "report.md").write_text(text, encoding="utf-8")
     return out_dir
