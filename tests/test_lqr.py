@@ -281,3 +281,15 @@ def test_lqr_runs_on_the_kalman_estimate():
     assert not traj.fell, traj.message
     assert np.all(np.isfinite(traj.extras["alpha_dot_hat"]))
     assert np.max(np.abs(traj["alpha"])) < 0.3
+
+
+def test_the_report_shows_the_loop_at_the_plant_input_with_and_without_the_estimator(tuned):
+    """Issue 13 item 3: the LQR report's section on the loop at the plant input has a row for
+    exact states and for each estimator (the Kalman filter's is LQG), and its Bode plot."""
+    out, _ = tuned
+    text = (out / "report.md").read_text()
+    assert "## At the plant input: delay, estimators and command noise (the LQR; on the Kalman filter: LQG)" in text
+    section = text.split("(the LQR; on the Kalman filter: LQG)")[1]
+    for label in ("exact states, no delay", "complementary filter, 1 sample delay", "Kalman filter, 1 sample delay"):
+        assert f"| {label}" in section, label
+    assert (out / "lqr_loop_at_input.png").stat().st_size > 10_000

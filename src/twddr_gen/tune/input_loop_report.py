@@ -4,18 +4,24 @@ delay, each estimator and the sensors' noise (:mod:`twddr_gen.linear.input_loop`
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Sequence
+
+import control as ct
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from ..config.sensors import EstimatorSettings
 from ..config.settings import SimSettings
 from ..controllers.cascade import LoopGains
 from ..controllers.lqr import LQRGains
 from ..linear.estimation import KALMAN_OUTPUTS, kalman_design
-from ..linear.input_loop import CHANNELS, InputLoopResult, InputLoopSetup, analyse_input_loop
+from ..linear.input_loop import CHANNELS, InputLoopResult, InputLoopSetup, analyse_input_loop, input_loop
 from ..params import Motor, Params
 from .report import Section
 
-__all__ = ["input_loop_rows", "input_loop_section"]
+__all__ = ["input_loop_rows", "input_loop_section", "plot_input_loops"]
 
 _SENSOR_NAMES = {"gyro_y": "gyro", "accel_x": "accelerometer", "wheel_rate_L": "left encoder",
                  "wheel_rate_R": "right encoder"}
@@ -115,3 +121,33 @@ def input_loop_section(gains: LoopGains, settings: SimSettings, params: Params, 
     if lqr is not None:
         title += " (the LQR; on the Kalman filter: LQG)"
     return Section(title, "\n".join(lines) + "\n")
+
+
+def plot_input_loops(rows: Sequence[tuple[str, InputLoopResult]], path: str | Path, title: str = "") -> Path:
+    """The loop transfer ``L`` at the plant input in the balance channel of each configuration of
+    ``rows`` (:func:`input_loop_rows`): magnitude [dB] and phase [deg] against frequency [rad/s]
+    up to Nyquist, as PNG at ``path``."""
+    path = Path(path)
+    fig = Figure(figsize=(8, 6.5))
+    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    for label, r in rows:
+        G = input_loop(r.setup, "balance")
+        ts = float(G.dt)
+        w = np.logspace(-2.0, math.log10(math.pi / ts), 800)
+        L = np.asarray(ct.frequency_response(-G, w).complex, dtype=complex).reshape(-1)
+        ax_m.semilogx(w, 20.0 * np.log10(np.abs(L)), lw=1.0, label=label)
+        ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(L))), lw=1.0)
+    ax_m.axhline(0.0, color="k", lw=0.6)
+    for k in range(-4, 3):
+        ax_p.axhline(-180.0 + 360.0 * k, color="k", lw=0.4, ls=":")
+    ax_m.set_ylabel("|L| [dB]")
+    ax_p.set_ylabel("phase of L [deg]")
+    ax_p.set_xlabel("frequency [rad/s]")
+    ax_m.legend(loc="best", fontsize=7)
+    for a in (ax_m, ax_p):
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title or "loop at the plant input, balance channel", fontsize=10)
+    fig.tight_layout()
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path

@@ -39,7 +39,7 @@ from ..model import model_id
 from ..params import Motor, Params
 from ..sim.metrics import compute_metrics
 from ..sim.scenarios import build_scenario, run_scenario
-from .input_loop_report import input_loop_section
+from .input_loop_report import input_loop_rows, input_loop_section, plot_input_loops
 
 __all__ = ["LQRTuneResult", "run_lqr_tune", "write_lqr_outputs", "NONLINEAR_CHECKS"]
 
@@ -234,10 +234,12 @@ def _plot_steps(r: LQRTuneResult, path: Path) -> None:
 
 def write_lqr_outputs(r: LQRTuneResult, out_dir: str | Path, command: str, profile: Profile | None = None
                       ) -> Path:
-    """Write ``lqr.json``, ``gains.toml``, ``report.md``, ``lqr_steps.png`` (and ``profile.toml``), all or nothing."""
+    """Write ``lqr.json``, ``gains.toml``, ``report.md``, ``lqr_steps.png``, ``lqr_loop_at_input.png``
+    (and ``profile.toml``), all or nothing."""
     out_dir = Path(out_dir)
     # the LQR as the firmware runs it: with the delay, each estimator (LQG on the Kalman filter)
-    plant_input = input_loop_section(r.settings.gains, r.settings, r.params, r.motor, lqr=r.design.gains)
+    rows = input_loop_rows(r.settings.gains, r.settings, r.params, r.motor, lqr=r.design.gains)
+    plant_input = input_loop_section(r.settings.gains, r.settings, r.params, r.motor, rows=rows, lqr=r.design.gains)
     comment = (f"Designed by `{command}` for {r.params_source}; Bryson limits in [lqr.limits], input limit "
                f"{r.design.input_max:g} {r.design.input_unit}.")
     with output_folder(out_dir) as tmp:
@@ -246,12 +248,15 @@ def write_lqr_outputs(r: LQRTuneResult, out_dir: str | Path, command: str, profi
         if profile is not None:
             write_profile(tmp / "profile.toml", profile, comment=comment)
         _plot_steps(r, tmp / "lqr_steps.png")
+        plot_input_loops(rows, tmp / "lqr_loop_at_input.png",
+                         "the LQR at the plant input, balance channel: exact states, delay, estimators")
         text = "\n".join([
             "# LQR design report (twddr-gen)", "",
             f"Command: `{command}`. Model {model_id()}. Wall time {r.seconds:.1f} s.", "",
             "## LQR beside the PID cascade", "",
             lqr_report_section(r),
             "![steps](lqr_steps.png)", "",
-            f"## {plant_input.title}", "", plant_input.body])
+            f"## {plant_input.title}", "", plant_input.body,
+            "![loop at the plant input](lqr_loop_at_input.png)", ""])
         (tmp / "report.md").write_text(text, encoding="utf-8")
     return out_dir
