@@ -143,13 +143,18 @@ def load_gain_file(path: str | Path) -> tuple[LoopGains | None, LQRGains | None]
     return pid, lqr
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_text(path: Path) -> str:
+    """The gain file's text, or a one-line GainsError."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except OSError as exc:
         raise GainsError(f"{path}: cannot read gain file ({exc.strerror}); check the path") from None
     except UnicodeDecodeError:
         raise GainsError(f"{path}: not a UTF-8 text file; give a TOML gain file") from None
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    text = _read_text(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -165,13 +170,7 @@ def load_gains(path: str | Path) -> LoopGains:
         The file is missing or unreadable, not TOML, or invalid (one-line message).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise GainsError(f"{path}: cannot read gain file ({exc.strerror}); check the path") from None
-    except UnicodeDecodeError:
-        raise GainsError(f"{path}: not a UTF-8 text file; give a TOML gain file") from None
-    return _parse(text, str(path))
+    return _parse(_read_text(path), str(path))
 
 
 def _parse(text: str, source: str) -> LoopGains:

@@ -92,7 +92,7 @@ from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
-from .engine import HALF_PI, Trajectory, _fmt_t, _sample, _target_positions, at_supply
+from .engine import HALF_PI, Trajectory, _sample, _target_positions, at_supply, end_message
 from .sensors import SensedLoop
 
 __all__ = [
@@ -606,17 +606,10 @@ def simulate_contact(
         extras.update(sensed.logs(end))
 
     t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
-    fall_time = None
-    if reason in ("fell", "rolled"):
-        fall_time = float(t[end])
-        message = (f"fell at t = {_fmt_t(fall_time)} s (|alpha| > pi/2)" if reason == "fell" else
-                   f"fell at t = {_fmt_t(fall_time)} s (rolled over: |roll| > pi/3)")
+    fall_time, message = end_message("fell" if reason == "rolled" else reason, float(t[end]), n * ts,
+                                     "rolled over: |roll| > pi/3" if reason == "rolled" else "|alpha| > pi/2")
+    if reason == "rolled":
         reason = "fell"
-    elif reason == "non-finite":
-        fall_time = float(t[end])
-        message = f"state not finite after t = {_fmt_t(fall_time)} s; run stopped"
-    else:
-        message = f"upright for the whole {n * ts:g} s"
     sim_s = float(t[-1])
     return Trajectory(
         t=t,

@@ -80,6 +80,7 @@ __all__ = [
     "static_wheel_loads",
     "wheel_slip_ratio",
     "Trajectory",
+    "end_message",
     "simulate",
     "simulate_batch",
     "substeps",
@@ -336,6 +337,23 @@ class Trajectory:
 
 
 # -------------------------------------------------------------------------- engine
+def end_message(reason: str, t_end: float, duration_s: float, fall: str = "|alpha| > pi/2"
+                ) -> tuple[float | None, str]:
+    """``(fall_time_s, message)`` of a run that ended for ``reason`` (``"fell"``, ``"non-finite"`` or
+    ``"completed"``) at ``t_end`` [s]; ``fall`` says what the fall was (the plants' own words)."""
+    if reason == "fell":
+        return t_end, f"fell at t = {_fmt_t(t_end)} s ({fall})"
+    if reason == "non-finite":
+        return t_end, f"state not finite after t = {_fmt_t(t_end)} s; run stopped"
+    return None, f"upright for the whole {duration_s:g} s"
+
+
+def _loads_kind(wheel_loads: Callable[..., Any]) -> str:
+    """How a run's wheel loads were found, for the trajectory (``derived``, ``static`` or the function's name)."""
+    kinds: dict[Callable[..., Any], str] = {static_wheel_loads: "static", derived_wheel_loads: "derived"}
+    return kinds.get(wheel_loads) or str(getattr(wheel_loads, "__name__", "custom"))
+
+
 def _fmt_t(t: float) -> str:
     """A time for messages: 3.41, or 0.002 when below 0.1 s."""
     return f"{t:.2f}" if t >= 0.1 else f"{t:.3g}"
@@ -703,18 +721,9 @@ def simulate(
     wall = time.perf_counter() - t_wall0
 
     t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
-    fall_time = None
-    if reason == "fell":
-        fall_time = float(t[end])
-        message = f"fell at t = {_fmt_t(fall_time)} s (|alpha| > pi/2)"
-    elif reason == "non-finite":
-        fall_time = float(t[end])
-        message = f"state not finite after t = {_fmt_t(fall_time)} s; run stopped"
-    else:
-        message = f"upright for the whole {n * ts:g} s"
+    fall_time, message = end_message(reason, float(t[end]), n * ts)
     sim_s = float(t[-1])
-    kinds: dict[Callable[..., Any], str] = {static_wheel_loads: "static", derived_wheel_loads: "derived"}
-    kind: str = kinds.get(wheel_loads) or str(getattr(wheel_loads, "__name__", "custom"))
+    kind = _loads_kind(wheel_loads)
     return Trajectory(
         t=t,
         states=states,
@@ -875,18 +884,9 @@ def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Mot
         lifted = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
     wall = spent_s + time.perf_counter() - t_wall0
     t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
-    fall_time = None
-    if reason == "fell":
-        fall_time = float(t[end])
-        message = f"fell at t = {_fmt_t(fall_time)} s (|alpha| > pi/2)"
-    elif reason == "non-finite":
-        fall_time = float(t[end])
-        message = f"state not finite after t = {_fmt_t(fall_time)} s; run stopped"
-    else:
-        message = f"upright for the whole {n * ts:g} s"
+    fall_time, message = end_message(reason, float(t[end]), n * ts)
     sim_s = float(t[-1])
-    kinds: dict[Callable[..., Any], str] = {static_wheel_loads: "static", derived_wheel_loads: "derived"}
-    kind: str = kinds.get(wheel_loads) or str(getattr(wheel_loads, "__name__", "custom"))
+    kind = _loads_kind(wheel_loads)
     return Trajectory(
         t=t, states=states, inputs=inputs, v_sp=a["v_sp"][:end], theta_dot_sp=a["theta_dot_sp"][:end],
         theta_des=a["theta_des"][:end], alpha_ref=a["alpha_ref"][:end],
