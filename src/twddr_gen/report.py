@@ -78,44 +78,34 @@ def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool 
     """
     out = Path(out_dir)
     dest = out if write_dir is None else Path(write_dir)
-    results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]] = {}
-    for name in PROFILES:
-        prof = load_profile(name)
-        mj = out / name / "metrics.json"
-        if reuse and mj.is_file():
-            entries = json.loads(mj.read_text(encoding="utf-8"))
-            # the reused folder is carried into the new DIR by output_folder(keep_others=True)
-        else:
-            with contextlib.ExitStack() as stack:
-                log = stack.enter_context(open(os.devnull, "w")) if quiet else sys.stdout
-                if not quiet:
-                    print(f"profile {name}:", flush=True)
-                robot_params, robot_motor, source = params, motor, "the parameters given"
-                robot = profile_robot(prof) if params is None else None
-                if robot is not None:
-                    robot_params, robot_motor, _ = load_robot(robot)
-                    source = f"{prof.robot} (the profile's robot)"
-                kw: dict[str, Any] = {} if robot_params is None and robot_motor is None else {
-                    "params_source": source, "motor": robot_motor}
-                entries = run_experiments(list(SCENARIO_IDS), dest / name, prof.settings, robot_params,
-                                          gains_source=f"profile {name}", log=log, profile_name=name, **kw)
-        results[name] = (prof, entries)
-    # the recommended profile once more, with its LQR in place of the cascade (issue 13)
-    prof = load_profile("recommended")
-    prof = prof.replace_settings(controller="lqr")
-    mj = out / LQR_RUN / "metrics.json"
-    if reuse and mj.is_file():
-        entries = json.loads(mj.read_text(encoding="utf-8"))
-    else:
+
+    def run_or_read(folder: str, prof: Profile, label: str, gains_source: str, profile_name: str,
+                    ) -> dict[str, dict[str, Any]]:
+        mj = out / folder / "metrics.json"
+        if reuse and mj.is_file():  # the reused folder is carried into the new DIR by output_folder(keep_others=True)
+            return dict(json.loads(mj.read_text(encoding="utf-8")))
         with contextlib.ExitStack() as stack:
             log = stack.enter_context(open(os.devnull, "w")) if quiet else sys.stdout
             if not quiet:
-                print("profile recommended with its LQR:", flush=True)
-            kw = {} if params is None and motor is None else {"params_source": "the parameters given", "motor": motor}
-            entries = run_experiments(list(SCENARIO_IDS), dest / LQR_RUN, prof.settings, params,
-                                      gains_source="profile recommended's [lqr] (the LQR)", log=log,
-                                      profile_name="recommended (LQR)", **kw)
-    results[LQR_RUN] = (prof, entries)
+                print(f"{label}:", flush=True)
+            robot_params, robot_motor, source = params, motor, "the parameters given"
+            robot = profile_robot(prof) if params is None else None
+            if robot is not None:
+                robot_params, robot_motor, _ = load_robot(robot)
+                source = f"{prof.robot} (the profile's robot)"
+            kw: dict[str, Any] = {} if robot_params is None and robot_motor is None else {
+                "params_source": source, "motor": robot_motor}
+            return run_experiments(list(SCENARIO_IDS), dest / folder, prof.settings, robot_params,
+                                   gains_source=gains_source, log=log, profile_name=profile_name, **kw)
+
+    results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]] = {}
+    for name in PROFILES:
+        prof = load_profile(name)
+        results[name] = (prof, run_or_read(name, prof, f"profile {name}", f"profile {name}", name))
+    # the recommended profile once more, with its LQR in place of the cascade (issue 13)
+    prof = load_profile("recommended").replace_settings(controller="lqr")
+    results[LQR_RUN] = (prof, run_or_read(LQR_RUN, prof, "profile recommended with its LQR",
+                                          "profile recommended's [lqr] (the LQR)", "recommended (LQR)"))
     return results
 
 
