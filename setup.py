@@ -6,14 +6,16 @@ the simulator's fast path. ``twddr_gen._twddr_c_float``: the same with the contr
 ``float`` (``-DTWDDR_FLOAT``; the plant stays double), to state the float build's error. Both
 are optional: where no C compiler exists the build goes on without them and the runtime falls
 back to the Python loop over the generated NumPy/math code (slower, same trajectory).
-``-ffp-contract=off``: no fused multiply-add, so the C arithmetic is the Python reference's.
+``-ffp-contract=off``: no fused multiply-add, so the C arithmetic is the Python reference's;
+``-O3 -fno-math-errno`` (unrolled RK4 loops, ``sqrt`` inline; nothing of ``-ffast-math``: IEEE
+arithmetic and libm's functions unchanged) for the loop's speed (README, "Measured figures").
 """
 
 from setuptools import Extension, setup
 
 SOURCES = ["generated/twddr_model.c", "src/twddr_gen/csrc/twddr_control.c", "src/twddr_gen/csrc/twddr_loop.c"]
 INCLUDE = ["generated", "src/twddr_gen/csrc"]
-FLAGS = ["-std=c99", "-O2", "-ffp-contract=off"]
+FLAGS = ["-std=c99", "-O3", "-fno-math-errno", "-ffp-contract=off"]
 
 setup(
     ext_modules=[

@@ -56,7 +56,7 @@ def build(out_dir):
         files["__init__.py"] = "\n".join("# " + ln for ln in banner_lines(
             "The generated model of twddr-gen (shipped inside the package as twddr_gen.generated).")) + "\n"
         files["twddr_model.py"] = numpy_module.render(fns)
-        files["twddr_model.h"], files["twddr_model.c"] = c_module.render(fns)
+        files["twddr_model.h"], files["twddr_model.c"] = c_module.render(fns, spec.prepared())
         files["statespace_default.json"] = statespace.render(A, B)
         files["EQUATIONS.md"] = equations_md.render()
         files[mujoco_model.FILE] = mujoco_model.render()

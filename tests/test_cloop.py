@@ -41,12 +41,19 @@ pytestmark = pytest.mark.skipif(cloop.library() is None or model.c_library() is 
 
 #: Relative tolerance per column, and the floor of the scale (in the column's unit).
 RTOL, FLOOR = 1e-9, 1e-6
+#: The ground forces, loads and slip ratios: the C loop's come from its RK4 step's first stage
+#: (``twddr_reactions_k``, the multipliers in the accelerations), the Python loop's from NumPy's
+#: ``constraint_forces``/``wheel_loads`` (accelerations substituted): one quantity by two formulas,
+#: equal to rounding (a force that is zero on the straight comes out 0 in one and 5e-14 N in the
+#: other), so their scale is floored at 1 mN (and 1e-3 of the ratio) and shared by the columns
+#: (a diverging run's 3e9 N tractions leave its lateral force of 0.4 N a 1e-7 N rounding).
+FORCE_FLOOR = {"ground_forces": 1e-3, "wheel_loads": 1e-3, "traction_over_load": 1e-3}
 ARRAYS = ("t", "states", "inputs", "v_sp", "theta_dot_sp", "theta_des", "alpha_ref", "u", "phi",
           "ground_forces", "wheel_loads", "traction_over_load")
 FLAGS = ("saturated", "slipped", "lifted")
 
 
-def _close(name: str, got: np.ndarray, ref: np.ndarray) -> None:
+def _close(name: str, got: np.ndarray, ref: np.ndarray, floor: float = FLOOR, shared: bool = False) -> None:
     got, ref = np.asarray(got, dtype=float), np.asarray(ref, dtype=float)
     assert got.shape == ref.shape, f"{name}: shape {got.shape} != {ref.shape}"
     if ref.size == 0:
@@ -55,7 +62,7 @@ def _close(name: str, got: np.ndarray, ref: np.ndarray) -> None:
     np.testing.assert_array_equal(np.isinf(got), np.isinf(ref), err_msg=name)
     ok = np.isfinite(ref)
     g2, r2 = np.where(ok, got, 0.0).reshape(len(ref), -1), np.where(ok, ref, 0.0).reshape(len(ref), -1)
-    scale = np.maximum(np.abs(r2).max(axis=0), FLOOR)
+    scale = np.maximum(np.abs(r2).max(axis=None if shared else 0), floor)
     err = (np.abs(g2 - r2) / scale).max()
     assert err <= RTOL, f"{name}: relative error {err:.2e} > {RTOL:g}"
 
@@ -74,7 +81,7 @@ def _assert_same(c, py) -> None:
     assert c.path == "c-loop" and py.path == "c"
     assert (c.end_reason, c.message, c.fell, c.fall_time_s) == (py.end_reason, py.message, py.fell, py.fall_time_s)
     for name in ARRAYS:
-        _close(name, getattr(c, name), getattr(py, name))
+        _close(name, getattr(c, name), getattr(py, name), FORCE_FLOOR.get(name, FLOOR), name in FORCE_FLOOR)
     for name in FLAGS:
         np.testing.assert_array_equal(getattr(c, name), getattr(py, name), err_msg=name)
     assert sorted(c.extras) == sorted(py.extras)

@@ -136,3 +136,103 @@ def test_c_imu_readings(lib):
         x, xd = rng.uniform(-2, 2, 7), rng.uniform(-5, 5, 7)
         h = np.array([rng.uniform(0.0, 0.5)])
         assert _rel(_call(lib, "imu_readings", 6, x, xd, p, h), gm.imu_readings(x, xd, p, h)) < 1e-12
+
+
+# ------------------------------------------- the prepared per-step functions (_k)
+def _trig(x):
+    """sin, cos of alpha and theta of a state, by libm (Python's math is the C library's)."""
+    import math
+    return np.array([math.sin(x[3]), math.cos(x[3]), math.sin(x[2]), math.cos(x[2])])
+
+
+def _nk(lib, prefix):
+    """The constants count: twddr_<prefix>constants fills exactly that many (a canary after it)."""
+    text = (GENERATED / "twddr_model.h").read_text()
+    token = f"#define TWDDR_{prefix.upper()}NK "
+    return int(text.split(token, 1)[1].split()[0])
+
+
+def _constants(lib, prefix, *groups):
+    n = _nk(lib, prefix)
+    k = np.full(n + 1, 12345.0)
+    arrs = [np.ascontiguousarray(g, dtype=float) for g in groups]
+    getattr(lib, f"twddr_{prefix}constants")(*[_ptr(a) for a in arrs], _ptr(k))
+    assert k[n] == 12345.0, "twddr_constants wrote past TWDDR_NK"
+    assert np.isfinite(k[:n]).all()
+    return np.ascontiguousarray(k[:n])
+
+
+def _random_case(rng):
+    x = rng.uniform([-5, -5, -4, -1.4, -4, -4, -4], [5, 5, 4, 1.4, 4, 4, 4])
+    p = DEFAULT.as_array() * rng.uniform(0.3, 3, 12)
+    p[6] = min(p[6], 0.9 * (p[4] + p[5]))
+    mv = model.motor_vector() * rng.uniform(0.5, 2, 6)
+    return x, rng.uniform(-10, 10, 4), p, mv
+
+
+def test_prepared_rhs_and_reactions_equal_the_plain_functions(lib):
+    """twddr_rhs_k / twddr_reactions_k (constants hoisted, sines given, the reactions from the
+    accelerations) equal NumPy's rhs, constraint_forces and wheel_loads, torque and motor model,
+    at 500 random states, inputs and robots: 1e-12 relative (norm-wise per output vector)."""
+    rng = np.random.default_rng(21)
+    gm = model.generated_module()
+    worst = {}
+    for _ in range(500):
+        x, u, p, mv = _random_case(rng)
+        t = _trig(x)
+        for prefix, plain, extra in (("", (x, u, p), ()), ("motor_", (x, u, p, mv), (mv,))):
+            k = _constants(lib, prefix, p, *extra)
+            rhs = getattr(gm, f"{prefix}rhs")(*plain)
+            ref = np.r_[getattr(gm, f"{prefix}constraint_forces")(*plain), getattr(gm, f"{prefix}wheel_loads")(*plain)]
+            got_rhs = _call(lib, f"{prefix}rhs_k", 7, x, t, u, k)
+            got_r = _call(lib, f"{prefix}reactions_k", 5, x, t, rhs[4:], u, k)
+            for name, got, want in (("rhs", got_rhs, rhs), ("reactions", got_r, ref)):
+                key = prefix + name
+                worst[key] = max(worst.get(key, 0.0), _rel(got, want))
+    assert all(w < 1e-12 for w in worst.values()), worst
+
+
+@pytest.mark.parametrize("rate", [0.5, 30.0])
+@pytest.mark.parametrize("prefix", ["", "motor_"])
+def test_prepared_rk4_equals_the_python_rk4_and_carries_libm_sines(lib, prefix, rate):
+    """twddr_<prefix>rk4_step_k (its later stages' sines turned from the first) equals the RK4 in
+    Python over the NumPy rhs to 1e-12 relative after 50 steps, at pitch and yaw rates whose stage
+    angle steps lie below (0.5 rad/s) and above (30 rad/s) the Taylor branch's 2^-8 rad; the sines
+    it hands on are libm's of the new state exactly; rate0 is the rhs at the start (1e-12)."""
+    x = np.array([0.0, 0.0, 0.2, 0.1, 0.3, rate, -rate])
+    u = np.array([0.4, -0.1, 2.0, 0.3]) if prefix == "" else np.array([3.0, -2.0, 2.0, 0.3])
+    p = DEFAULT.as_array()
+    mv = model.motor_vector()
+    extra = () if prefix == "" else (mv,)
+    k = _constants(lib, prefix, p, *extra)
+    out, trig, rate0 = np.zeros(7), np.ascontiguousarray(_trig(x)), np.zeros(7)
+    fn = getattr(lib, f"twddr_{prefix}rk4_step_k")
+    fn.argtypes = [DP, DP, DP, ctypes.c_double, ctypes.c_int, DP, DP, DP]
+    fn.restype = None
+    xs = np.ascontiguousarray(x)
+    fn(_ptr(xs), _ptr(np.ascontiguousarray(u)), _ptr(k), 1e-3, 50, _ptr(out), _ptr(trig), _ptr(rate0))
+    if prefix == "":
+        ref = model.rk4_step(x, u, h=1e-3, n_steps=50, use_c=False)
+        ref_rate = model.generated_module().rhs(x, u, p)
+    else:
+        ref = model.motor_rk4_step(x, u, None, None, 1e-3, 50, use_c=False)
+        ref_rate = model.generated_module().motor_rhs(x, u, p, mv)
+    assert _rel(out, ref) < 1e-12
+    np.testing.assert_array_equal(trig, _trig(out))
+    assert _rel(rate0, ref_rate) < 1e-12
+
+
+def test_turn_gives_sin_and_cos_of_the_turned_angle_to_rounding(lib):
+    """twddr_turn (the RK4 stages' sines): sin and cos of angle + delta within 6e-16 (under 3 ulp
+    of 1) of libm's, for 20000 random angles and deltas on both sides of the Taylor branch's
+    2^-8 rad. A wrong series coefficient shows here (at 1e-15) before it shows in a trajectory."""
+    import math
+    rng = np.random.default_rng(5)
+    lib.twddr_turn.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_double, DP, DP]
+    lib.twddr_turn.restype = None
+    so, co = ctypes.c_double(), ctypes.c_double()
+    worst = 0.0
+    for a, dlt in zip(rng.uniform(-4, 4, 20000), rng.uniform(-1, 1, 20000) * rng.choice([2.0**-8, 0.05], 20000)):
+        lib.twddr_turn(math.sin(a), math.cos(a), dlt, ctypes.byref(so), ctypes.byref(co))
+        worst = max(worst, abs(so.value - math.sin(a + dlt)), abs(co.value - math.cos(a + dlt)))
+    assert worst < 6e-16, worst

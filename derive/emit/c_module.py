@@ -2,7 +2,11 @@
 
 No allocation, no globals; every array argument is documented index by index in the
 header. Besides the model functions, the C file carries a fixed-step RK4 integrator
-(``twddr_rk4_step``) so that a simulator can take a whole control period in one call.
+(``twddr_rk4_step``) so that a simulator can take a whole control period in one call, and
+the per-step functions with their parameter-only constants computed once per run
+(:class:`derive.emit.spec.Prepared`: ``twddr_constants``, ``twddr_rhs_k``,
+``twddr_reactions_k``, ``twddr_rk4_step_k`` and their ``motor_`` twins), which the RK4 steps
+use.
 """
 
 import sympy as sp
@@ -13,12 +17,37 @@ from twddr_gen.params import MOTOR_NAMES, PARAM_NAMES
 
 from ..symbols import INPUT_NAMES, MOTOR_INPUT_NAMES, STATE_NAMES
 from .common import banner_lines, cse_block, inputs_sha256, used_symbols
+from .hoist import Hoister, early_reciprocals
 
 _EXPAND_POW = create_expand_pow_optimization(3)
 
 
 class _Printer(C99CodePrinter):
     """C99 printer; integer powers up to 3 become products (see ``_EXPAND_POW``)."""
+
+
+class _TreePrinter(_Printer):
+    """The printer of the prepared functions: a sum of n terms as a balanced tree of additions,
+    depth log2(n) instead of n - 1 (C adds left to right; without -ffast-math the compiler may
+    not reassociate), so that a term that arrives late (the stage's pitch rate) waits for few
+    additions. Rounding differs from the plain functions' by the order only."""
+
+    def _print_Add(self, expr, order=None):
+        terms = self._as_ordered_terms(expr, order=order)
+        return self._tree(terms)
+
+    def _term(self, term):
+        text = self._print(term)
+        return f"({text})" if term.is_Add else text
+
+    def _tree(self, terms):
+        if len(terms) == 1:
+            return self._term(terms[0])
+        mid = (len(terms) + 1) // 2
+        left, right = terms[:mid], terms[mid:]
+        if len(right) == 1 and right[0].could_extract_minus_sign():
+            return f"({self._tree(left)} - {self._term(-right[0])})"
+        return f"({self._tree(left)} + {self._tree(right)})"
 
 
 def _c(expr, printer):
@@ -50,9 +79,13 @@ def _header_doc(fn):
     return "\n".join(lines)
 
 
-def _body(fn, printer):
-    block = cse_block(fn.outputs)
-    out = [_signature(fn), "{"]
+def _body(fn, printer, block=None, signature=None, consts=None):
+    """A function's definition; ``block``/``signature`` for a prepared one, whose constants
+    arrive in ``const double k[]`` (``consts``: the names it uses, read from it)."""
+    block = block or cse_block(fn.outputs)
+    out = [signature or _signature(fn), "{"]
+    for sym in consts or ():
+        out.append(f"    const double {sym} = k[{int(sym.name[1:])}];")
     for g in fn.args:
         used = used_symbols(block, g.symbols)
         if not used:
@@ -87,20 +120,13 @@ RK4_DEF = """void twddr_rk4_step(const double state[TWDDR_NX], const double inpu
                     const double p[TWDDR_NP], double h, int n_steps,
                     double state_next[TWDDR_NX])
 {
-    double z[TWDDR_NX], zt[TWDDR_NX], k1[TWDDR_NX], k2[TWDDR_NX], k3[TWDDR_NX], k4[TWDDR_NX];
-    int i, step;
-    for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
-    for (step = 0; step < n_steps; ++step) {
-        twddr_rhs(z, inputs, p, k1);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k1[i];
-        twddr_rhs(zt, inputs, p, k2);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k2[i];
-        twddr_rhs(zt, inputs, p, k3);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + h * k3[i];
-        twddr_rhs(zt, inputs, p, k4);
-        for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
-    for (i = 0; i < TWDDR_NX; ++i) state_next[i] = z[i];
+    double k[TWDDR_NK], trig[4];
+    twddr_constants(p, k);
+    trig[0] = sin(state[3]);
+    trig[1] = cos(state[3]);
+    trig[2] = sin(state[2]);
+    trig[3] = cos(state[2]);
+    twddr_rk4_step_k(state, inputs, k, h, n_steps, state_next, trig, 0);
 }"""
 
 
@@ -114,24 +140,165 @@ MOTOR_RK4_DEF = """void twddr_motor_rk4_step(const double state[TWDDR_NX], const
                           const double p[TWDDR_NP], const double motor[TWDDR_NM], double h,
                           int n_steps, double state_next[TWDDR_NX])
 {
-    double z[TWDDR_NX], zt[TWDDR_NX], k1[TWDDR_NX], k2[TWDDR_NX], k3[TWDDR_NX], k4[TWDDR_NX];
-    int i, step;
-    for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
-    for (step = 0; step < n_steps; ++step) {
-        twddr_motor_rhs(z, inputs, p, motor, k1);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k1[i];
-        twddr_motor_rhs(zt, inputs, p, motor, k2);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k2[i];
-        twddr_motor_rhs(zt, inputs, p, motor, k3);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + h * k3[i];
-        twddr_motor_rhs(zt, inputs, p, motor, k4);
-        for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
-    for (i = 0; i < TWDDR_NX; ++i) state_next[i] = z[i];
+    double k[TWDDR_MOTOR_NK], trig[4];
+    twddr_motor_constants(p, motor, k);
+    trig[0] = sin(state[3]);
+    trig[1] = cos(state[3]);
+    trig[2] = sin(state[2]);
+    trig[3] = cos(state[2]);
+    twddr_motor_rk4_step_k(state, inputs, k, h, n_steps, state_next, trig, 0);
 }"""
 
 
-def render(functions):
+TURN_DECL = """/* sin and cos of (angle + delta) from s = sin(angle), c = cos(angle), for a small delta to
+ * rounding (|delta| <= 2^-8: Taylor series and the angle-addition formulas; above: libm's sin and
+ * cos of delta); the RK4 steps' stage angles. s_out, c_out: sin and cos of angle + delta. */
+void twddr_turn(double s, double c, double delta, double *s_out, double *c_out);"""
+
+TURN_DEF = """/* sin and cos of (angle + delta) from s = sin(angle), c = cos(angle): the angle-addition formulas,
+ * with sin and cos of a small delta (|delta| <= 2^-8) from their Taylor series, whose truncation
+ * (below delta^6/5040 relative for sin, delta^6/720 for cos: 7e-19 and 5e-18) is under the rounding
+ * of the sum, and from libm above that. The RK4 steps turn the stage-1 sines and cosines to each
+ * later stage's angle with it: one libm sincos per angle and step instead of four. */
+void twddr_turn(double s, double c, double delta, double *s_out, double *c_out)
+{
+    double sd, cd;
+    if (fabs(delta) <= 0.00390625) {
+        const double d2 = delta * delta;
+        sd = delta - delta * d2 * ((1.0 / 6.0) - d2 * (1.0 / 120.0));
+        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0));
+    } else {
+        sd = sin(delta);
+        cd = cos(delta);
+    }
+    *s_out = s * cd + c * sd;
+    *c_out = c * cd - s * sd;
+}
+
+/* trig[4] (sin alpha, cos alpha, sin theta, cos theta) of the stage angles alpha + f*rate[3],
+ * theta + f*rate[2] from those of stage 1 (trig1). */
+static void twddr_stage_trig_(const double trig1[4], const double rate[TWDDR_NX], double f, double trig[4])
+{
+    twddr_turn(trig1[0], trig1[1], f * rate[3], &trig[0], &trig[1]);
+    twddr_turn(trig1[2], trig1[3], f * rate[2], &trig[2], &trig[3]);
+}"""
+
+
+def _rk4_k(prefix):
+    """``(declaration, definition)`` of ``twddr_<prefix>rk4_step_k``: the RK4 of both models on
+    the constants of ``twddr_<prefix>constants``, the state's sines and cosines carried in and
+    out, the first stage's derivative out."""
+    nk = f"TWDDR_{prefix.upper()}NK"
+    name = f"twddr_{prefix}rk4_step_k"
+    pad = " " * (len(name) + 6)
+    sig = (f"void {name}(const double state[TWDDR_NX], const double inputs[TWDDR_NU], const double k[{nk}],\n"
+           f"{pad}double h, int n_steps, double state_next[TWDDR_NX], double trig[4],\n"
+           f"{pad}double rate0[TWDDR_NX])")
+    decl = (f"/* twddr_{prefix}rk4_step on the constants k of twddr_{prefix}constants (compute them once per run).\n"
+            f" * trig[4]: in, sin(alpha), cos(alpha), sin(theta), cos(theta) of state; out, those of\n"
+            f" * state_next (libm's), for the next step: a simulator computes them once per step, at its\n"
+            f" * end, where they overlap the controller's work instead of delaying the plant's. The later\n"
+            f" * stages' are turned from the first (twddr_turn): equal to libm's to rounding\n"
+            f" * (tests/test_generated_c.py).\n"
+            f" * rate0[7]: if not NULL (and n_steps >= 1), the state derivative at (state, inputs), the first\n"
+            f" * stage (pass its accelerations rate0 + 4 and the incoming trig to twddr_{prefix}reactions_k for\n"
+            f" * the ground forces at this sample). state and state_next may be the same array. */\n"
+            f"{sig};")
+    rhs = f"twddr_{prefix}rhs_k"
+    body = f"""{sig}
+{{
+    double z[TWDDR_NX], zt[TWDDR_NX], k1[TWDDR_NX], k2[TWDDR_NX], k3[TWDDR_NX], k4[TWDDR_NX];
+    double t1[4], t[4];
+    int i, step;
+    for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
+    for (i = 0; i < 4; ++i) t1[i] = trig[i];
+    for (step = 0; step < n_steps; ++step) {{
+        if (step > 0) {{
+            t1[0] = sin(z[3]);
+            t1[1] = cos(z[3]);
+            t1[2] = sin(z[2]);
+            t1[3] = cos(z[2]);
+        }}
+        {rhs}(z, t1, inputs, k, k1);
+        if (step == 0 && rate0)
+            for (i = 0; i < TWDDR_NX; ++i) rate0[i] = k1[i];
+        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k1[i];
+        twddr_stage_trig_(t1, k1, 0.5 * h, t);
+        {rhs}(zt, t, inputs, k, k2);
+        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k2[i];
+        twddr_stage_trig_(t1, k2, 0.5 * h, t);
+        {rhs}(zt, t, inputs, k, k3);
+        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + h * k3[i];
+        twddr_stage_trig_(t1, k3, h, t);
+        {rhs}(zt, t, inputs, k, k4);
+        for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }}
+    for (i = 0; i < TWDDR_NX; ++i) state_next[i] = z[i];
+    trig[0] = sin(z[3]);
+    trig[1] = cos(z[3]);
+    trig[2] = sin(z[2]);
+    trig[3] = cos(z[2]);
+}}"""
+    return decl, body
+
+
+RK4_K_DECL, RK4_K_DEF = _rk4_k("")
+MOTOR_RK4_K_DECL, MOTOR_RK4_K_DEF = _rk4_k("motor_")
+
+
+def _nk(prep):
+    return f"TWDDR_{prep.prefix.upper()}NK"
+
+
+def _prepared_text(prep, printer):
+    """Declarations and definitions of one :class:`Prepared` group: the constants function first."""
+    const_syms = frozenset(s_ for g in prep.const_args for s_ in g.symbols)
+    hoister = Hoister(const_syms)
+    lifted = [tuple(hoister.lift(e) for e in fn.outputs) for fn in prep.functions]
+    table = hoister.table()
+    nk = _nk(prep)
+    ks = [k for k, _ in table]
+    cname = f"twddr_{prep.prefix}constants"
+    cargs = ", ".join(f"const double {g.name}[{len(g.symbols)}]" for g in prep.const_args)
+    csig = f"void {cname}({cargs}, double k[{nk}])"
+    cdoc = ([f"/* The {len(table)} parameter-only constants of the twddr_{prep.prefix}*_k functions, once per run"]
+            + [f" * {g.name}[{len(g.symbols)}]: as for twddr_{prep.prefix}rhs" for g in prep.const_args]
+            + [f" * k[{nk}]: filled (pass it to the _k functions; it depends on nothing else) */"])
+    cfn_block = cse_block(tuple(e for _, e in table))
+    cbody = [csig, "{"]
+    for g in prep.const_args:
+        used = used_symbols(cfn_block, g.symbols)
+        if not used:
+            cbody.append(f"    (void){g.name};")
+        cbody += [f"    const double {sym} = {g.name}[{i}];" for i, sym in enumerate(g.symbols) if sym in used]
+    cbody += [f"    const double {lhs} = {_c(rhs, printer)};" for lhs, rhs in cfn_block.locals]
+    cbody += [f"    k[{i}] = {_c(e, printer)};" for i, e in enumerate(cfn_block.outputs)]
+    cbody.append("}")
+    decls = [f"#define {nk} {len(table)}  /* constants of twddr_{prep.prefix}constants */", "",
+             "\n".join(cdoc), csig + ";", ""]
+    defs = ["\n".join(cbody), ""]
+    early = set(ks) | {s_ for fn in prep.functions for g in fn.args if g.name == "trig" for s_ in g.symbols}
+    for fn, outs in zip(prep.functions, lifted):
+        block = early_reciprocals(cse_block(outs), early)
+        free = set().union(*(sp.sympify(e).free_symbols for _, e in block.locals),
+                           *(sp.sympify(e).free_symbols for e in block.outputs))
+        used_k = [k for k in ks if k in free]
+        args = [f"const double {g.name}[{len(g.symbols)}]" for g in fn.args] + [f"const double k[{nk}]"]
+        sig = f"void twddr_{fn.name}({', '.join(args)}, double out[{len(fn.outputs)}])"
+        doc = [f"/* {fn.summary}"]
+        for g in fn.args:
+            doc.append(f" * {g.name}[{len(g.symbols)}]:")
+            doc += [f" *   [{i}] {d}" for i, d in enumerate(g.docs)]
+        doc.append(f" * k[{nk}]: from {cname}")
+        doc.append(f" * out[{len(fn.outputs)}]:")
+        doc += [f" *   [{i}] {d}" for i, d in enumerate(fn.out_docs)]
+        doc.append(" */")
+        decls += ["\n".join(doc), sig + ";", ""]
+        defs += [_body(fn, _TreePrinter(), block, sig, used_k), ""]
+    return decls, defs
+
+
+def render(functions, prepared=()):
     """``(header_text, source_text)``."""
     printer = _Printer()
     guard = "TWDDR_MODEL_H"
@@ -154,10 +321,16 @@ def render(functions):
          "const char *twddr_model_id(void);", ""]
     for fn in functions:
         h += [_header_doc(fn), _signature(fn) + ";", ""]
-    h += [RK4_DECL, "", MOTOR_RK4_DECL, "", "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
+    prep_defs = []
+    for prep in prepared:
+        decls, defs = _prepared_text(prep, printer)
+        h += decls
+        prep_defs += defs
+    h += [TURN_DECL, "", RK4_DECL, "", MOTOR_RK4_DECL, "", RK4_K_DECL, "", MOTOR_RK4_K_DECL, "", "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
     c = [_banner(), '#include <math.h>', '', '#include "twddr_model.h"', "",
          "const char *twddr_model_id(void)", "{", f'    return "{inputs_sha256()}";', "}", ""]
     for fn in functions:
         c += [_body(fn, printer), ""]
-    c += [RK4_DEF, "", MOTOR_RK4_DEF, ""]
+    c += prep_defs
+    c += [TURN_DEF, "", RK4_K_DEF, "", MOTOR_RK4_K_DEF, "", RK4_DEF, "", MOTOR_RK4_DEF, ""]
     return "\n".join(h), "\n".join(c)

@@ -34,6 +34,18 @@ class Function:
     out_docs: tuple         # one line per output index (or per row for matrices)
 
 
+@dataclass(frozen=True)
+class Prepared:
+    """Functions of one model that a simulator calls at every step, C only, sharing one table of
+    parameter-only constants (:mod:`derive.emit.hoist`): ``twddr_<prefix>constants`` computes the
+    table from ``const_args`` once per run; each function takes it in their place. They compute what
+    the plain functions of the same names without ``_k`` compute (tests/test_generated_c.py)."""
+
+    prefix: str             # "" (torque model) or "motor_"
+    const_args: tuple       # the argument groups the constants replace
+    functions: tuple        # Function, args without const_args; outputs in the plain symbols
+
+
 STATE_ARG = ArgGroup("state", STATE, (
     "x, axle midpoint x in G [m]",
     "y, axle midpoint y in G [m]",
@@ -71,6 +83,11 @@ STATE_DOT_ARG = ArgGroup("state_dot", tuple(sp.Symbol(f"d_{n}", real=True) for n
     "theta_ddot, yaw acceleration [rad/s^2]",
     "alpha_ddot, pitch acceleration [rad/s^2]",
 ))
+ACCEL_ARG = ArgGroup("accel", ACCEL, (
+    "v_dot, forward acceleration [m/s^2]",
+    "theta_ddot, yaw acceleration [rad/s^2]",
+    "alpha_ddot, pitch acceleration [rad/s^2]",
+))
 IMU_ARG = ArgGroup("imu", (imu.h,), ("h, height of the IMU on the body axis above the axle [m]",))
 ACCEL_DOCS = ("v_dot, forward acceleration [m/s^2]", "theta_ddot, yaw acceleration [rad/s^2]",
               "alpha_ddot, pitch acceleration [rad/s^2]")
@@ -93,6 +110,68 @@ def functions():
     S, I, P = STATE_ARG, INPUT_ARG, PARAM_ARG
     return (torque_functions(acc, Mm, F, lam, N_L, N_R, A, B, wheel, S, I, P) + motor_functions()
             + sensor_functions())
+
+
+#: The sines and cosines of the state's two angles, which the RK4 step of the prepared functions
+#: carries from stage to stage (derive/emit/c_module.py) instead of calling libm at each stage.
+TRIG_ARG = ArgGroup("trig", tuple(sp.Symbol(n, real=True) for n in ("sin_alpha", "cos_alpha", "sin_theta",
+                                                                     "cos_theta")), (
+    "sin(alpha) of the state's pitch",
+    "cos(alpha)",
+    "sin(theta) of the state's yaw",
+    "cos(theta)",
+))
+
+
+def with_trig(exprs):
+    """``exprs`` with ``sin``/``cos`` of the state's angles replaced by :data:`TRIG_ARG`'s symbols;
+    refuses an expression in which an angle appears otherwise (``sin(2*alpha)``, ``tan``)."""
+    alpha, theta = STATE[3], STATE[2]
+    rep = dict(zip((sp.sin(alpha), sp.cos(alpha), sp.sin(theta), sp.cos(theta)), TRIG_ARG.symbols))
+    out = tuple(sp.sympify(e).xreplace(rep) for e in exprs)
+    for e in out:
+        left = e.free_symbols & {alpha, theta}
+        if left:
+            raise ValueError(f"{sorted(map(str, left))} outside sin/cos in a prepared function: {e}")
+    return out
+
+
+REACTION_DOCS = FORCE_DOCS + (
+    "N_L, upward force of the ground on the left wheel [N]",
+    "N_R, upward force of the ground on the right wheel [N]",
+)
+
+
+def prepared():
+    """The per-step functions of both models with their constants hoisted (:class:`Prepared`).
+
+    ``rhs_k`` is ``rhs`` with the sines and cosines of the state's angles given (:data:`TRIG_ARG`);
+    ``reactions_k`` gives the ground forces and the wheel loads from the
+    state, the *accelerations* and the inputs (the multipliers of derive/lagrange.py and
+    derive/loads.py before the accelerations are substituted: no mass-matrix solve, so a
+    simulator that already has the accelerations, the first stage of its RK4 step, pays
+    little for them).
+    """
+    lam = tuple(lagrange.constraint_forces())
+    m_lam = tuple(motor.constraint_forces())
+    S, I, V, P, Mo, A = STATE_ARG, INPUT_ARG, VOLTAGE_ARG, PARAM_ARG, MOTOR_ARG, ACCEL_ARG
+    return (
+        Prepared("", (P,), (
+            Function("rhs_k", "twddr_rhs with the constants of twddr_constants and the state's sines and cosines.",
+                     (S, TRIG_ARG, I), with_trig(lagrange.rhs()), (7,), STATE_DOT_DOCS),
+            Function("reactions_k", "Ground forces and wheel loads (twddr_constraint_forces, twddr_wheel_loads) "
+                     "from the state, its sines and cosines, its accelerations and the inputs.", (S, TRIG_ARG, A, I),
+                     with_trig(lam + tuple(loads.wheel_loads())), (5,), REACTION_DOCS),
+        )),
+        Prepared("motor_", (P, Mo), (
+            Function("motor_rhs_k", "twddr_motor_rhs with the constants of twddr_motor_constants and the state's "
+                     "sines and cosines.", (S, TRIG_ARG, V), with_trig(motor.rhs()), (7,), STATE_DOT_DOCS),
+            Function("motor_reactions_k", "Ground forces and wheel loads of the motor-driven model "
+                     "(twddr_motor_constraint_forces, twddr_motor_wheel_loads) from the state, its sines and "
+                     "cosines, its accelerations and the voltages.", (S, TRIG_ARG, A, V),
+                     with_trig(m_lam + tuple(motor.wheel_loads())), (5,), REACTION_DOCS),
+        )),
+    )
 
 
 def sensor_functions():

@@ -10,9 +10,17 @@ enum { ITL = 0, ITR = 1, IFD = 2, ITD = 3 };
 
 int twddr_loop_size(void) { return (int)sizeof(twddr_loop); }
 
+int twddr_loop_constants_size(void) { return TWDDR_NK > TWDDR_MOTOR_NK ? TWDDR_NK : TWDDR_MOTOR_NK; }
+
 void twddr_loop_start(twddr_loop *L)
 {
     const double *z0 = L->states;
+    if (L->plant == TWDDR_PLANT_MOTOR) twddr_motor_constants(L->p, L->motor, L->constants);
+    else twddr_constants(L->p, L->constants);
+    L->trig[0] = sin(z0[IAL]);
+    L->trig[1] = cos(z0[IAL]);
+    L->trig[2] = sin(z0[ITH]);
+    L->trig[3] = cos(z0[ITH]);
     twddr_cascade_reset(&L->cascade, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
     if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
     twddr_delay_reset(&L->delay, L->delay.samples);
@@ -86,8 +94,9 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
     for (k = L->k; k < k_stop && L->reason == TWDDR_RUNNING; ++k) {
         double *z = L->states + TWDDR_NX * k, *nxt = z + TWDDR_NX, *u = L->inputs + TWDDR_NU * k;
         twddr_real al, v, w, wl_enc = 0, wr_enc = 0, vsp, wsp, cmd[4];
-        double a;
+        double a, rate0[TWDDR_NX], trig0[4], reactions[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
         int i;
+        for (i = 0; i < 4; ++i) trig0[i] = L->trig[i]; /* the state's (L->trig moves on to the next) */
         if (!L->sensed) {
             al = (twddr_real)z[IAL];
             v = (twddr_real)z[IV];
@@ -128,7 +137,8 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
             twddr_delay_step(&L->delay, cmd);
             u[ITL] = (double)cmd[0];
             u[ITR] = (double)cmd[1];
-            twddr_rk4_step(z, u, L->p, L->h, L->n_sub, nxt);
+            twddr_rk4_step_k(z, u, L->constants, L->h, L->n_sub, nxt, L->trig, rate0);
+            if (L->forces || L->loads) twddr_reactions_k(z, trig0, rate0 + 4, u, L->constants, reactions);
         } else {
             if (!L->sensed) {
                 double speeds[2], rates[2];
@@ -146,9 +156,19 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
                 L->torques[2 * k] = (double)cmd[0];
                 L->torques[2 * k + 1] = (double)cmd[1];
             }
-            twddr_motor_rk4_step(z, u, L->p, L->motor, L->h, L->n_sub, nxt);
+            twddr_motor_rk4_step_k(z, u, L->constants, L->h, L->n_sub, nxt, L->trig, rate0);
+            if (L->forces || L->loads) twddr_motor_reactions_k(z, trig0, rate0 + 4, u, L->constants, reactions);
         }
         L->alpha_ref[k] = (double)L->cascade.alpha_ref;
+        if (L->forces) {
+            L->forces[3 * k] = reactions[0];
+            L->forces[3 * k + 1] = reactions[1];
+            L->forces[3 * k + 2] = reactions[2];
+        }
+        if (L->loads) {
+            L->loads[2 * k] = reactions[3];
+            L->loads[2 * k + 1] = reactions[4];
+        }
         a = nxt[IAL];
         if (!(-HALF_PI <= a && a <= HALF_PI)) {
             /* engine.py: fell at k + 1; a non-finite record ends at its last finite row */
@@ -197,18 +217,11 @@ void twddr_loop_finish(twddr_loop *L)
     int k;
     for (k = 0; k < L->end; ++k) {
         const double *z = L->states + TWDDR_NX * k, *u = L->inputs + TWDDR_NU * k;
-        if (L->plant == TWDDR_PLANT_MOTOR) {
-            if (L->forces) twddr_motor_constraint_forces(z, u, L->p, L->motor, L->forces + 3 * k);
-            if (L->loads) twddr_motor_wheel_loads(z, u, L->p, L->motor, L->loads + 2 * k);
-            if (L->currents) {
-                double out[4];
-                twddr_motor_outputs(z, u, L->p, L->motor, out);
-                L->currents[2 * k] = out[0];
-                L->currents[2 * k + 1] = out[1];
-            }
-        } else {
-            if (L->forces) twddr_constraint_forces(z, u, L->p, L->forces + 3 * k);
-            if (L->loads) twddr_wheel_loads(z, u, L->p, L->loads + 2 * k);
+        if (L->plant == TWDDR_PLANT_MOTOR && L->currents) {
+            double out[4];
+            twddr_motor_outputs(z, u, L->p, L->motor, out);
+            L->currents[2 * k] = out[0];
+            L->currents[2 * k + 1] = out[1];
         }
         if (L->ratio && L->forces && L->loads) slip_ratio(L->forces + 3 * k, L->loads + 2 * k, L->mu,
                                                           L->ratio + 2 * k);

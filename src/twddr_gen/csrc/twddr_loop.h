@@ -2,8 +2,10 @@
  *
  * The simulation side (not firmware): the controller of twddr_control.h (cascade, planner,
  * command delay, motor driver, complementary estimator) closed around the generated plant
- * (generated/twddr_model.h: twddr_rk4_step or twddr_motor_rk4_step, n_sub RK4 steps per
- * control interval, inputs held: zero-order hold). Everything random or time-dependent is
+ * (generated/twddr_model.h: twddr_rk4_step_k or twddr_motor_rk4_step_k on the constants of
+ * twddr_constants / twddr_motor_constants, computed once per run; n_sub RK4 steps per control
+ * interval, inputs held: zero-order hold). The ground forces and wheel loads at each sample come
+ * from the RK4 step's first stage (twddr_reactions_k), as the loop runs. Everything random or time-dependent is
  * computed by Python before the run and passed in as arrays: the disturbances sampled at the
  * interval midpoints, the target positions at the sample times, the IMU's noise and bias
  * draws (the same NumPy draws the Python loop adds), so both loops see the same numbers.
@@ -74,8 +76,8 @@ typedef struct {
     double *alpha_hat, *v_hat, *theta_dot_hat; /* [n] estimates (sensed; else NULL) */
     double *imu;            /* [n][6] IMU reports (sensed; else NULL) */
     int64_t *counts;        /* [n][2] encoder counts (sensed; else NULL) */
-    double *forces;         /* [n][3] constraint forces [N] (twddr_loop_finish; NULL: skip) */
-    double *loads;          /* [n][2] wheel loads [N] (twddr_loop_finish; NULL: skip) */
+    double *forces;         /* [n][3] constraint forces [N] (at each step; NULL: skip) */
+    double *loads;          /* [n][2] wheel loads [N] (at each step; NULL: skip) */
     double *currents;       /* [n][2] armature currents [A] (motor plant, twddr_loop_finish; NULL: skip) */
     double *ratio;          /* [n][2] horizontal force over mu times the load per wheel (engine.wheel_slip_ratio;
                              * twddr_loop_finish, needs forces and loads; NULL: skip) */
@@ -90,16 +92,21 @@ typedef struct {
     int reason;             /* TWDDR_RUNNING, TWDDR_FELL, TWDDR_NON_FINITE */
     double phi[2];          /* the wheels' angles relative to the body, integrated [rad] */
     double phid[2];         /* their rates at the last sample [rad/s] */
+    double *constants;      /* [twddr_loop_constants_size()] the caller's scratch: the plant's constants
+                             * (twddr_constants or twddr_motor_constants), filled by twddr_loop_start */
+    double trig[4];         /* sin, cos of alpha and theta of the state at k (twddr_rk4_step_k's carry) */
 } twddr_loop;
 
 /* sizeof(twddr_loop) (the Python side checks its mirror of the struct against it). */
 int twddr_loop_size(void);
+/* The length of the constants array (the larger of TWDDR_NK and TWDDR_MOTOR_NK). */
+int twddr_loop_constants_size(void);
 /* Reset the controller from the initial state (row 0 of states) and the run's state. */
 void twddr_loop_start(twddr_loop *L);
 /* Run intervals until k_stop (or the end of the run, or a fall); returns L->reason. */
 int twddr_loop_advance(twddr_loop *L, int k_stop);
-/* The ground forces, loads, slip ratios and (motor) currents at samples 0 .. end-1, where their
- * arrays are set. */
+/* The slip ratios, flags and (motor) currents at samples 0 .. end-1, where their arrays are set
+ * (the forces and loads are written as the loop runs). */
 void twddr_loop_finish(twddr_loop *L);
 /* A batch: start, advance to the end and finish each of count runs; returns how many fell or
  * stopped non-finite. */

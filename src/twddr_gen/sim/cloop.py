@@ -111,7 +111,7 @@ def _structs(real: Any) -> dict[str, Any]:
         _fields_ += [(n, _PD) for n in ("forces", "loads", "currents", "ratio")]
         _fields_ += [("flags", ctypes.POINTER(ctypes.c_uint8)), ("torque_limit", _D), ("v_max", _D)]
         _fields_ += [("k", ctypes.c_int), ("end", ctypes.c_int), ("reason", ctypes.c_int), ("phi", _D * 2),
-                     ("phid", _D * 2)]
+                     ("phid", _D * 2), ("constants", _PD), ("trig", _D * 4)]
 
     return {"Pid": Pid, "Cascade": CascadeS, "Planner": PlannerS, "Delay": Delay, "Driver": Driver,
             "Estimator": Estimator, "Loop": Loop, "real": real}
@@ -152,6 +152,7 @@ def library(precision: str = "double") -> ctypes.CDLL | None:
     lib.twddr_loop_finish.restype = None
     lib.twddr_loop_batch.argtypes = [lp, ctypes.c_int]
     lib.twddr_loop_batch.restype = ctypes.c_int
+    lib.twddr_loop_constants_size.restype = ctypes.c_int
     return lib
 
 
@@ -275,7 +276,8 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         "states": np.empty((n + 1, _NX)), "inputs": np.empty((n, _NU)), "v_sp": np.empty(n),
         "theta_dot_sp": np.empty(n), "theta_des": np.empty(n), "alpha_ref": np.empty(n),
         "forces": np.empty((n, 3)), "f_d": np.ascontiguousarray(f_d, dtype=float),
-        "tau_d": np.ascontiguousarray(tau_d, dtype=float), "flags": np.empty(n, dtype=np.uint8)}
+        "tau_d": np.ascontiguousarray(tau_d, dtype=float), "flags": np.empty(n, dtype=np.uint8),
+        "constants": np.empty(lib.twddr_loop_constants_size())}
     a["states"][0] = z0
     L.torque_limit = cascade.torque_limit_Nm or 0.0
     if loads:
