@@ -25,6 +25,7 @@ void twddr_loop_start(twddr_loop *L)
     if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
     twddr_delay_reset(&L->delay, L->delay.samples);
     if (L->sensed) twddr_estimator_reset(&L->estimator);
+    if (L->t) L->t[0] = 0.0;
     L->k = 0;
     L->end = 0;
     L->reason = TWDDR_RUNNING;
@@ -160,6 +161,7 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
             if (L->forces || L->loads) twddr_motor_reactions_k(z, trig0, rate0 + 4, u, L->constants, reactions);
         }
         L->alpha_ref[k] = (double)L->cascade.alpha_ref;
+        if (L->t) L->t[k + 1] = (double)(k + 1) * L->ts;
         if (L->forces) {
             L->forces[3 * k] = reactions[0];
             L->forces[3 * k + 1] = reactions[1];

@@ -68,6 +68,7 @@ typedef struct {
     /* --------------------------------------------------- logs (caller's arrays) */
     double *states;         /* [n+1][7] states; row 0 = x0, set by the caller */
     double *inputs;         /* [n][4] the plant's held inputs (torques, or a motor run's voltages) */
+    double *t;              /* [n+1] sample times k * ts [s] (NULL: skip) */
     double *torques;        /* [n][2] commanded wheel torques [N m] (motor plant; NULL otherwise) */
     double *v_sp;           /* [n] speed set point [m/s] */
     double *theta_dot_sp;   /* [n] yaw-rate set point [rad/s] */

@@ -105,7 +105,7 @@ def _structs(real: Any) -> dict[str, Any]:
                     ("cascade", CascadeS), ("planner", PlannerS), ("delay", Delay), ("driver", Driver),
                     ("estimator", Estimator)]
         _fields_ += [(n, _PD) for n in ("target", "f_d", "tau_d", "gyro_bias", "gyro_noise", "accel_bias",
-                                        "accel_noise", "states", "inputs", "torques", "v_sp", "theta_dot_sp",
+                                        "accel_noise", "states", "inputs", "t", "torques", "v_sp", "theta_dot_sp",
                                         "theta_des", "alpha_ref", "alpha_hat", "v_hat", "theta_dot_hat", "imu")]
         _fields_ += [("counts", _PI64)]
         _fields_ += [(n, _PD) for n in ("forces", "loads", "currents", "ratio")]
@@ -270,25 +270,34 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
     if planner is not None:
         _fill_planner(L.planner, planner)
     L.delay.samples = int(delay_samples)
-    sensed = estimator is not None and estimator.kind != "none"
     # Every row below the run's end is written by the C loop (the rest is never read): empty, not zeros.
-    a: dict[str, NDArray[Any]] = {
-        "states": np.empty((n + 1, _NX)), "inputs": np.empty((n, _NU)), "v_sp": np.empty(n),
-        "theta_dot_sp": np.empty(n), "theta_des": np.empty(n), "alpha_ref": np.empty(n),
-        "forces": np.empty((n, 3)), "f_d": np.ascontiguousarray(f_d, dtype=float),
-        "tau_d": np.ascontiguousarray(tau_d, dtype=float), "flags": np.empty(n, dtype=np.uint8),
-        "constants": np.empty(lib.twddr_loop_constants_size())}
-    a["states"][0] = z0
-    L.torque_limit = cascade.torque_limit_Nm or 0.0
+    layout: dict[str, tuple[tuple[int, ...], Any]] = {
+        "states": ((n + 1, _NX), np.float64), "inputs": ((n, _NU), np.float64), "v_sp": ((n,), np.float64),
+        "theta_dot_sp": ((n,), np.float64), "theta_des": ((n,), np.float64), "alpha_ref": ((n,), np.float64),
+        "forces": ((n, 3), np.float64), "flags": ((n,), np.uint8),
+        "constants": ((lib.twddr_loop_constants_size(),), np.float64),
+        "t": ((n + 1,), np.float64),
+        # filled by engine's assembly: u = tau_L + tau_R and phi = tau_R - tau_L
+        "u": ((n,), np.float64), "phi": ((n,), np.float64)}
+    if target_xy is not None:  # the planner's input and the trajectory's copy
+        layout["target"] = ((n, 2), np.float64)
     if loads:
-        a["loads"] = np.empty((n, 2))
-        a["ratio"] = np.empty((n, 2))
+        layout.update(loads=((n, 2), np.float64), ratio=((n, 2), np.float64))
         L.mu = float(mu)
-    if target_xy is not None and planner is not None:
-        a["target"] = np.ascontiguousarray(target_xy, dtype=float)
     if motor is not None:
-        a["torques"] = np.empty((n, 2))
-        a["currents"] = np.empty((n, 2))
+        layout.update(torques=((n, 2), np.float64), currents=((n, 2), np.float64))
+    sensed = estimator is not None and estimator.kind != "none"
+    if sensed:
+        layout.update(alpha_hat=((n,), np.float64), v_hat=((n,), np.float64), theta_dot_hat=((n,), np.float64),
+                      imu=((n, 6), np.float64), counts=((n, 2), np.int64))
+    a = _arena(layout)
+    a["states"][0] = z0
+    a["f_d"] = np.ascontiguousarray(f_d, dtype=float)
+    a["tau_d"] = np.ascontiguousarray(tau_d, dtype=float)
+    L.torque_limit = cascade.torque_limit_Nm or 0.0
+    if target_xy is not None:
+        a["target"][:] = target_xy
+    if motor is not None:
         L.v_max = float(motor.V_max)
     if sensed:
         assert estimator is not None
@@ -299,9 +308,7 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
                              f"1/sample_time_s = {1.0 / ts:g} Hz; set them equal")
         err = imu_errors(imu, n, sensor_seed)
         a.update(gyro_bias=np.ascontiguousarray(err.gyro_bias), gyro_noise=np.ascontiguousarray(err.gyro_noise),
-                 accel_bias=np.ascontiguousarray(err.accel_bias), accel_noise=np.ascontiguousarray(err.accel_noise),
-                 alpha_hat=np.empty(n), v_hat=np.empty(n), theta_dot_hat=np.empty(n), imu=np.empty((n, 6)),
-                 counts=np.empty((n, 2), dtype=np.int64))
+                 accel_bias=np.ascontiguousarray(err.accel_bias), accel_noise=np.ascontiguousarray(err.accel_noise))
         L.sensed = 1
         L.imu_height = imu.height_m
         L.gyro_lsb, L.gyro_full_scale = imu.gyro_lsb, imu.gyro_full_scale
@@ -315,8 +322,35 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         e.count_rad = sensors.encoder.count_rad
         e.r, e.d, e.g0 = float(params.r), float(params.d), G0
     for name, arr in a.items():
-        setattr(L, name, _ptr(arr))
+        if name not in ("u", "phi") and (name != "target" or planner is not None):
+            setattr(L, name, _ptr(arr))
     return LoopRun(L, lib, a, sensed, motor is not None)
+
+
+def _arena(layout: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, NDArray[Any]]:
+    """The run's arrays as views of one allocation, 64-byte aligned each.
+
+    One block instead of a dozen, and a block of 4 MB or more (a long run's: 7 MB for the 41 s
+    run) starts on a 2 MB boundary and spans whole 2 MB pages, which NumPy advises the kernel to
+    back with transparent huge pages: a handful of page faults instead of ~2000 first touches
+    of 4 kB pages, which cost a fresh process about a third of the loop's own time here. A
+    shorter run's block (a study's) is reused by the allocator from run to run. The views keep
+    the block alive as long as any of them is.
+    """
+    offsets, total = {}, 0
+    for name, (shape, dtype) in layout.items():
+        offsets[name] = total
+        total += -(-int(np.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64
+    align = _HUGE if total >= 2 * _HUGE else 64
+    span = -(-total // align) * align
+    block = np.empty(span + align, dtype=np.uint8)
+    start = (-block.ctypes.data) % align
+    return {name: np.ndarray(shape, dtype=dtype, buffer=block, offset=start + offsets[name])
+            for name, (shape, dtype) in layout.items()}
+
+
+#: A transparent huge page on x86-64 [bytes].
+_HUGE = 2 * 1024 * 1024
 
 
 def execute(runs: Sequence[LoopRun], k_stop: int | None = None) -> None:

@@ -882,16 +882,18 @@ def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Mot
         ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
         slipped = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)
         lifted = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
+    # the times (the C loop's k * T_s), u and phi in the run's block (cloop._arena): no fresh pages
+    t: NDArray[np.float64] = a["t"][: end + 1]
+    u = np.add(inputs[:, _TAU_L], inputs[:, _TAU_R], out=a["u"][:end])
+    phi = np.subtract(inputs[:, _TAU_R], inputs[:, _TAU_L], out=a["phi"][:end])
     wall = spent_s + time.perf_counter() - t_wall0
-    t: NDArray[np.float64] = np.arange(end + 1, dtype=float) * ts
     fall_time, message = end_message(reason, float(t[end]), n * ts)
     sim_s = float(t[-1])
     kind = _loads_kind(wheel_loads)
     return Trajectory(
         t=t, states=states, inputs=inputs, v_sp=a["v_sp"][:end], theta_dot_sp=a["theta_dot_sp"][:end],
-        theta_des=a["theta_des"][:end], alpha_ref=a["alpha_ref"][:end],
-        u=inputs[:, _TAU_L] + inputs[:, _TAU_R], phi=inputs[:, _TAU_R] - inputs[:, _TAU_L],
-        saturated=saturated, target=None if target_xy is None else target_xy[:end].copy(),
+        theta_des=a["theta_des"][:end], alpha_ref=a["alpha_ref"][:end], u=u, phi=phi,
+        saturated=saturated, target=None if target_xy is None else a["target"][:end],
         ground_forces=forces, wheel_loads=loads, wheel_loads_kind=kind, mu=float(mu),
         traction_over_load=ratio, slipped=slipped, lifted=lifted, fell=reason != "completed",
         fall_time_s=fall_time, end_reason=reason, message=message, wall_s=wall,
