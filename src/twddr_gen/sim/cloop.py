@@ -215,7 +215,7 @@ _POINTERS: dict[np.dtype[Any], Any] = {np.dtype(np.int64): _PI64, np.dtype(np.ui
 def _ptr(a: NDArray[Any] | None) -> Any:
     if a is None:
         return None
-    return a.ctypes.data_as(_POINTERS[a.dtype])
+    return ctypes.cast(a.ctypes.data, _POINTERS[a.dtype])
 
 
 @dataclass
@@ -340,7 +340,7 @@ def _arena(layout: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, NDArray[
     offsets, total = {}, 0
     for name, (shape, dtype) in layout.items():
         offsets[name] = total
-        total += -(-int(np.prod(shape)) * np.dtype(dtype).itemsize // 64) * 64
+        total += -(-math.prod(shape) * np.dtype(dtype).itemsize // 64) * 64
     align = _HUGE if total >= 2 * _HUGE else 64
     span = -(-total // align) * align
     block = np.empty(span + align, dtype=np.uint8)

@@ -155,11 +155,10 @@ def settling_times(
     out: list[float | None] = []
     run_end = float(t[-1]) if run_end_s is None else float(run_end_s)
     bounds = list(starts) + [end_s]
-    for s0, s1 in zip(bounds[:-1], bounds[1:]):
+    index = np.searchsorted(t, np.asarray(bounds, dtype=float) - 1e-12).tolist()  # every window's, at once
+    for s0, s1, i0, i1 in zip(bounds[:-1], bounds[1:], index[:-1], index[1:]):
         if s0 >= run_end:
             break
-        i0 = int(np.searchsorted(t, s0 - 1e-12))
-        i1 = int(np.searchsorted(t, s1 - 1e-12))
         seg = signal[i0:i1]
         if seg.size == 0 or run_end < s1 - 1e-9:
             out.append(None)  # the run ended inside this window
