@@ -15,7 +15,7 @@ from sympy.printing.c import C99CodePrinter
 
 from twddr_gen.params import MOTOR_NAMES, PARAM_NAMES
 
-from ..symbols import INPUT_NAMES, MOTOR_INPUT_NAMES, STATE_NAMES
+from ..symbols import INPUT_NAMES, MOTOR_INPUT_NAMES, STATE, STATE_NAMES
 from .common import banner_lines, cse_block, inputs_sha256, used_symbols
 from .hoist import Hoister, early_reciprocals
 
@@ -184,10 +184,11 @@ static void twddr_stage_trig_(const double trig1[4], const double rate[TWDDR_NX]
 }"""
 
 
-def _rk4_k(prefix):
+def _rk4_k(prefix, read):
     """``(declaration, definition)`` of ``twddr_<prefix>rk4_step_k``: the RK4 of both models on
     the constants of ``twddr_<prefix>constants``, the state's sines and cosines carried in and
-    out, the first stage's derivative out."""
+    out, the first stage's derivative out. ``read``: the state indices ``rhs_k`` reads (the
+    speeds: the angles arrive as sines, the position not at all); only those get stage values."""
     nk = f"TWDDR_{prefix.upper()}NK"
     name = f"twddr_{prefix}rk4_step_k"
     pad = " " * (len(name) + 6)
@@ -205,9 +206,13 @@ def _rk4_k(prefix):
             f" * the ground forces at this sample). state and state_next may be the same array. */\n"
             f"{sig};")
     rhs = f"twddr_{prefix}rhs_k"
+
+    def stage(rate, step):
+        return "\n".join(f"        zt[{i}] = z[{i}] + {step} * {rate}[{i}];" for i in read)
+
     body = f"""{sig}
 {{
-    double z[TWDDR_NX], zt[TWDDR_NX], k1[TWDDR_NX], k2[TWDDR_NX], k3[TWDDR_NX], k4[TWDDR_NX];
+    double z[TWDDR_NX], zt[TWDDR_NX] = {{0.0}}, k1[TWDDR_NX], k2[TWDDR_NX], k3[TWDDR_NX], k4[TWDDR_NX];
     double t1[4], t[4];
     int i, step;
     for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
@@ -222,13 +227,13 @@ def _rk4_k(prefix):
         {rhs}(z, t1, inputs, k, k1);
         if (step == 0 && rate0)
             for (i = 0; i < TWDDR_NX; ++i) rate0[i] = k1[i];
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k1[i];
+{stage("k1", "0.5 * h")}
         twddr_stage_trig_(t1, k1, 0.5 * h, t);
         {rhs}(zt, t, inputs, k, k2);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + 0.5 * h * k2[i];
+{stage("k2", "0.5 * h")}
         twddr_stage_trig_(t1, k2, 0.5 * h, t);
         {rhs}(zt, t, inputs, k, k3);
-        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + h * k3[i];
+{stage("k3", "h")}
         twddr_stage_trig_(t1, k3, h, t);
         {rhs}(zt, t, inputs, k, k4);
         for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
@@ -242,8 +247,6 @@ def _rk4_k(prefix):
     return decl, body
 
 
-RK4_K_DECL, RK4_K_DEF = _rk4_k("")
-MOTOR_RK4_K_DECL, MOTOR_RK4_K_DEF = _rk4_k("motor_")
 
 
 def _nk(prep):
@@ -322,15 +325,21 @@ def render(functions, prepared=()):
     for fn in functions:
         h += [_header_doc(fn), _signature(fn) + ";", ""]
     prep_defs = []
+    rk4_decls, rk4_defs = [], []
     for prep in prepared:
+        rhs_k = next(fn for fn in prep.functions if fn.name == f"{prep.prefix}rhs_k")
+        free = set().union(*(sp.sympify(e).free_symbols for e in rhs_k.outputs))
+        decl, body = _rk4_k(prep.prefix, [i for i, sym in enumerate(STATE) if sym in free])
+        rk4_decls += [decl, ""]
+        rk4_defs += [body, ""]
         decls, defs = _prepared_text(prep, printer)
         h += decls
         prep_defs += defs
-    h += [TURN_DECL, "", RK4_DECL, "", MOTOR_RK4_DECL, "", RK4_K_DECL, "", MOTOR_RK4_K_DECL, "", "#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
+    h += [TURN_DECL, "", RK4_DECL, "", MOTOR_RK4_DECL, ""] + rk4_decls + ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
     c = [_banner(), '#include <math.h>', '', '#include "twddr_model.h"', "",
          "const char *twddr_model_id(void)", "{", f'    return "{inputs_sha256()}";', "}", ""]
     for fn in functions:
         c += [_body(fn, printer), ""]
     c += prep_defs
-    c += [TURN_DEF, "", RK4_K_DEF, "", MOTOR_RK4_K_DEF, "", RK4_DEF, "", MOTOR_RK4_DEF, ""]
+    c += [TURN_DEF, ""] + rk4_defs + [RK4_DEF, "", MOTOR_RK4_DEF, ""]
     return "\n".join(h), "\n".join(c)
