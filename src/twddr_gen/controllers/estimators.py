@@ -130,21 +130,54 @@ class SteadyKalman:
             raise ValueError(f"shapes A {self.A.shape}, B {self.B.shape}, C {self.C.shape}, D {self.D.shape}, "
                              f"L {self.L.shape} do not fit one model; give A (n, n), B (n, m), C (p, n), D (p, m), "
                              "L (n, p)")
-        self.x = np.zeros(n)  # the prediction x_{k|k-1}
-        self._u = np.zeros(m)
+        # plain floats for the per-sample arithmetic: each row times a vector summed left to right
+        # (_dot), the order the C filter (csrc/twddr_control.c) uses, so the two agree bit for bit;
+        # NumPy's ``@`` hands small products to the BLAS, whose kernel (chosen at run time for the
+        # CPU) may sum in another order and with fused multiply-adds
+        self._rows = tuple(tuple(tuple(float(v) for v in row) for row in m)
+                           for m in (self.A, self.B, self.C, self.D, self.L))
+        self._x: list[float] = [0.0] * n  # the prediction x_{k|k-1}
+        self._u_prev: list[float] = [0.0] * m
+        self._est: list[float] = [0.0] * n
+
+    @property
+    def x(self) -> np.ndarray:
+        """The prediction ``x_{k|k-1}``."""
+        return np.array(self._x)
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The last estimate ``x_{k|k}``."""
+        return np.array(self._est)
 
     def reset(self, x0: Sequence[float] | None = None) -> None:
         """Start from the state ``x0`` (zeros by default), no input yet."""
-        self.x = np.zeros(self.A.shape[0]) if x0 is None else np.array(x0, dtype=float)
-        self._u = np.zeros(self.B.shape[1])
+        n, m = self.B.shape
+        self._x = [0.0] * n if x0 is None else [float(v) for v in x0]
+        if len(self._x) != n:
+            raise ValueError(f"x0 has {len(self._x)} entries; the filter has {n} states")
+        self._u_prev = [0.0] * m
 
     def update(self, y: Sequence[float]) -> np.ndarray:
         """Correct with the measurements ``y`` of this sample; returns the estimate ``x_{k|k}``."""
-        innovation = np.asarray(y, dtype=float) - self.C @ self.x - self.D @ self._u
-        self.estimate = self.x + self.L @ innovation
-        return self.estimate
+        _, _, C, D, L = self._rows
+        x, u = self._x, self._u_prev
+        yv = [float(v) for v in y]
+        e = [yv[i] - _dot(C[i], x) - _dot(D[i], u) for i in range(len(C))]
+        self._est = [x[i] + _dot(L[i], e) for i in range(len(x))]
+        return np.array(self._est)
 
     def predict(self, u: Sequence[float]) -> None:
         """Advance with the input ``u`` applied over the coming sample."""
-        self._u = np.asarray(u, dtype=float)
-        self.x = self.A @ self.estimate + self.B @ self._u
+        A, B, _, _, _ = self._rows
+        self._u_prev = [float(v) for v in u]
+        est, uv = self._est, self._u_prev
+        self._x = [_dot(A[i], est) + _dot(B[i], uv) for i in range(len(A))]
+
+
+def _dot(row: Sequence[float], v: Sequence[float]) -> float:
+    """``row . v`` summed left to right, ``row[0] v[0] + row[1] v[1] + ...`` (the C filter's order)."""
+    s = row[0] * v[0]
+    for j in range(1, len(row)):
+        s += row[j] * v[j]
+    return s

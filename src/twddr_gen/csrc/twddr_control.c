@@ -367,3 +367,211 @@ void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const 
     out[3] = wl;
     out[4] = wr;
 }
+
+/* ---------------------------------------------------------------------------- LQR */
+void twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
+{
+    (void)alpha;
+    (void)theta_dot;
+    c->v_ref = v;
+    c->z_v = 0;
+    c->z_w = 0;
+    c->u = 0;
+    c->phi = 0;
+    c->saturated = 0;
+}
+
+void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
+                      twddr_real v, twddr_real theta_dot, twddr_real alpha_dot, const twddr_real *wheel_bounds,
+                      twddr_real cmd[2])
+{
+    const twddr_real *kl = c->kl, *kr = c->kr;
+    twddr_real ev, ew, zv = c->z_v, zw = c->z_w, ul, ur, u, phi, dzv, dzw;
+    int has_lim = !c->voltage && c->has_torque_limit, clipped = 0;
+    if (c->has_dv_max) {
+        twddr_real prev = c->v_ref, dv = c->dv_max;
+        v_ref = v_ref > prev + dv ? prev + dv : (v_ref < prev - dv ? prev - dv : v_ref);
+        c->v_ref = v_ref;
+    }
+    ev = v_ref - v;
+    ew = theta_dot_ref - theta_dot;
+    ul = c->nl[0] * v_ref + c->nl[1] * theta_dot_ref
+         - (kl[0] * alpha + kl[1] * (v - c->bv * v_ref) + kl[2] * (theta_dot - c->bw * theta_dot_ref)
+            + kl[3] * alpha_dot + kl[4] * zv + kl[5] * zw);
+    ur = c->nr[0] * v_ref + c->nr[1] * theta_dot_ref
+         - (kr[0] * alpha + kr[1] * (v - c->bv * v_ref) + kr[2] * (theta_dot - c->bw * theta_dot_ref)
+            + kr[3] * alpha_dot + kr[4] * zv + kr[5] * zw);
+    u = ul + ur;
+    phi = ur - ul;
+    dzv = c->ts * ev;
+    dzw = c->ts * ew;
+    if (wheel_bounds || has_lim) {
+        twddr_real lo_l, hi_l, lo_r, hi_r;
+        if (!wheel_bounds) {
+            lo_l = lo_r = -c->torque_limit;
+            hi_l = hi_r = c->torque_limit;
+        } else {
+            intersect(wheel_bounds[0], wheel_bounds[1], has_lim, c->torque_limit, &lo_l, &hi_l);
+            intersect(wheel_bounds[2], wheel_bounds[3], has_lim, c->torque_limit, &lo_r, &hi_r);
+        }
+        if (ul > hi_l || ul < lo_l || ur > hi_r || ur < lo_r) {
+            twddr_real u_s, phi_s, su, sp;
+            share_within(u, phi, lo_l, hi_l, lo_r, hi_r, &u_s, &phi_s);
+            ul = clip((twddr_real)0.5 * (u_s - phi_s), lo_l, hi_l);
+            ur = clip((twddr_real)0.5 * (u_s + phi_s), lo_r, hi_r);
+            su = u - u_s; /* > 0: u was cut from above */
+            sp = phi - phi_s;
+            /* conditional integration: drop an increment that drives a cut command further */
+            if (dzv != 0) {
+                twddr_real du = -(kl[4] + kr[4]) * dzv, dp = -(kr[4] - kl[4]) * dzv;
+                if (du * su > 0 || dp * sp > 0) dzv = 0;
+            }
+            if (dzw != 0) {
+                twddr_real du = -(kl[5] + kr[5]) * dzw, dp = -(kr[5] - kl[5]) * dzw;
+                if (du * su > 0 || dp * sp > 0) dzw = 0;
+            }
+            u = u_s;
+            phi = phi_s;
+            clipped = 1;
+        }
+    }
+    c->z_v = zv + dzv;
+    c->z_w = zw + dzw;
+    c->saturated = clipped;
+    c->u = u;
+    c->phi = phi;
+    cmd[0] = ul;
+    cmd[1] = ur;
+}
+
+void twddr_motor_voltage_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r, int has_limit,
+                                twddr_real torque_limit, twddr_real bounds[4])
+{
+    twddr_real vm = m->v_max, d;
+    const twddr_real w[2] = {w_l, w_r};
+    int i;
+    if (!has_limit) {
+        bounds[0] = bounds[2] = -vm;
+        bounds[1] = bounds[3] = vm;
+        return;
+    }
+    d = torque_limit / m->gain;
+    for (i = 0; i < 2; ++i) {
+        twddr_real e = m->emf * w[i];
+        twddr_real lo = rmax(-vm, e - d), hi = rmin(vm, e + d);
+        if (lo > hi) lo = hi = (e - d > vm ? vm : -vm);
+        bounds[2 * i] = lo;
+        bounds[2 * i + 1] = hi;
+    }
+}
+
+void twddr_motor_command_lqr(const twddr_motor_driver *m, twddr_lqr *c, twddr_real v_sp, twddr_real theta_dot_sp,
+                             twddr_real alpha, twddr_real v, twddr_real theta_dot, twddr_real alpha_dot,
+                             twddr_real w_l, twddr_real w_r, twddr_real out[4])
+{
+    twddr_real bounds[4], cmd[2];
+    if (!c->voltage) { /* MotorDriver.command */
+        twddr_motor_torque_bounds(m, w_l, w_r, bounds);
+        twddr_lqr_update(c, v_sp, theta_dot_sp, alpha, v, theta_dot, alpha_dot, bounds, cmd);
+        out[0] = cmd[0];
+        out[1] = cmd[1];
+        out[2] = twddr_motor_voltage(m, cmd[0], w_l);
+        out[3] = twddr_motor_voltage(m, cmd[1], w_r);
+    } else { /* MotorDriver.command_voltages within the torque limit */
+        twddr_real g = m->gain, e = m->emf;
+        twddr_motor_voltage_bounds(m, w_l, w_r, c->has_torque_limit, c->torque_limit, bounds);
+        twddr_lqr_update(c, v_sp, theta_dot_sp, alpha, v, theta_dot, alpha_dot, bounds, cmd);
+        out[0] = g * (cmd[0] - e * w_l);
+        out[1] = g * (cmd[1] - e * w_r);
+        out[2] = cmd[0];
+        out[3] = cmd[1];
+    }
+}
+
+/* ------------------------------------------------------ steady-state Kalman filter */
+/* a row times a vector, summed left to right (estimators.py _dot) */
+static twddr_real dot(const twddr_real *a, const twddr_real *b, int n)
+{
+    twddr_real s = a[0] * b[0];
+    int j;
+    for (j = 1; j < n; ++j) s += a[j] * b[j];
+    return s;
+}
+
+void twddr_kalman_reset(twddr_kalman *kf)
+{
+    int i;
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) kf->x[i] = kf->est[i] = 0;
+    kf->u[0] = kf->u[1] = 0;
+    kf->started = 0;
+    kf->prev_counts[0] = 0;
+    kf->prev_counts[1] = 0;
+}
+
+void twddr_kalman_start(twddr_kalman *kf, const twddr_real x0[TWDDR_KALMAN_NX])
+{
+    int i;
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) kf->x[i] = x0[i];
+    kf->u[0] = kf->u[1] = 0;
+}
+
+void twddr_kalman_correct(twddr_kalman *kf, const twddr_real y[TWDDR_KALMAN_NY], twddr_real est[TWDDR_KALMAN_NX])
+{
+    twddr_real e[TWDDR_KALMAN_NY];
+    int i;
+    for (i = 0; i < TWDDR_KALMAN_NY; ++i)
+        e[i] = y[i] - dot(kf->C + TWDDR_KALMAN_NX * i, kf->x, TWDDR_KALMAN_NX)
+               - dot(kf->D + TWDDR_KALMAN_NU * i, kf->u, TWDDR_KALMAN_NU);
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) {
+        kf->est[i] = kf->x[i] + dot(kf->L + TWDDR_KALMAN_NY * i, e, TWDDR_KALMAN_NY);
+        est[i] = kf->est[i];
+    }
+}
+
+void twddr_kalman_predict(twddr_kalman *kf, const twddr_real u[TWDDR_KALMAN_NU])
+{
+    int i;
+    kf->u[0] = u[0];
+    kf->u[1] = u[1];
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i)
+        kf->x[i] = dot(kf->A + TWDDR_KALMAN_NX * i, kf->est, TWDDR_KALMAN_NX)
+                   + dot(kf->B + TWDDR_KALMAN_NU * i, kf->u, TWDDR_KALMAN_NU);
+}
+
+void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr_real accel[3],
+                         const int64_t counts[2], const twddr_real u_before[2], twddr_real out[6])
+{
+    twddr_real c = kf->count_rad, wl, wr, y[TWDDR_KALMAN_NY], est[TWDDR_KALMAN_NX];
+    if (!kf->started) {
+        kf->prev_counts[0] = counts[0];
+        kf->prev_counts[1] = counts[1];
+    }
+    wl = (twddr_real)(counts[0] - kf->prev_counts[0]) * c / kf->ts;
+    wr = (twddr_real)(counts[1] - kf->prev_counts[1]) * c / kf->ts;
+    kf->prev_counts[0] = counts[0];
+    kf->prev_counts[1] = counts[1];
+    if (!kf->started) { /* start from the accelerometer's tilt where it reads about g */
+        twddr_real g_read = R_HYPOT(accel[0], accel[2]), x0[TWDDR_KALMAN_NX];
+        x0[0] = ((twddr_real)0.8 * kf->g0 < g_read && g_read < (twddr_real)1.2 * kf->g0)
+                    ? R_ATAN2(-accel[0], accel[2]) : 0;
+        x0[1] = gyro[1];
+        x0[2] = kf->r * ((twddr_real)0.5 * (wl + wr) + gyro[1]);
+        x0[3] = kf->r * (wr - wl) / kf->d;
+        x0[4] = 0;
+        twddr_kalman_start(kf, x0);
+        kf->started = 1;
+    } else {
+        twddr_kalman_predict(kf, u_before);
+    }
+    y[0] = gyro[1];
+    y[1] = accel[0];
+    y[2] = wl;
+    y[3] = wr;
+    twddr_kalman_correct(kf, y, est);
+    out[0] = est[0];
+    out[1] = est[2];
+    out[2] = est[3];
+    out[3] = wl;
+    out[4] = wr;
+    out[5] = est[1];
+}

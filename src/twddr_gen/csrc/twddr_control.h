@@ -218,6 +218,109 @@ void twddr_estimator_reset(twddr_estimator *e);
 void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
                             const int64_t counts[2], twddr_real out[5]);
 
+/* ---------------------------------------------------------------------------- LQR
+ * The discrete LQR with integral action (controllers/lqr.py, LQR.update), u = N_u W r - K x:
+ *   x = (alpha, v - b_v v_sp, theta_dot - b_w theta_dot_sp, alpha_dot, z_v, z_w),
+ *   (u_L, u_R) = (nl . r - kl . x, nr . r - kr . x), r = (v_sp, theta_dot_sp),
+ *   z_v += T_s (v_sp - v), z_w += T_s (theta_dot_sp - theta_dot) (forward Euler);
+ * the commands are wheel torques [N m] (voltage = 0) or armature voltages [V] (voltage = 1).
+ * Saturation as the cascade's, balance first: u = u_L + u_R clipped to what the two wheels give
+ * (the torque limit and/or this sample's per-wheel intervals), then phi = u_R - u_L to what is
+ * left; anti-windup by conditional integration: an integrator's increment is dropped in a sample
+ * in which a command was cut if it would push the demanded u or phi further the way it was cut.
+ */
+typedef struct {
+    /* configuration */
+    twddr_real kl[6];       /* row tau_L (or V_L) of K, columns alpha, v, theta_dot, alpha_dot, z_v, z_w
+                             * [N m (or V) per rad, m/s, rad/s, rad/s, m, rad] */
+    twddr_real kr[6];       /* row tau_R (or V_R) of K, same columns */
+    twddr_real bv, bw;      /* set-point weights b_v, b_w in the speed and yaw-rate states [-] */
+    twddr_real nl[2], nr[2];/* the set points' direct path b * N_u per wheel: (b_v N_u[.][0], b_w N_u[.][1])
+                             * [N m (or V) per m/s, per rad/s] */
+    twddr_real ts;          /* T_s [s] */
+    int voltage;            /* 1: the commands are voltages (the torque limit does not apply to them) */
+    int has_torque_limit;   /* 1: per-wheel limit torque_limit applies (torque commands) */
+    twddr_real torque_limit;/* tau_max [N m] (for voltage commands: the motor driver's, twddr_motor_command_lqr) */
+    int has_dv_max;         /* 1: slew-limit the speed set point */
+    twddr_real dv_max;      /* a_ref T_s [m/s per sample] */
+    /* state */
+    twddr_real v_ref;       /* the (slew-limited) speed set point of the last sample [m/s] */
+    twddr_real z_v;         /* integral of the speed error [m] */
+    twddr_real z_w;         /* integral of the yaw-rate error [rad] */
+    twddr_real u, phi;      /* last applied u = u_L + u_R, phi = u_R - u_L [N m or V] */
+    int saturated;          /* 1: a command was clipped in the last sample */
+} twddr_lqr;
+
+/* Start a run: integrators cleared, the speed set point's slew from v [m/s]. */
+void twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
+/* One sample -> cmd[0] = u_L, cmd[1] = u_R (torques [N m] or voltages [V]). alpha_dot [rad/s]: the
+ * pitch rate (exact or estimated). wheel_bounds: NULL, or this sample's intervals
+ * {lo_L, hi_L, lo_R, hi_R} in the commands' unit, applied within the torque limit. */
+void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
+                      twddr_real v, twddr_real theta_dot, twddr_real alpha_dot, const twddr_real *wheel_bounds,
+                      twddr_real cmd[2]);
+/* bounds[4] = {lo_L, hi_L, lo_R, hi_R} [V]: the supply's voltages within those that keep the wheel torque
+ * inside +-torque_limit at the relative rates w_l, w_r [rad/s] when has_limit (motor_driver.py
+ * voltage_bounds; where that cannot be met, the supply's bound nearest to it). */
+void twddr_motor_voltage_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r, int has_limit,
+                                twddr_real torque_limit, twddr_real bounds[4]);
+/* One sample of the LQR through the motors: out[4] = {tau_L, tau_R, V_L, V_R} (motor_driver.py sampler):
+ * a torque LQR gets the torque intervals and its torques become voltages (as twddr_motor_command); a
+ * voltage LQR gets twddr_motor_voltage_bounds and the torques are the motor law's at w_l, w_r. */
+void twddr_motor_command_lqr(const twddr_motor_driver *m, twddr_lqr *c, twddr_real v_sp, twddr_real theta_dot_sp,
+                             twddr_real alpha, twddr_real v, twddr_real theta_dot, twddr_real alpha_dot,
+                             twddr_real w_l, twddr_real w_r, twddr_real out[4]);
+
+/* ------------------------------------------------------ steady-state Kalman filter
+ * The fixed-gain filter of controllers/estimators.py (SteadyKalman) as sim/sensors.py
+ * (SensedLoop._kalman) runs it; states (alpha [rad], alpha_dot [rad/s], v [m/s], theta_dot [rad/s],
+ * gyro_bias_y [rad/s]), measurements y = (gyro_y [rad/s], accel_x [m/s^2], w_L, w_R [rad/s, the
+ * encoders' wheel rates relative to the body]), inputs the two wheel commands held over the sample
+ * before (torques [N m], or a motor robot's voltages [V]):
+ *   update:  e = y - C x - D u_prev,  x_hat = x + L e     (x the prediction x_{k|k-1})
+ *   predict: x = A x_hat + B u,  u_prev = u.
+ * Each matrix-vector product sums its row left to right, s = a_0 b_0 + a_1 b_1 + ... (the Python
+ * filter's order, a plain loop, not a BLAS kernel's: bit for bit the same in the double build).
+ * The first sample starts from the accelerometer's tilt (where it reads about g), the gyro's
+ * pitch rate, the encoders' speed and yaw rate and no bias, without a prediction.
+ */
+#define TWDDR_KALMAN_NX 5
+#define TWDDR_KALMAN_NY 4
+#define TWDDR_KALMAN_NU 2
+typedef struct {
+    /* configuration (the design of linear/estimation.py, KalmanGain; row-major) */
+    twddr_real A[TWDDR_KALMAN_NX * TWDDR_KALMAN_NX]; /* discrete state matrix [-] */
+    twddr_real B[TWDDR_KALMAN_NX * TWDDR_KALMAN_NU]; /* discrete input matrix [state unit per N m or V] */
+    twddr_real C[TWDDR_KALMAN_NY * TWDDR_KALMAN_NX]; /* measurement matrix */
+    twddr_real D[TWDDR_KALMAN_NY * TWDDR_KALMAN_NU]; /* the held input's part of the measurements */
+    twddr_real L[TWDDR_KALMAN_NX * TWDDR_KALMAN_NY]; /* filter gain P C^T (C P C^T + R)^-1 */
+    twddr_real ts;          /* T_s [s] */
+    twddr_real count_rad;   /* encoder count [rad] */
+    twddr_real r;           /* wheel radius [m] */
+    twddr_real d;           /* track width [m] */
+    twddr_real g0;          /* standard gravity [m/s^2] (the first sample's plausibility test) */
+    /* state */
+    twddr_real x[TWDDR_KALMAN_NX];   /* the prediction x_{k|k-1} */
+    twddr_real u[TWDDR_KALMAN_NU];   /* the input of the last prediction */
+    twddr_real est[TWDDR_KALMAN_NX]; /* the last estimate x_{k|k} */
+    int started;            /* 0 before the first sample */
+    int64_t prev_counts[2]; /* counts of the last sample */
+} twddr_kalman;
+
+/* Before a run. */
+void twddr_kalman_reset(twddr_kalman *kf);
+/* The filter alone: set the prediction to x0 and the held input to zero (SteadyKalman.reset). */
+void twddr_kalman_start(twddr_kalman *kf, const twddr_real x0[TWDDR_KALMAN_NX]);
+/* The filter alone: correct with y -> est (SteadyKalman.update). */
+void twddr_kalman_correct(twddr_kalman *kf, const twddr_real y[TWDDR_KALMAN_NY], twddr_real est[TWDDR_KALMAN_NX]);
+/* The filter alone: advance with the input u applied over the coming sample (SteadyKalman.predict). */
+void twddr_kalman_predict(twddr_kalman *kf, const twddr_real u[TWDDR_KALMAN_NU]);
+/* One sample as the firmware runs it: gyro[3] [rad/s], accel[3] [m/s^2], counts[2], the wheel commands
+ * held over the sample before u_before[2] (ignored on the first sample) -> out[6] = {alpha_hat [rad],
+ * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s], alpha_dot_hat [rad/s]}. */
+void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr_real accel[3],
+                         const int64_t counts[2], const twddr_real u_before[2], twddr_real out[6]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -10,13 +10,23 @@ enum { ITL = 0, ITR = 1, IFD = 2, ITD = 3 };
 
 int twddr_loop_size(void) { return (int)sizeof(twddr_loop); }
 
+/* Reset the controller the loop runs (Cascade.reset or LQR.reset). */
+static void controller_reset(twddr_loop *L, twddr_real alpha, twddr_real v, twddr_real theta_dot)
+{
+    if (L->controller == TWDDR_CONTROLLER_LQR) twddr_lqr_reset(&L->lqr, alpha, v, theta_dot);
+    else twddr_cascade_reset(&L->cascade, alpha, v, theta_dot);
+}
+
 void twddr_loop_start(twddr_loop *L)
 {
     const double *z0 = L->states;
-    twddr_cascade_reset(&L->cascade, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
+    controller_reset(L, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
     if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
     twddr_delay_reset(&L->delay, L->delay.samples);
-    if (L->sensed) twddr_estimator_reset(&L->estimator);
+    if (L->sensed) {
+        if (L->estimator_kind == TWDDR_ESTIMATOR_KALMAN) twddr_kalman_reset(&L->kalman);
+        else twddr_estimator_reset(&L->estimator);
+    }
     L->k = 0;
     L->end = 0;
     L->reason = TWDDR_RUNNING;
@@ -31,8 +41,9 @@ static double quantize1(double x, double lsb, double full_scale)
     return lsb == 0.0 ? y : nearbyint(y / lsb) * lsb;
 }
 
-/* SensedLoop.read: the sensors at sample k (row z, the inputs held before it), then the estimator. */
-static void sense(twddr_loop *L, int k, const double *z, const double *u_before, twddr_real est[5])
+/* SensedLoop.read: the sensors at sample k (row z, the inputs held before it), then the estimator:
+ * est = {alpha_hat, v_hat, theta_dot_hat, w_L, w_R, alpha_dot_hat}. */
+static void sense(twddr_loop *L, int k, const double *z, const double *u_before, twddr_real est[6])
 {
     static const double no_input[TWDDR_NU] = {0.0, 0.0, 0.0, 0.0};
     double zd[TWDDR_NX], truth[6], speeds[2], rates[2], phid[2];
@@ -73,7 +84,17 @@ static void sense(twddr_loop *L, int k, const double *z, const double *u_before,
         L->counts[2 * k] = counts[0];
         L->counts[2 * k + 1] = counts[1];
     }
-    twddr_estimator_update(&L->estimator, gyro, accel, counts, est);
+    if (L->estimator_kind == TWDDR_ESTIMATOR_KALMAN) {
+        /* the wheel commands held over the sample before: what the firmware applied, after its delay */
+        twddr_real held[2];
+        held[0] = (twddr_real)u[ITL];
+        held[1] = (twddr_real)u[ITR];
+        twddr_kalman_update(&L->kalman, gyro, accel, counts, held, est);
+    } else {
+        twddr_estimator_update(&L->estimator, gyro, accel, counts, est);
+        est[5] = gyro[1]; /* the complementary estimator's pitch rate is the gyro's */
+    }
+    if (L->alpha_dot_hat) L->alpha_dot_hat[k] = (double)est[5];
     if (L->alpha_hat) L->alpha_hat[k] = (double)est[0];
     if (L->v_hat) L->v_hat[k] = (double)est[1];
     if (L->theta_dot_hat) L->theta_dot_hat[k] = (double)est[2];
@@ -85,22 +106,25 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
     if (k_stop > L->n) k_stop = L->n;
     for (k = L->k; k < k_stop && L->reason == TWDDR_RUNNING; ++k) {
         double *z = L->states + TWDDR_NX * k, *nxt = z + TWDDR_NX, *u = L->inputs + TWDDR_NU * k;
-        twddr_real al, v, w, wl_enc = 0, wr_enc = 0, vsp, wsp, cmd[4];
+        twddr_real al, v, w, ad, wl_enc = 0, wr_enc = 0, vsp, wsp, cmd[4];
+        int lqr = L->controller == TWDDR_CONTROLLER_LQR;
         double a;
         int i;
         if (!L->sensed) {
             al = (twddr_real)z[IAL];
             v = (twddr_real)z[IV];
             w = (twddr_real)z[IW];
+            ad = (twddr_real)z[IAD];
         } else {
-            twddr_real est[5];
+            twddr_real est[6];
             sense(L, k, z, k ? u - TWDDR_NU : 0, est);
             al = est[0];
             v = est[1];
             w = est[2];
             wl_enc = est[3];
             wr_enc = est[4];
-            if (k == 0) twddr_cascade_reset(&L->cascade, al, v, w); /* from what it reads */
+            ad = est[5];
+            if (k == 0) controller_reset(L, al, v, w); /* from what it reads */
         }
         if (L->has_planner) {
             twddr_real sp[2];
@@ -120,7 +144,8 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
         u[ITD] = L->tau_d[k];
         if (L->plant == TWDDR_PLANT_TORQUE) {
             twddr_real tau[2];
-            twddr_cascade_update(&L->cascade, vsp, wsp, al, v, w, 0, tau);
+            if (lqr) twddr_lqr_update(&L->lqr, vsp, wsp, al, v, w, ad, 0, tau);
+            else twddr_cascade_update(&L->cascade, vsp, wsp, al, v, w, 0, tau);
             cmd[0] = tau[0];
             cmd[1] = tau[1];
             cmd[2] = 0;
@@ -138,7 +163,8 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
                 wl_enc = (twddr_real)(rates[0] - z[IAD]);
                 wr_enc = (twddr_real)(rates[1] - z[IAD]);
             }
-            twddr_motor_command(&L->driver, &L->cascade, vsp, wsp, al, v, w, wl_enc, wr_enc, cmd);
+            if (lqr) twddr_motor_command_lqr(&L->driver, &L->lqr, vsp, wsp, al, v, w, ad, wl_enc, wr_enc, cmd);
+            else twddr_motor_command(&L->driver, &L->cascade, vsp, wsp, al, v, w, wl_enc, wr_enc, cmd);
             twddr_delay_step(&L->delay, cmd);
             u[ITL] = (double)cmd[2];
             u[ITR] = (double)cmd[3];
@@ -148,7 +174,7 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
             }
             twddr_motor_rk4_step(z, u, L->p, L->motor, L->h, L->n_sub, nxt);
         }
-        L->alpha_ref[k] = (double)L->cascade.alpha_ref;
+        L->alpha_ref[k] = lqr ? 0.0 : (double)L->cascade.alpha_ref; /* the LQR has no lean set point */
         a = nxt[IAL];
         if (!(-HALF_PI <= a && a <= HALF_PI)) {
             /* engine.py: fell at k + 1; a non-finite record ends at its last finite row */

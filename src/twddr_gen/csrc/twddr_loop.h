@@ -1,7 +1,7 @@
 /* twddr_loop.h: the whole closed loop of twddr_gen.sim.engine.simulate in C, one call per run.
  *
- * The simulation side (not firmware): the controller of twddr_control.h (cascade, planner,
- * command delay, motor driver, complementary estimator) closed around the generated plant
+ * The simulation side (not firmware): the controller of twddr_control.h (cascade or LQR, planner,
+ * command delay, motor driver, complementary or Kalman estimator) closed around the generated plant
  * (generated/twddr_model.h: twddr_rk4_step or twddr_motor_rk4_step, n_sub RK4 steps per
  * control interval, inputs held: zero-order hold). Everything random or time-dependent is
  * computed by Python before the run and passed in as arrays: the disturbances sampled at the
@@ -32,6 +32,12 @@ extern "C" {
 #define TWDDR_PLANT_TORQUE 0 /* inputs tau_L, tau_R, F_d, tau_d */
 #define TWDDR_PLANT_MOTOR 1  /* inputs V_L, V_R, F_d, tau_d (motor-driven model) */
 
+#define TWDDR_CONTROLLER_CASCADE 0 /* the cascade of Fig. 9 (field cascade) */
+#define TWDDR_CONTROLLER_LQR 1     /* the LQR (field lqr) */
+
+#define TWDDR_ESTIMATOR_COMPLEMENTARY 0 /* field estimator */
+#define TWDDR_ESTIMATOR_KALMAN 1        /* field kalman */
+
 typedef struct {
     /* ------------------------------------------------------------ configuration */
     int n;                  /* control intervals of the run */
@@ -50,7 +56,11 @@ typedef struct {
     double accel_lsb, accel_full_scale; /* [m/s^2] */
     double count_rad;       /* encoder count [rad] */
     double mu;              /* friction coefficient of the slip ratio [-] */
+    int controller;         /* TWDDR_CONTROLLER_*: which of cascade and lqr runs */
     twddr_cascade cascade;  /* the controller (configuration filled; reset by twddr_loop_start) */
+    twddr_lqr lqr;          /* the controller when controller is TWDDR_CONTROLLER_LQR */
+    int estimator_kind;     /* TWDDR_ESTIMATOR_* (sensed only) */
+    twddr_kalman kalman;    /* sensed, estimator_kind TWDDR_ESTIMATOR_KALMAN */
     twddr_planner planner;  /* used when has_planner */
     twddr_delay delay;      /* command delay (samples 0: none) */
     twddr_motor_driver driver; /* motor plant only */
@@ -72,6 +82,7 @@ typedef struct {
     double *theta_des;      /* [n] desired yaw [rad] (NaN without planner) */
     double *alpha_ref;      /* [n] pitch set point [rad] */
     double *alpha_hat, *v_hat, *theta_dot_hat; /* [n] estimates (sensed; else NULL) */
+    double *alpha_dot_hat;  /* [n] pitch-rate estimate [rad/s]: the Kalman filter's, else the gyro's (sensed) */
     double *imu;            /* [n][6] IMU reports (sensed; else NULL) */
     int64_t *counts;        /* [n][2] encoder counts (sensed; else NULL) */
     double *forces;         /* [n][3] constraint forces [N] (twddr_loop_finish; NULL: skip) */

@@ -8,16 +8,22 @@ logging into NumPy arrays that become the same :class:`~twddr_gen.sim.engine.Tra
 
 No second parser: every number in the C structs is read from the objects the Python loop
 runs (:class:`~twddr_gen.controllers.cascade.Cascade` and its three
-:class:`~twddr_gen.controllers.pid.PID`, :class:`~twddr_gen.controllers.planner.Planner`,
+:class:`~twddr_gen.controllers.pid.PID`, or :class:`~twddr_gen.controllers.lqr.LQR`,
+:class:`~twddr_gen.controllers.planner.Planner`,
 :class:`~twddr_gen.controllers.motor_driver.MotorDriver`, the sensor and estimator settings),
 the PIDs' per-sample constants themselves (not recomputed), so the double build does the
 Python loop's arithmetic. The random draws (IMU noise and bias) are
 :func:`~twddr_gen.sim.sensors.imu_errors`'s arrays, the same the Python loop adds.
 
-What the C loop does not run (:func:`unsupported` says which and why; ``simulate`` then
-takes the Python loop): a controller other than the cascade (e.g. an LQR behind the same
-``update``), an estimator other than ``"none"`` and ``"complementary"`` (e.g. Kalman), a
-computation delay above :data:`DELAY_MAX` samples, a non-finite initial state.
+The controller is the cascade (:class:`~twddr_gen.controllers.cascade.Cascade`) or the LQR
+(:class:`~twddr_gen.controllers.lqr.LQR`, torque or voltage commands, through the same motor
+driver as the Python loop's ``MotorDriver.sampler``); the estimator ``"none"``,
+``"complementary"`` or ``"kalman"`` (the steady-state filter of
+:class:`~twddr_gen.controllers.estimators.SteadyKalman`, its matrices copied from the run's
+:class:`~twddr_gen.controllers.estimators.KalmanGain`). What the C loop does not run
+(:func:`unsupported` says which and why; ``simulate`` then takes the Python loop): another
+controller class (a subclass included), another estimator, a computation delay above
+:data:`DELAY_MAX` samples, a non-finite initial state.
 
 Two builds: ``double`` (``twddr_gen._twddr_c``, the simulator's) and ``float``
 (``twddr_gen._twddr_c_float``: the controller and estimator in ``float`` as on a
@@ -40,6 +46,8 @@ from numpy.typing import NDArray
 from .. import model
 from ..config.sensors import G0, EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade, _demand_sign
+from ..controllers.estimators import KalmanGain
+from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.pid import PID
 from ..controllers.planner import Planner
@@ -58,6 +66,11 @@ RUNNING, FELL, NON_FINITE = 0, 1, 2
 _NX, _NU, _NP, _NM = len(model.STATES), len(model.INPUTS), 12, 6
 _MODULES = {"double": "twddr_gen._twddr_c", "float": "twddr_gen._twddr_c_float"}
 _AW = {"none": 0, "back-calculation": 1, "clamping": 2}
+#: ``twddr_loop.controller`` and ``twddr_loop.estimator_kind`` values.
+_CONTROLLERS = {Cascade: 0, LQR: 1}
+_ESTIMATORS = {"complementary": 0, "kalman": 1}
+#: The Kalman filter's fixed sizes (``TWDDR_KALMAN_NX``, ``_NY``, ``_NU``).
+_KX, _KY, _KU = 5, 4, 2
 _D = ctypes.c_double
 _PD = ctypes.POINTER(ctypes.c_double)
 _PI64 = ctypes.POINTER(ctypes.c_int64)
@@ -97,24 +110,39 @@ def _structs(real: Any) -> dict[str, Any]:
         _fields_ = [(n, real) for n in ("a", "ts", "tau_a", "count_rad", "r", "d", "g0", "alpha", "v_lp")]
         _fields_ += [("has_v_lp", ctypes.c_int), ("started", ctypes.c_int), ("prev_counts", ctypes.c_int64 * 2)]
 
+    class LQRS(ctypes.Structure):
+        _fields_ = [("kl", real * 6), ("kr", real * 6), ("bv", real), ("bw", real), ("nl", real * 2),
+                    ("nr", real * 2), ("ts", real), ("voltage", ctypes.c_int), ("has_torque_limit", ctypes.c_int),
+                    ("torque_limit", real), ("has_dv_max", ctypes.c_int), ("dv_max", real), ("v_ref", real),
+                    ("z_v", real), ("z_w", real), ("u", real), ("phi", real), ("saturated", ctypes.c_int)]
+
+    class Kalman(ctypes.Structure):
+        _fields_ = [("A", real * (_KX * _KX)), ("B", real * (_KX * _KU)), ("C", real * (_KY * _KX)),
+                    ("D", real * (_KY * _KU)), ("L", real * (_KX * _KY))]
+        _fields_ += [(n, real) for n in ("ts", "count_rad", "r", "d", "g0")]
+        _fields_ += [("x", real * _KX), ("u", real * _KU), ("est", real * _KX), ("started", ctypes.c_int),
+                     ("prev_counts", ctypes.c_int64 * 2)]
+
     class Loop(ctypes.Structure):
         _fields_ = [("n", ctypes.c_int), ("n_sub", ctypes.c_int), ("h", _D), ("ts", _D), ("plant", ctypes.c_int),
                     ("p", _D * _NP), ("motor", _D * _NM), ("has_planner", ctypes.c_int), ("v_ref", _D),
                     ("theta_dot_ref", _D), ("sensed", ctypes.c_int), ("imu_height", _D), ("gyro_lsb", _D),
                     ("gyro_full_scale", _D), ("accel_lsb", _D), ("accel_full_scale", _D), ("count_rad", _D), ("mu", _D),
-                    ("cascade", CascadeS), ("planner", PlannerS), ("delay", Delay), ("driver", Driver),
+                    ("controller", ctypes.c_int), ("cascade", CascadeS), ("lqr", LQRS),
+                    ("estimator_kind", ctypes.c_int), ("kalman", Kalman), ("planner", PlannerS), ("delay", Delay), ("driver", Driver),
                     ("estimator", Estimator)]
         _fields_ += [(n, _PD) for n in ("target", "f_d", "tau_d", "gyro_bias", "gyro_noise", "accel_bias",
                                         "accel_noise", "states", "inputs", "torques", "v_sp", "theta_dot_sp",
-                                        "theta_des", "alpha_ref", "alpha_hat", "v_hat", "theta_dot_hat", "imu")]
+                                        "theta_des", "alpha_ref", "alpha_hat", "v_hat", "theta_dot_hat", "alpha_dot_hat",
+                                        "imu")]
         _fields_ += [("counts", _PI64)]
         _fields_ += [(n, _PD) for n in ("forces", "loads", "currents", "ratio")]
         _fields_ += [("flags", ctypes.POINTER(ctypes.c_uint8)), ("torque_limit", _D), ("v_max", _D)]
         _fields_ += [("k", ctypes.c_int), ("end", ctypes.c_int), ("reason", ctypes.c_int), ("phi", _D * 2),
                      ("phid", _D * 2)]
 
-    return {"Pid": Pid, "Cascade": CascadeS, "Planner": PlannerS, "Delay": Delay, "Driver": Driver,
-            "Estimator": Estimator, "Loop": Loop, "real": real}
+    return {"Pid": Pid, "Cascade": CascadeS, "LQR": LQRS, "Kalman": Kalman, "Planner": PlannerS, "Delay": Delay,
+            "Driver": Driver, "Estimator": Estimator, "Loop": Loop, "real": real}
 
 
 @lru_cache(maxsize=None)
@@ -158,10 +186,10 @@ def library(precision: str = "double") -> ctypes.CDLL | None:
 def unsupported(cascade: Any, estimator: EstimatorSettings | None, delay_samples: int,
                 x0: Sequence[float]) -> str | None:
     """Why the C loop cannot run this run (one phrase), or None when it can."""
-    if type(cascade) is not Cascade:
-        return f"the controller is a {type(cascade).__name__}, not the cascade"
-    if estimator is not None and estimator.kind not in ("none", "complementary"):
-        return f"estimator {estimator.kind!r} (the C loop has none and complementary)"
+    if type(cascade) not in _CONTROLLERS:
+        return f"the controller is a {type(cascade).__name__}, not the cascade or the LQR"
+    if estimator is not None and estimator.kind != "none" and estimator.kind not in _ESTIMATORS:
+        return f"estimator {estimator.kind!r} (the C loop has none, {' and '.join(_ESTIMATORS)})"
     if not 0 <= int(delay_samples) <= DELAY_MAX:
         return f"a delay of {delay_samples} samples (the C loop holds at most {DELAY_MAX})"
     if not all(math.isfinite(float(v)) for v in x0):
@@ -195,6 +223,32 @@ def _fill_cascade(dst: Any, c: Cascade) -> None:
     dst.has_dv_max = c._dv_max is not None
     dst.dv_max = c._dv_max or 0.0
     dst.demand_sign = _demand_sign(c.gains.pitch)
+
+
+def _fill_lqr(dst: Any, c: LQR) -> None:
+    """The C LQR from the Python one: its per-sample constants themselves (lqr.py, ``LQR.__init__``)."""
+    dst.kl[:] = list(c._kl)
+    dst.kr[:] = list(c._kr)
+    dst.bv, dst.bw = c._bv, c._bw
+    dst.nl[:] = list(c._nl)
+    dst.nr[:] = list(c._nr)
+    dst.ts = c.sample_time_s
+    dst.voltage = c.voltage
+    dst.has_torque_limit = c.torque_limit_Nm is not None
+    dst.torque_limit = c.torque_limit_Nm or 0.0
+    dst.has_dv_max = c._dv_max is not None
+    dst.dv_max = c._dv_max or 0.0
+
+
+def _fill_kalman(dst: Any, gain: KalmanGain) -> None:
+    """The C Kalman filter's matrices from a design (row-major; estimators.py ``KalmanGain``)."""
+    shapes = {"A": (_KX, _KX), "B": (_KX, _KU), "C": (_KY, _KX), "D": (_KY, _KU), "L": (_KX, _KY)}
+    for name, shape in shapes.items():
+        m = np.asarray(getattr(gain, name), dtype=float)
+        if m.shape != shape:
+            raise ValueError(f"the Kalman filter's {name} is {m.shape[0]} x {m.shape[1]}; the C filter holds "
+                             f"{shape[0]} x {shape[1]} (states {', '.join(gain.states)})")
+        getattr(dst, name)[:] = m.ravel().tolist()
 
 
 def _fill_planner(dst: Any, p: Planner) -> None:
@@ -238,16 +292,18 @@ class LoopRun:
         return self.arrays[name]
 
 
-def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: Sequence[float], *,
+def prepare(cascade: Cascade | LQR, n: int, n_sub: int, h: float, params: Params, z0: Sequence[float], *,
             planner: Planner | None, target_xy: NDArray[np.float64] | None, v_ref: float, theta_dot_ref: float,
             f_d: NDArray[np.float64], tau_d: NDArray[np.float64], motor: Motor | None, delay_samples: int,
             sensors: SensorSettings | None, estimator: EstimatorSettings | None, sensor_seed: int,
-            loads: bool = True, mu: float = 1.0, precision: str = "double") -> LoopRun:
+            loads: bool = True, mu: float = 1.0, precision: str = "double",
+            kalman: KalmanGain | None = None) -> LoopRun:
     """A run for the C loop from the objects and arrays ``simulate`` builds (module docstring).
 
     ``loads``: compute the derived wheel loads and the slip ratio with friction ``mu`` in C
     (False when the run uses another ``wheel_loads`` function). Raises RuntimeError where
-    the build is missing.
+    the build is missing; ValueError (one line, as :class:`~.sensors.SensedLoop`) for an estimator
+    ``"kalman"`` without its design ``kalman`` or designed at another sample time.
     """
     lib = library(precision)
     if lib is None:
@@ -265,7 +321,11 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         L.driver.gain, L.driver.emf, L.driver.v_max = drv._gain, drv._emf, drv.V_max
     L.has_planner = planner is not None
     L.v_ref, L.theta_dot_ref = float(v_ref), float(theta_dot_ref)
-    _fill_cascade(L.cascade, cascade)
+    L.controller = _CONTROLLERS[type(cascade)]
+    if isinstance(cascade, LQR):
+        _fill_lqr(L.lqr, cascade)
+    else:
+        _fill_cascade(L.cascade, cascade)
     if planner is not None:
         _fill_planner(L.planner, planner)
     L.delay.samples = int(delay_samples)
@@ -298,7 +358,8 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         err = imu_errors(imu, n, sensor_seed)
         a.update(gyro_bias=np.ascontiguousarray(err.gyro_bias), gyro_noise=np.ascontiguousarray(err.gyro_noise),
                  accel_bias=np.ascontiguousarray(err.accel_bias), accel_noise=np.ascontiguousarray(err.accel_noise),
-                 alpha_hat=np.empty(n), v_hat=np.empty(n), theta_dot_hat=np.empty(n), imu=np.empty((n, 6)),
+                 alpha_hat=np.empty(n), v_hat=np.empty(n), theta_dot_hat=np.empty(n), alpha_dot_hat=np.empty(n),
+                 imu=np.empty((n, 6)),
                  counts=np.empty((n, 2), dtype=np.int64))
         L.sensed = 1
         L.imu_height = imu.height_m
@@ -312,6 +373,18 @@ def prepare(cascade: Cascade, n: int, n_sub: int, h: float, params: Params, z0: 
         e.tau_a = float(estimator.acceleration_filter_s)
         e.count_rad = sensors.encoder.count_rad
         e.r, e.d, e.g0 = float(params.r), float(params.d), G0
+        L.estimator_kind = _ESTIMATORS[estimator.kind]
+        if estimator.kind == "kalman":  # as SensedLoop
+            if kalman is None:
+                raise ValueError("estimator kind = 'kalman' needs its designed filter: pass "
+                                 "kalman=twddr_gen.linear.estimation.kalman_for(settings, params, motor)")
+            if abs(kalman.sample_time_s - ts) > 1e-12:
+                raise ValueError(f"the Kalman filter was designed at {kalman.sample_time_s:g} s, the loop runs at "
+                                 f"{ts:g} s; design it at the loop's sample time")
+            kf = L.kalman
+            _fill_kalman(kf, kalman)
+            kf.ts, kf.count_rad = float(ts), sensors.encoder.count_rad
+            kf.r, kf.d, kf.g0 = float(params.r), float(params.d), G0
     for name, arr in a.items():
         setattr(L, name, _ptr(arr))
     return LoopRun(L, lib, a, sensed, motor is not None)

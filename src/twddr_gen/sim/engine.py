@@ -471,7 +471,7 @@ def simulate(
     c_loop : bool or None
         The whole loop in C (:mod:`.cloop`: one call runs the run), or the Python loop below
         (the reference). ``None`` (default): C where it was built and can run this run
-        (:func:`.cloop.unsupported`: the cascade, estimator ``none`` or ``complementary``),
+        (:func:`.cloop.unsupported`: the cascade or the LQR, estimator ``none``, ``complementary`` or ``kalman``),
         unless ``use_c`` is False or the compiled model is missing; ``True`` demands it
         (RuntimeError where it cannot); ``False``: the Python loop (with the C RK4 step unless ``use_c`` is False). Where it
         was wanted and could not run, ``extras["c_loop_declined"]`` says why.
@@ -524,11 +524,10 @@ def simulate(
     if c_loop is not False and use_c is not False and model.c_library() is not None:
         why = declined = cloop.unsupported(cascade, estimator, delay_samples, z0)
         if why is None and cloop.library(precision) is not None:
-            assert isinstance(cascade, Cascade)  # cloop.unsupported declines every other controller
             return _c_loop_trajectory(
                 cascade, n, nsub, h, params, z0, planner, target_xy, v_ref, theta_dot_ref, f_d, tau_d,
                 motor, delay_samples, sensors, estimator, sensor_seed, wheel_loads, mu, progress,
-                progress_every_s, precision)
+                progress_every_s, precision, kalman)
         if c_loop:
             raise RuntimeError(f"the C loop cannot run this run: {why or 'it is not built'}; "
                                "pass c_loop=None for the Python loop where it cannot")
@@ -758,11 +757,12 @@ def simulate(
 
 # ------------------------------------------------------------------- the C loop
 def _c_loop_trajectory(
-    cascade: Cascade, n: int, nsub: int, h: float, params: Params, z0: list[float], planner: Planner | None,
+    cascade: Cascade | LQR, n: int, nsub: int, h: float, params: Params, z0: list[float], planner: Planner | None,
     target_xy: NDArray[np.float64] | None, v_ref: float, theta_dot_ref: float, f_d: NDArray[np.float64],
     tau_d: NDArray[np.float64], motor: Motor | None, delay_samples: int, sensors: SensorSettings | None,
     estimator: EstimatorSettings | None, sensor_seed: int, wheel_loads: WheelLoads, mu: float,
     progress: Callable[[float, float], None] | None, progress_every_s: float, precision: str,
+    kalman: KalmanGain | None = None,
 ) -> Trajectory:
     """:func:`simulate`'s run in the C loop (:mod:`.cloop`), assembled into the Trajectory the Python
     loop would give; the ground forces, the derived loads, the slip ratios, the saturation, slip
@@ -775,7 +775,7 @@ def _c_loop_trajectory(
     run = cloop.prepare(cascade, n, nsub, h, params, z0, planner=planner, target_xy=target_xy, v_ref=v_ref,
                         theta_dot_ref=theta_dot_ref, f_d=f_d, tau_d=tau_d, motor=motor,
                         delay_samples=delay_samples, sensors=sensors, estimator=estimator,
-                        sensor_seed=sensor_seed, loads=derived, mu=mu, precision=precision)
+                        sensor_seed=sensor_seed, loads=derived, mu=mu, precision=precision, kalman=kalman)
     if progress is None:
         batch = _BATCH.get()
         if batch is not None:  # simulate_batch runs it with the others, then assembles it
@@ -844,7 +844,7 @@ def simulate_batch(calls: Sequence[tuple[Sequence[Any], dict[str, Any]]],
     return [r.trajectory(batch_s * max(1, r.run.end) / steps) if isinstance(r, _Pending) else r for r in results]
 
 
-def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Motor | None, wheel_loads: WheelLoads,
+def _c_assemble(run: cloop.LoopRun, cascade: Cascade | LQR, params: Params, motor: Motor | None, wheel_loads: WheelLoads,
                 mu: float, ts: float, n: int, target_xy: NDArray[np.float64] | None, precision: str, *,
                 t_wall0: float, spent_s: float = 0.0) -> Trajectory:
     """The :class:`Trajectory` of a finished C-loop run (the tail of :func:`simulate`); its wall
@@ -858,9 +858,7 @@ def _c_assemble(run: cloop.LoopRun, cascade: Cascade, params: Params, motor: Mot
     if run.sensed:
         extras.update(alpha_hat=a["alpha_hat"][:end], v_hat=a["v_hat"][:end],
                       theta_dot_hat=a["theta_dot_hat"][:end], imu=a["imu"][:end],
-                      encoder_counts=a["counts"][:end])
-        # the complementary estimator's pitch rate is the gyro's (SensedLoop logs the same)
-        extras["alpha_dot_hat"] = extras["imu"][:, 1].copy()
+                      encoder_counts=a["counts"][:end], alpha_dot_hat=a["alpha_dot_hat"][:end])
     if motor is not None:
         plant_inputs = inputs
         inputs = inputs.copy()
