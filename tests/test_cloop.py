@@ -2,9 +2,12 @@
 
 Layers: cross-method agreement (every Section 7 run of the three shipped profiles, the
 realistic one on its motor-driven robot with its sensors, the delay and the complementary
-estimator: C loop against Python loop, every logged array to 1e-9 relative per column,
-floored at 1e-6 of the column's unit; the C controller's functions against the Python
-objects on random inputs that reach every limit and mode, to 1e-12); behaviours (runs the C
+estimator, and every controller and estimator: the recommended profile's LQR, the realistic
+profile with the Kalman filter, with an LQR designed for its motor robot, and with both: C loop
+against Python loop, every logged array to 1e-9 relative per column, floored at 1e-6 of the
+column's unit (measured: bit for bit); the C controller's functions, the LQR and the Kalman
+filter against the Python objects on random inputs that reach every limit and mode, to 1e-12,
+the Kalman filter exactly); behaviours (runs the C
 loop does not support take the Python loop, and demanding C for them says why; the
 progress callback is called at the same points; a batch equals the runs one by one); the
 float build's divergence from the double build over 7.1 within a stated bound.
@@ -24,13 +27,21 @@ import pytest
 
 from twddr_gen import model
 from twddr_gen.config.profiles import load_profile, profile_robot
+from functools import lru_cache
+
+from twddr_gen.config.sensors import G0, EstimatorSettings
 from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
+from twddr_gen.controllers.estimators import SteadyKalman
+from twddr_gen.controllers.lqr import LQR, LQRGains
+from twddr_gen.linear.estimation import kalman_for
+from twddr_gen.linear.lqr import design_lqr
 from twddr_gen.controllers.motor_driver import MotorDriver
 from twddr_gen.controllers.pid import PID, PIDGains
 from twddr_gen.controllers.planner import Planner, PlannerSettings
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.sim import cloop
 from twddr_gen.sim.engine import simulate, state_vector
+from twddr_gen.sim.sensors import SensedLoop
 from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from twddr_gen.sim import study as study_module
 from twddr_gen.sim.study import plan_runs, run_chunk, run_one
@@ -60,14 +71,37 @@ def _close(name: str, got: np.ndarray, ref: np.ndarray) -> None:
     assert err <= RTOL, f"{name}: relative error {err:.2e} > {RTOL:g}"
 
 
-def _runs(profile: str, scenario: str):
-    """One scenario of a profile (on its robot) through the C loop and through the Python loop."""
+#: The profiles and controllers of the equality test: (profile, controller, estimator); None keeps the
+#: profile's own. The realistic profile has no [lqr]: the test designs one for its robot as
+#: ``python -m twddr_gen.tune --method lqr --profile realistic`` does (:func:`_settings`).
+VARIANTS = [("paper", None, None), ("recommended", None, None), ("recommended", "lqr", None),
+            ("realistic", None, None), ("realistic", None, "kalman"), ("realistic", "lqr", None),
+            ("realistic", "lqr", "kalman")]
+
+
+@lru_cache(maxsize=None)
+def _settings(profile: str, controller: str | None, estimator: str | None):
+    """A variant's settings, robot and Kalman design (None without one)."""
     prof = load_profile(profile)
     s = prof.settings
     path = profile_robot(prof)
     params, motor = (load_robot(path)[:2] if path else (None, None))
+    if controller == "lqr":
+        if not s.lqr.designed:  # tune/lqr_tune.py run_lqr_tune's design call
+            d = design_lqr(params, s.lqr.limits, s.sample_time_s, motor, s.actuator.torque_limit_Nm,
+                           (s.lqr.v_setpoint_weight, s.lqr.theta_dot_setpoint_weight))
+            s = s.replace(lqr=d.gains)
+        s = s.replace(controller="lqr")
+    if estimator is not None:
+        s = s.replace(estimator=EstimatorSettings(kind=estimator))
+    return s, params, motor, kalman_for(s, params, motor)
+
+
+def _runs(profile: str, scenario: str, controller: str | None = None, estimator: str | None = None):
+    """One scenario of a profile (on its robot) through the C loop and through the Python loop."""
+    s, params, motor, kalman = _settings(profile, controller, estimator)
     sc = build_scenario(scenario, s)
-    return [run_scenario(sc, s, params, motor=motor, c_loop=c_loop) for c_loop in (True, False)]
+    return [run_scenario(sc, s, params, motor=motor, c_loop=c_loop, kalman=kalman) for c_loop in (True, False)]
 
 
 def _assert_same(c, py) -> None:
@@ -86,14 +120,18 @@ def _assert_same(c, py) -> None:
 
 
 @pytest.mark.parametrize("scenario", SCENARIO_IDS)
-@pytest.mark.parametrize("profile", ["paper", "recommended", "realistic"])
-def test_c_loop_equals_python_loop(profile, scenario):
-    """Every Section 7 run of every shipped profile: the same trajectory, to 1e-9 relative per
-    column (floored at 1e-6); the same end (the paper's falls and its non-finite 7.2 included)."""
-    c, py = _runs(profile, scenario)
+@pytest.mark.parametrize("profile,controller,estimator", VARIANTS,
+                         ids=["-".join(p for p in v if p) for v in VARIANTS])
+def test_c_loop_equals_python_loop(profile, controller, estimator, scenario):
+    """Every Section 7 run of every shipped profile and controller (the LQR, the Kalman filter): the
+    same trajectory, to 1e-9 relative per column (floored at 1e-6); the same end (the paper's falls
+    and its non-finite 7.2 included)."""
+    c, py = _runs(profile, scenario, controller, estimator)
     _assert_same(c, py)
     if profile == "realistic":  # the sensed, delayed, motor-driven path was taken
         assert "alpha_hat" in c.extras and "voltages" in c.extras
+    if estimator == "kalman":  # the filter's own pitch rate, not the gyro's
+        assert not np.array_equal(c.extras["alpha_dot_hat"], c.extras["imu"][:, 1])
 
 
 # ------------------------------------------------------------- the C controller
@@ -150,6 +188,108 @@ def test_c_cascade_equals_python_on_random_samples(anti_windup, bounds):
             assert getattr(cs, name).integral == pytest.approx(getattr(py, f"{name}_pid").integral, abs=1e-12)
         clipped += py.saturated
     assert clipped > 500  # the limits were exercised
+
+
+#: An LQR gain with every column and feedforward entry nonzero, as a design gives (recommended.toml's).
+K_TEST = ((-208.9, -43.8, -5.5, -29.7, 9.05, 13.96), (-208.9, -43.8, 5.5, -29.7, 9.05, -13.96))
+
+
+@pytest.mark.parametrize("mode", ["torque-limit", "torque-bounds", "voltage", "voltage-limit"])
+def test_c_lqr_equals_python_on_random_samples(mode):
+    """5000 samples of random set points and measurements through the LQR with its limits (the torque
+    limit alone; a motor's torque intervals within it; a voltage design within the supply, and within
+    the voltages that keep the torque limit), the speed slew and both set-point weights, each through the
+    motor driver as the loops call it (motor_driver.py sampler against twddr_motor_command_lqr): the C
+    commands, torques, voltages, u, phi, integrators and saturation equal the Python ones to 1e-12
+    (absolute); the limits are reached in many samples and both integrators are held in some."""
+    voltage = mode.startswith("voltage")
+    gains = LQRGains(inputs="voltage" if voltage else "torque", K=K_TEST, v_setpoint_weight=0.7,
+                     theta_dot_setpoint_weight=0.4, feedforward=((20.0, -1.5), (20.0, 1.5)))
+    limit = None if mode == "voltage" else 4.0
+    py = LQR(gains, ActuatorLimits(torque_limit_Nm=limit, v_ref_rate_max_m_s2=3.0), 1e-3)
+    S = cloop._structs(ctypes.c_double)
+    cs = S["LQR"]()
+    cloop._fill_lqr(cs, py)
+    drv = MotorDriver(0.05, 0.05, 1.0, 10.0, 12.0)
+    ds = S["Driver"](drv._gain, drv._emf, drv.V_max)
+    LP, D = ctypes.POINTER(S["LQR"]), ctypes.c_double
+    reset = _lib_fn("twddr_lqr_reset", None, LP, D, D, D)
+    update = _lib_fn("twddr_lqr_update", None, LP, D, D, D, D, D, D, ctypes.POINTER(D), D * 2)
+    motor = _lib_fn("twddr_motor_command_lqr", None, ctypes.POINTER(S["Driver"]), LP, D, D, D, D, D, D, D, D, D * 4)
+    sample = drv.sampler(py)
+    rng = np.random.default_rng(11)
+    py.reset(0.01, 0.2, -0.1)
+    reset(ctypes.byref(cs), 0.01, 0.2, -0.1)
+    out, cmd = (D * 4)(), (D * 2)()
+    clipped = held = 0
+    for k in range(5000):
+        vr, wr, a, v, w, ad = rng.normal(0, [1.0, 1.0, 0.05, 0.5, 1.0, 0.5])
+        zv, zw = py.z_v, py.z_w
+        if mode == "torque-limit":
+            ref = py.update(vr, wr, a, v, w, alpha_dot=ad)
+            update(ctypes.byref(cs), vr, wr, a, v, w, ad, None, cmd)
+            got = (cmd[0], cmd[1])
+        else:
+            wl, wrr = rng.normal(0, 15.0, 2)
+            ref = sample(py.update, vr, wr, a, v, w, wl, wrr, ad)
+            motor(ctypes.byref(ds), ctypes.byref(cs), vr, wr, a, v, w, ad, wl, wrr, out)
+            got = tuple(out)
+        assert got == pytest.approx(ref, abs=1e-12), k
+        assert (cs.u, cs.phi, cs.z_v, cs.z_w, cs.v_ref) == pytest.approx((py.u, py.phi, py.z_v, py.z_w, py.v_ref),
+                                                                         abs=1e-12), k
+        assert bool(cs.saturated) == py.saturated
+        clipped += py.saturated
+        held += py.saturated and (py.z_v == zv or py.z_w == zw)
+    assert clipped > 500 and held > 50  # the limits and the conditional integration were exercised
+
+
+def test_c_kalman_equals_python_bit_for_bit_on_random_samples():
+    """The realistic robot's filter (its design for the motor robot and the MPU-6050) on 3000 random
+    measurement and input samples: twddr_kalman_correct / _predict give SteadyKalman.update / .predict
+    exactly (both sum each row left to right); and twddr_kalman_update (encoder rates, first sample from
+    the tilt) the estimates SensedLoop's Kalman path computes from the same readings, exactly."""
+    s, params, motor, gain = _settings("realistic", None, "kalman")
+    py = SteadyKalman(gain.A, gain.B, gain.C, gain.D, gain.L)
+    S = cloop._structs(ctypes.c_double)
+    kf = S["Kalman"]()
+    cloop._fill_kalman(kf, gain)
+    KP, D = ctypes.POINTER(S["Kalman"]), ctypes.c_double
+    start = _lib_fn("twddr_kalman_start", None, KP, D * 5)
+    correct = _lib_fn("twddr_kalman_correct", None, KP, D * 4, D * 5)
+    predict = _lib_fn("twddr_kalman_predict", None, KP, D * 2)
+    rng = np.random.default_rng(5)
+    x0 = rng.normal(0, 0.1, 5)
+    py.reset(x0)
+    start(ctypes.byref(kf), (D * 5)(*x0))
+    est = (D * 5)()
+    for k in range(3000):
+        y = rng.normal(0, [0.1, 1.0, 5.0, 5.0])
+        u = rng.normal(0, 5.0, 2)
+        ref = py.update(y)
+        correct(ctypes.byref(kf), (D * 4)(*y), est)
+        assert list(est) == ref.tolist(), k
+        py.predict(u)
+        predict(ctypes.byref(kf), (D * 2)(*u))
+        assert list(kf.x) == py.x.tolist(), k
+    # the firmware's whole sample against the sensor path of the Python loop
+    n = 400
+    sensed = SensedLoop(s.sensors, s.estimator, params, s.sample_time_s, n, 3, motor, gain)
+    kf2 = S["Kalman"]()
+    cloop._fill_kalman(kf2, gain)
+    kf2.ts, kf2.count_rad, kf2.r, kf2.d, kf2.g0 = s.sample_time_s, s.sensors.encoder.count_rad, params.r, params.d, G0
+    reset = _lib_fn("twddr_kalman_reset", None, KP)
+    sample = _lib_fn("twddr_kalman_update", None, KP, D * 3, D * 3, ctypes.c_int64 * 2, D * 2, D * 6)
+    reset(ctypes.byref(kf2))
+    angles = np.cumsum(rng.normal(0.01, 0.005, (n, 2)), axis=0)
+    out = (D * 6)()
+    for k in range(n):
+        true = [0.01, rng.normal(0, 0.3), 0.02, rng.normal(-0.5, 0.2), 0.0, 9.8]
+        u_before = tuple(rng.normal(0, 3.0, 2))
+        ref = sensed.estimate(k, true, angles[k], u_before)
+        gyro, accel = sensed.imu_log[k][:3], sensed.imu_log[k][3:]
+        sample(ctypes.byref(kf2), (D * 3)(*gyro), (D * 3)(*accel), (ctypes.c_int64 * 2)(*sensed.counts[k]),
+               (D * 2)(*u_before), out)
+        assert tuple(out)[:5] == ref and out[5] == sensed.alpha_dot_hat[k], k
 
 
 @pytest.mark.parametrize("field", ["truncated_cone", "soft_landing"])
@@ -251,6 +391,25 @@ def test_float_build_stays_close_to_the_double_build_over_7_1():
     assert np.abs(f["alpha"] - d["alpha"]).max() < 1e-5
     assert np.abs(f["x"] - d["x"]).max() < 1e-4
     assert np.abs(f["alpha"] - d["alpha"]).max() > 0  # it is a different build
+
+
+@pytest.mark.parametrize("controller,estimator,alpha_tol,x_tol", [("lqr", None, 5e-6, 3e-4),
+                                                                    (None, "kalman", 2e-4, 3e-3)])
+def test_float_build_of_the_lqr_and_the_kalman_filter_over_7_1(controller, estimator, alpha_tol, x_tol):
+    """7.1 with the recommended profile's LQR (exact states) and with its cascade on the Kalman filter
+    (MPU-6050 noise), the controller and filter in float (the plant double): upright, pitch within
+    ``alpha_tol`` [rad] and position within ``x_tol`` [m] of the double build's over the 10 s. Measured:
+    LQR 5.2e-8 rad and 3.3e-6 m (bounds: a factor 100); Kalman 1.5e-5 rad and 2.5e-4 m (a factor 10:
+    on sensors a float-rounded state moves an encoder count or an LSB now and then, a step the
+    double build takes a sample later), the README's figures."""
+    if cloop.library("float") is None:
+        pytest.skip("the float build is not built")
+    s, params, motor, kalman = _settings("recommended", controller, estimator)
+    sc = build_scenario("7.1", s)
+    d, f = (run_scenario(sc, s, params, motor=motor, kalman=kalman, precision=p) for p in cloop.PRECISIONS)
+    assert f.path == "c-loop-float" and d.path == "c-loop" and not f.fell and not d.fell
+    assert 0 < np.abs(f["alpha"] - d["alpha"]).max() < alpha_tol
+    assert np.abs(f["x"] - d["x"]).max() < x_tol
 
 
 def test_batch_equals_runs_one_by_one():
