@@ -137,9 +137,11 @@ clean:
 
 # The C controller (src/twddr_gen/csrc/twddr_control.[ch]) as a firmware build would compile it, for double and
 # for float (-DTWDDR_FLOAT), every compile line echoed; its configuration and test vectors from the profile
-# (python -m twddr_gen.firmware); a software-in-the-loop program (the controller against the generated plant,
-# 7.3a) and the replay of the vectors in both builds (double to 1e-9, float to 1e-3 of each column's largest
-# value); callgrind's instructions per control step (the difference of two run lengths, so start-up cancels)
+# (python -m twddr_gen.firmware: the cascade's, the LQR's and the Kalman filter's); a software-in-the-loop program
+# (the controller against the generated plant, 7.3a: the cascade, then the LQR) and the replay of the vectors in
+# both builds (double to 1e-9, float to 1e-3 of each column's largest value); callgrind's instructions per control
+# step of the cascade, the LQR (each with the planner, alone and with the plant) and the Kalman filter's sample
+# (the difference of two run lengths, so start-up cancels)
 # where valgrind is installed; the stack of each controller function (gcc -fstack-usage).
 FW := out/firmware
 CSRC := src/twddr_gen/csrc
@@ -154,12 +156,18 @@ firmware: $(STAMP)
 	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW) $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay_float
 	$(FW)/twddr_sil
 	$(FW)/twddr_sil_float
+	$(FW)/twddr_sil 20000 lqr-loop
+	$(FW)/twddr_sil_float 20000 lqr-loop
 	$(FW)/twddr_replay $(FW)/vectors.txt 1e-9
 	$(FW)/twddr_replay_float $(FW)/vectors.txt 1e-3
+	$(FW)/twddr_replay $(FW)/vectors_lqr.txt 1e-9 lqr
+	$(FW)/twddr_replay_float $(FW)/vectors_lqr.txt 1e-3 lqr
+	$(FW)/twddr_replay $(FW)/vectors_kalman.txt 1e-9 kalman
+	$(FW)/twddr_replay_float $(FW)/vectors_kalman.txt 1e-3 kalman
 	@echo "stack per function [bytes] (gcc -fstack-usage, double build):"; sed 's/^/  /' $(FW)/twddr_control.su
 	@echo "stack per function [bytes] (float build):"; sed 's/^/  /' $(FW)/twddr_control_float.su
 	@if command -v valgrind >/dev/null 2>&1; then \
-	  for build in twddr_sil twddr_sil_float; do for mode in controller loop; do \
+	  for build in twddr_sil twddr_sil_float; do for mode in controller loop lqr lqr-loop kalman; do \
 	    for n in 1000 11000; do \
 	      valgrind --tool=callgrind --callgrind-out-file=$(FW)/callgrind.$$build.$$mode.$$n $(FW)/$$build $$n $$mode >/dev/null 2>&1 || exit 1; \
 	    done; \

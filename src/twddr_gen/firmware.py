@@ -9,8 +9,13 @@ The controller a robot runs is the C library in ``src/twddr_gen/csrc/twddr_contr
     :class:`~twddr_gen.controllers.planner.Planner` objects the simulator runs
     (:mod:`twddr_gen.sim.cloop`), as C99 designated initializers:
     ``TWDDR_CASCADE`` (the whole cascade of Fig. 9, the velocity and yaw-rate loops on),
-    ``TWDDR_PLANNER`` (eq. 58-67), ``TWDDR_SAMPLE_TIME_S``, and, for the software-in-the-loop
-    program, the robot's parameter vector ``TWDDR_PARAMS`` and the RK4 step. No parser in C:
+    ``TWDDR_PLANNER`` (eq. 58-67), ``TWDDR_SAMPLE_TIME_S``; ``TWDDR_LQR`` (the profile's
+    ``[lqr]``, :class:`~twddr_gen.controllers.lqr.LQR`, where it is designed: ``TWDDR_HAS_LQR``
+    is 1) and ``TWDDR_KALMAN`` (the steady-state Kalman filter designed for the profile's robot
+    and sensors, :func:`twddr_gen.linear.estimation.kalman_design`, whatever its ``[estimator]``
+    kind; ``TWDDR_HAS_KALMAN`` is 0 where its sensors have no noise to design it from); and, for
+    the software-in-the-loop program, the robot's parameter vector ``TWDDR_PARAMS`` and the RK4
+    step. No parser in C:
     every number is the one the Python controller uses, printed to round trip
     (``repr``); a float build (``-DTWDDR_FLOAT``) rounds each to the nearest float.
 ``vectors.txt``
@@ -22,6 +27,14 @@ The controller a robot runs is the C library in ``src/twddr_gen/csrc/twddr_contr
     7.3a on the torque-driven robot with exact states and no computation delay (what the
     controller itself computes, without sensors; the estimator is tested in
     ``tests/test_cloop.py``).
+``vectors_lqr.txt``
+    The same for the LQR (where designed): its inputs add the pitch rate (:data:`LQR_VECTOR_COLUMNS`).
+``vectors_kalman.txt``
+    The Kalman filter's: 7.3a with the cascade on the filter's estimates (the profile's
+    sensors, seed and delay, on the torque-driven robot), at each step the IMU's six readings,
+    the two encoder counts and the wheel commands held over the step before in, the estimates
+    out (:data:`KALMAN_VECTOR_COLUMNS`); ``twddr_replay VECTORS RTOL kalman`` runs
+    ``twddr_kalman_update`` on them.
 
 Usage::
 
@@ -31,6 +44,7 @@ Usage::
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -41,14 +55,19 @@ from . import model
 from ._cli import Parser, UsageError, fail
 from ._output import OutputError, check_output_folder, output_folder
 from .config.profiles import ProfileError, load_profile, profile_robot
+from .config.sensors import G0
 from .controllers.cascade import Cascade
+from .controllers.estimators import KalmanGain
+from .controllers.lqr import LQR
 from .controllers.planner import Planner
+from .linear.estimation import kalman_design
 from .params import DEFAULT, load_robot
 from .sim import cloop
 from .sim.engine import simulate, substeps
 from .sim.scenarios import build_scenario
 
-__all__ = ["VECTOR_COLUMNS", "VECTOR_RUN", "c_initializer", "config_header", "vectors", "main"]
+__all__ = ["VECTOR_COLUMNS", "LQR_VECTOR_COLUMNS", "KALMAN_VECTOR_COLUMNS", "VECTOR_RUN", "c_initializer",
+           "config_header", "kalman_gain", "vectors", "lqr_vectors", "kalman_vectors", "main"]
 
 PROG = "python -m twddr_gen.firmware"
 #: The run the test vectors come from.
@@ -56,6 +75,14 @@ VECTOR_RUN = "7.3a"
 #: Columns of vectors.txt: inputs of the controller, then its outputs.
 VECTOR_COLUMNS: tuple[str, ...] = ("target_x", "target_y", "x", "y", "theta", "alpha", "v", "theta_dot",
                                    "v_sp", "theta_dot_sp", "tau_L", "tau_R")
+#: Columns of vectors_lqr.txt: the LQR's inputs (the pitch rate too), then its outputs.
+LQR_VECTOR_COLUMNS: tuple[str, ...] = ("target_x", "target_y", "x", "y", "theta", "alpha", "v", "theta_dot",
+                                       "alpha_dot", "v_sp", "theta_dot_sp", "tau_L", "tau_R")
+#: Columns of vectors_kalman.txt: the filter's inputs (IMU, encoder counts, the commands held over the
+#: step before), then its estimates.
+KALMAN_VECTOR_COLUMNS: tuple[str, ...] = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z", "count_L",
+                                          "count_R", "u_L_before", "u_R_before", "alpha_hat", "v_hat",
+                                          "theta_dot_hat", "alpha_dot_hat")
 
 
 def _literal(value: float) -> str:
@@ -74,6 +101,9 @@ def c_initializer(struct: Any, indent: int = 4) -> str:
         value = getattr(struct, name)
         if isinstance(value, ctypes.Structure):
             lines.append(f"{pad}.{name} = {c_initializer(value, indent + 4)},")
+        elif (isinstance(value, ctypes.Array) and value._type_ in (ctypes.c_double, ctypes.c_float)
+              and any(v != 0.0 for v in value)):  # a configuration array (gains, matrices)
+            lines.append(f"{pad}.{name} = {{{', '.join(_literal(v) for v in value)}}},")
         elif isinstance(value, (ctypes.Array, ctypes._Pointer)):
             continue  # buffers and state arrays: zero
         elif ftype in (ctypes.c_int, ctypes.c_int64, ctypes.c_uint8):
@@ -88,13 +118,45 @@ def _controller(settings: Any) -> tuple[Cascade, Planner]:
     return cascade, Planner(settings.planner)
 
 
-def config_header(profile_name: str, settings: Any, params: Any) -> str:
+def _lqr(settings: Any) -> LQR | None:
+    return LQR(settings.lqr, settings.actuator, settings.sample_time_s) if settings.lqr.designed else None
+
+
+def kalman_gain(settings: Any, params: Any, motor: Any = None) -> KalmanGain | None:
+    """The steady-state Kalman filter for the profile's robot and sensors (module docstring), or None
+    where its sensors have no noise to design it from."""
+    try:
+        return kalman_design(settings.sensors, settings.estimator, settings.sample_time_s, params, motor).gain
+    except ValueError:
+        return None
+
+
+def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None) -> str:
     """The text of ``twddr_config.h`` for a profile's settings and robot (module docstring)."""
     S = cloop._structs(ctypes.c_double)
     cascade, planner = _controller(settings)
     cs, ps = S["Cascade"](), S["Planner"]()
     cloop._fill_cascade(cs, cascade)
     cloop._fill_planner(ps, planner)
+    lqr = _lqr(settings)
+    extra = ["", f"#define TWDDR_HAS_LQR {int(lqr is not None)} /* 1: TWDDR_LQR is the profile's [lqr] */"]
+    if lqr is not None:
+        ls = S["LQR"]()
+        cloop._fill_lqr(ls, lqr)
+        what = "voltages V_L, V_R [V]" if lqr.voltage else "wheel torques tau_L, tau_R [N m]"
+        extra += [f"/* The LQR of [lqr], commanding {what} (reset it with twddr_lqr_reset). */",
+                  f"static const twddr_lqr TWDDR_LQR = {c_initializer(ls)};"]
+    gain = kalman_gain(settings, params, motor)
+    extra += ["", f"#define TWDDR_HAS_KALMAN {int(gain is not None)} /* 1: TWDDR_KALMAN is designed */"]
+    if gain is not None:
+        ks = S["Kalman"]()
+        cloop._fill_kalman(ks, gain)
+        ks.ts, ks.count_rad = settings.sample_time_s, settings.sensors.encoder.count_rad
+        ks.r, ks.d, ks.g0 = float(params.r), float(params.d), G0
+        extra += ["/* The steady-state Kalman filter for this robot and its sensors (states "
+                  + ", ".join(gain.states) + "; inputs " + ", ".join(gain.inputs) + "),",
+                  " * designed by twddr_gen.linear.estimation.kalman_design (reset it with twddr_kalman_reset). */",
+                  f"static const twddr_kalman TWDDR_KALMAN = {c_initializer(ks)};"]
     ts = settings.sample_time_s
     nsub = substeps(ts, settings.max_step_s)
     p = ", ".join(_literal(v) for v in model.param_vector(params).tolist())
@@ -117,6 +179,7 @@ def config_header(profile_name: str, settings: Any, params: Any) -> str:
         "",
         "/* The planner of eq. (58)-(67) (reset it with twddr_planner_reset). */",
         f"static const twddr_planner TWDDR_PLANNER = {c_initializer(ps)};",
+        *extra,
         "",
         "/* The robot's parameter vector of the generated model (model.param_vector), for the SIL plant. */",
         f"static const double TWDDR_PARAMS[12] = {{{p}}};",
@@ -141,6 +204,45 @@ def vectors(settings: Any, params: Any, duration_s: float) -> np.ndarray:
     return np.column_stack(cols)
 
 
+def lqr_vectors(settings: Any, params: Any, duration_s: float) -> np.ndarray:
+    """Test vectors (rows of :data:`LQR_VECTOR_COLUMNS`) from the Python loop's LQR on :data:`VECTOR_RUN`."""
+    lqr = _lqr(settings)
+    assert lqr is not None, "the profile's [lqr] is designed"
+    sc = build_scenario(VECTOR_RUN, settings)
+    tr = simulate(lqr, duration_s, params, planner=Planner(settings.planner), target=sc.target, mu=settings.mu,
+                  max_step_s=settings.max_step_s, c_loop=False)
+    n = len(tr.inputs)
+    z = tr.states[:n]
+    assert tr.target is not None, "a planner run logs its target"
+    cols = [tr.target[:, 0], tr.target[:, 1]] + [z[:, model.STATES.index(k)] for k in
+                                                  ("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")]
+    cols += [tr.v_sp, tr.theta_dot_sp, tr.input("tau_L"), tr.input("tau_R")]
+    return np.column_stack(cols)
+
+
+def kalman_vectors(settings: Any, params: Any, gain: KalmanGain, duration_s: float) -> np.ndarray:
+    """Test vectors (rows of :data:`KALMAN_VECTOR_COLUMNS`) from the Python loop on :data:`VECTOR_RUN` with the
+    cascade on the Kalman filter ``gain`` (designed for the torque-driven robot): its readings, the commands
+    held over the step before (zeros before the first) and its estimates."""
+    s = settings.replace(estimator=dataclasses.replace(settings.estimator, kind="kalman"))
+    sc = build_scenario(VECTOR_RUN, s)
+    cascade, planner = _controller(s)
+    tr = simulate(cascade, duration_s, params, planner=planner, target=sc.target, mu=s.mu, max_step_s=s.max_step_s,
+                  delay_samples=s.delay_samples, sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed,
+                  kalman=gain, c_loop=False)
+    n = len(tr.inputs)
+    held = np.vstack([np.zeros((1, 2)), tr.inputs[:n - 1, :2]])
+    e = tr.extras
+    return np.column_stack([e["imu"], e["encoder_counts"].astype(float), held, e["alpha_hat"], e["v_hat"],
+                            e["theta_dot_hat"], e["alpha_dot_hat"]])
+
+
+def _write_vectors(path: Path, rows: np.ndarray, what: str, columns: Sequence[str]) -> None:
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(f"# {len(rows)} control steps of {what}; columns: {' '.join(columns)}\n")
+        np.savetxt(f, rows, fmt="%.17g")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 on bad input, nothing written)."""
     ap = Parser(prog=PROG, description=__doc__.splitlines()[0])
@@ -159,20 +261,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = profile_robot(profile)
     except ProfileError as exc:
         return fail(PROG, str(exc))
-    params = load_robot(path)[0] if path else DEFAULT
+    params = load_robot(path)[0] if path else DEFAULT  # the torque-driven robot (module docstring)
     try:
         check_output_folder(args.out)
     except OutputError as exc:
         return fail(PROG, f"--out {exc}")
     s = profile.settings
     rows = vectors(s, params, args.duration)
+    lqr_rows = lqr_vectors(s, params, args.duration) if s.lqr.designed else None
+    gain = kalman_gain(s, params)
+    kalman_rows = kalman_vectors(s, params, gain, args.duration) if gain is not None else None
+    what = f"{VECTOR_RUN}, profile {profile.name}, Python loop"
     with output_folder(Path(args.out), keep_others=True) as tmp:
         (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params), encoding="utf-8")
-        with open(tmp / "vectors.txt", "w", encoding="utf-8") as f:
-            f.write(f"# {len(rows)} control steps of {VECTOR_RUN}, profile {profile.name}, Python loop; "
-                    f"columns: {' '.join(VECTOR_COLUMNS)}\n")
-            np.savetxt(f, rows, fmt="%.17g")
-    print(f"wrote twddr_config.h and vectors.txt ({len(rows)} steps of {VECTOR_RUN}) to {args.out}/")
+        _write_vectors(tmp / "vectors.txt", rows, what, VECTOR_COLUMNS)
+        if lqr_rows is not None:
+            _write_vectors(tmp / "vectors_lqr.txt", lqr_rows, what + ", the LQR", LQR_VECTOR_COLUMNS)
+        if kalman_rows is not None:
+            _write_vectors(tmp / "vectors_kalman.txt", kalman_rows, what + ", the cascade on the Kalman filter",
+                           KALMAN_VECTOR_COLUMNS)
+    files = ["vectors.txt"] + (["vectors_lqr.txt"] if lqr_rows is not None else []) + (
+        ["vectors_kalman.txt"] if kalman_rows is not None else [])
+    print(f"wrote twddr_config.h and {', '.join(files)} ({len(rows)} steps of {VECTOR_RUN}) to {args.out}/")
     return 0
 
 
