@@ -345,8 +345,8 @@ def test_c_pid_reset_update_track_equal_python():
 
 # -------------------------------------------------------------------- behaviours
 def test_unsupported_runs_take_the_python_loop_and_demanding_c_says_why():
-    """A controller other than the cascade (a subclass behind the same update, as an LQR would be)
-    runs in the Python loop; c_loop=True for it raises with the reason."""
+    """A controller other than the cascade and the LQR (a subclass behind the same update) runs in the
+    Python loop; c_loop=True for it raises with the reason. The LQR and the Kalman filter are supported."""
     class Other(Cascade):
         pass
 
@@ -355,6 +355,9 @@ def test_unsupported_runs_take_the_python_loop_and_demanding_c_says_why():
     assert run.path == "c" and "not the cascade" in run.extras["c_loop_declined"]
     assert cloop.unsupported(Other(s.gains), None, 0, [0.0] * 7) is not None
     assert cloop.unsupported(Cascade(s.gains), None, cloop.DELAY_MAX + 1, [0.0] * 7) is not None
+    assert cloop.unsupported(LQR(s.lqr), EstimatorSettings(kind="kalman"), 1, [0.0] * 7) is None
+    lqr = simulate(LQR(s.lqr, s.actuator), 0.2, x0=state_vector(alpha=0.02))
+    assert lqr.path == "c-loop" and "c_loop_declined" not in lqr.extras
     with pytest.raises(RuntimeError, match="C loop cannot run this run: the controller is a Other"):
         simulate(Other(s.gains), 0.2, c_loop=True)
 
@@ -453,9 +456,10 @@ def test_study_chunk_in_batches_gives_the_rows_of_runs_one_by_one(batch_steps, m
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_firmware_vectors_replay_in_c_double_and_float(tmp_path):
-    """The exported configuration and test vectors (python -m twddr_gen.firmware, 2 s of 7.3a) replay
-    through the C controller built with -std=c99 -Wall -Wextra -pedantic -Werror: the double build
-    to 1e-9 of each column's largest value, the float build to 1e-3; a corrupted vector fails."""
+    """The exported configuration and test vectors (python -m twddr_gen.firmware, 2 s of 7.3a: the
+    cascade's, the LQR's and the Kalman filter's) replay through the C controller built with -std=c99
+    -Wall -Wextra -pedantic -Werror: the double build to 1e-9 of each column's largest value (measured:
+    0, bit for bit), the float build to 1e-3; a corrupted vector fails."""
     from twddr_gen.firmware import main as firmware_main
 
     out = tmp_path / "fw"
@@ -466,9 +470,10 @@ def test_firmware_vectors_replay_in_c_double_and_float(tmp_path):
         exe = out / f"replay{len(define)}"
         subprocess.run(["gcc", *flags, *define, str(csrc / "firmware" / "twddr_replay.c"), str(csrc / "twddr_control.c"),
                         "-lm", "-o", str(exe)], check=True)
-        done = subprocess.run([str(exe), str(out / "vectors.txt"), rtol], capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout + done.stderr
-        assert "passed" in done.stdout
+        for vectors, mode in (("vectors.txt", "cascade"), ("vectors_lqr.txt", "lqr"), ("vectors_kalman.txt", "kalman")):
+            done = subprocess.run([str(exe), str(out / vectors), rtol, mode], capture_output=True, text=True)
+            assert done.returncode == 0, done.stdout + done.stderr
+            assert "passed" in done.stdout and "2000 steps" in done.stdout
     lines = (out / "vectors.txt").read_text().splitlines()
     cols = lines[500].split()
     cols[-1] = repr(float(cols[-1]) + 1.0)  # one torque off by 1 N m
@@ -476,6 +481,27 @@ def test_firmware_vectors_replay_in_c_double_and_float(tmp_path):
     (out / "bad.txt").write_text("\n".join(lines) + "\n")
     done = subprocess.run([str(out / "replay0"), str(out / "bad.txt"), "1e-9"], capture_output=True, text=True)
     assert done.returncode == 1 and "ABOVE THE TOLERANCE" in done.stdout
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_firmware_of_a_profile_without_an_lqr_builds_and_says_so(tmp_path):
+    """The paper profile has no [lqr]: its config header says TWDDR_HAS_LQR 0 (and holds a Kalman
+    filter), the replay still builds with the strict flags, and asking it for the LQR is exit 2 with a
+    one-line reason."""
+    from twddr_gen.firmware import main as firmware_main
+
+    out = tmp_path / "fw"
+    assert firmware_main(["--profile", "paper", "--duration", "0.2", "--out", str(out)]) == 0
+    header = (out / "twddr_config.h").read_text()
+    assert "#define TWDDR_HAS_LQR 0" in header and "#define TWDDR_HAS_KALMAN 1" in header
+    assert not (out / "vectors_lqr.txt").exists() and (out / "vectors_kalman.txt").exists()
+    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
+    exe = out / "replay"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
+                    str(csrc / "firmware" / "twddr_replay.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
+                   check=True)
+    done = subprocess.run([str(exe), str(out / "vectors.txt"), "1e-9", "lqr"], capture_output=True, text=True)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "no lqr" in done.stderr
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
@@ -514,4 +540,60 @@ def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_
     for _ in range(100):
         vsp, wsp = pl.step(10.0, 10.0, 0.0, 0.0, 0.0, 0.0)
         ref = c.update(vsp, wsp, 0.01, 0.0, 0.0)
+    assert (tl, tr) == pytest.approx(ref, abs=1e-12) and abs(ref[0]) > 1e-3
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp_path):
+    """The README's second firmware loop (the LQR on the Kalman filter) compiles with -std=c99 -Wall
+    -Wextra -pedantic -Werror and, against stub drivers (constant IMU readings, encoders turning at
+    constant rates, the robot at the origin, target (10, 10)), gives after 100 ticks the wheel torques
+    of the Python planner, LQR and SteadyKalman of the same profile driven the same way (to 1e-12 N m)."""
+    from twddr_gen.firmware import kalman_gain, main as firmware_main
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("**Picking the LQR and the Kalman filter**", 1)[1]
+    code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
+    out = tmp_path / "fw"
+    assert firmware_main(["--duration", "0.1", "--out", str(out)]) == 0
+    gyro, accel = (0.001, 0.02, -0.003), (-0.3, 0.01, 9.7)
+    (out / "loop.c").write_text(code)
+    (out / "stubs.c").write_text(
+        '#include <stdio.h>\n#include <stdlib.h>\n#include "twddr_control.h"\n'
+        "void lqr_task(twddr_real target_x, twddr_real target_y);\n"
+        "static long ticks;\nstatic twddr_real last_l, last_r;\n"
+        'void wait_for_tick(void) { if (++ticks > 100) { printf("%.17g %.17g\\n", (double)last_l, (double)last_r); '
+        "exit(0); } }\n"
+        "void read_sensors(twddr_real gyro[3], twddr_real accel[3], int64_t counts[2], twddr_real pose[3])\n"
+        f"{{ gyro[0] = {gyro[0]!r}; gyro[1] = {gyro[1]!r}; gyro[2] = {gyro[2]!r}; accel[0] = {accel[0]!r}; "
+        f"accel[1] = {accel[1]!r}; accel[2] = {accel[2]!r};\n"
+        "  counts[0] = 3 * (ticks - 1); counts[1] = 4 * (ticks - 1); pose[0] = pose[1] = pose[2] = 0; }\n"
+        "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
+        "int main(void) { lqr_task(10, 10); return 1; }\n")
+    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
+    exe = out / "loop"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
+                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
+                   check=True)
+    tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    s = load_profile("recommended").settings
+    gain = kalman_gain(s, DEFAULT)
+    kf, c, pl = gain.filter(), LQR(s.lqr, s.actuator, s.sample_time_s), Planner(s.planner)
+    ts, count = s.sample_time_s, s.sensors.encoder.count_rad
+    wl, wr = 3 * count / ts, 4 * count / ts  # the encoders' rates after the first tick
+    ref = (0.0, 0.0)
+    for k in range(100):
+        rates = (0.0, 0.0) if k == 0 else (wl, wr)
+        if k == 0:
+            tilt = math.atan2(-accel[0], accel[2])
+            kf.reset([tilt, gyro[1], DEFAULT.r * (0.5 * (rates[0] + rates[1]) + gyro[1]),
+                      DEFAULT.r * (rates[1] - rates[0]) / DEFAULT.d, 0.0])
+        else:
+            kf.predict(ref)
+        est = kf.update((gyro[1], accel[0], rates[0], rates[1]))
+        if k == 0:
+            c.reset(est[0], est[2], est[3])
+            pl.reset(0.0)
+        vsp, wsp = pl.step(10.0, 10.0, 0.0, 0.0, 0.0, est[2])
+        ref = c.update(vsp, wsp, est[0], est[2], est[3], alpha_dot=est[1])
     assert (tl, tr) == pytest.approx(ref, abs=1e-12) and abs(ref[0]) > 1e-3

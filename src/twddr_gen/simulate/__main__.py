@@ -71,8 +71,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mu", type=float, default=None,
                    help="friction coefficient for the slip flag (default: the profile's, 1)")
     p.add_argument("--integrator", choices=("auto", "c", "python"), default="auto",
-                   help="the whole loop in C (auto: where built and the run allows: the cascade, exact states "
-                        "or the complementary estimator; elsewhere the Python loop with the C RK4) or the "
+                   help="the whole loop in C (auto: where built and the run allows: the cascade or the LQR, exact "
+                        "states or the complementary or Kalman estimator, a delay of at most 16 samples; elsewhere "
+                        "the Python loop with the C RK4) or the "
                         "Python loop, the reference (python: with the Python RK4)")
     p.add_argument("--plant", choices=PLANTS, default="rolling",
                    help="rolling: the derived model (default); mujoco: the robot with contacts (MuJoCo), "
