@@ -1,16 +1,16 @@
 /* twddr_control.h: the controller of a two-wheeled self-balancing robot, in C99.
  *
  * Hand-written (not generated), the same arithmetic as the Python reference in
- * src/twddr_gen/controllers/ (pid.py, cascade.py, planner.py, delay.py, motor_driver.py,
- * estimators.py), operation for operation, so that the double build gives the Python
+ * src/twddr_gen/controllers/ (pid.py, cascade.py, planner.py, delay.py, motor_driver.py, lqr.py,
+ * estimators.py; the sensor path of sim/sensors.py), operation for operation, so that the double build gives the Python
  * controller's numbers (tests/test_cloop.py). The paper: J. Moritz, M. Musa, U. Wejinya,
  * "Design and Modeling of a Two-wheeled Differential Drive Robot": the PID of eq. (68),
  * the cascade of Fig. 9, the planner of eq. (58)-(67).
  *
  * Rules: no allocation, no globals, no I/O; every state lives in a struct the caller owns
  * (on the stack, static, or in an array). The structs are filled from the Python side
- * (twddr_gen.sim.cloop fills them from the same Cascade, Planner, MotorDriver objects the
- * Python loop runs), or by hand in firmware (the README's main-loop example): the
+ * (twddr_gen.sim.cloop fills them from the same Cascade, LQR, Planner, MotorDriver and
+ * KalmanGain objects the Python loop runs), or by hand in firmware (the README's main-loop example): the
  * "configuration" fields are constants derived once from the gains (each documented with
  * the formula), the "state" fields are what a run changes; the *_reset functions set them.
  *
