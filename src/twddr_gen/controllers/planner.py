@@ -52,6 +52,7 @@ __all__ = [
 ]
 
 _TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI  # a product instead of a division in the wind-up (the round is the same)
 
 
 # --------------------------------------------------------------------------- fields
@@ -288,7 +289,7 @@ def wind_up(angle: float, previous: float) -> float:
         ``angle + 2 pi k`` with the integer ``k`` that minimises the distance to
         ``previous`` [rad].
     """
-    return float(angle + _TWO_PI * round((previous - angle) / _TWO_PI))
+    return float(angle + _TWO_PI * round((previous - angle) * _INV_TWO_PI))
 
 
 # -------------------------------------------------------------------------- targets
@@ -519,6 +520,7 @@ class Planner:
         self._k_a_theta = float(s.k_a_theta)
         self._k_b_theta = abs(float(s.rho_theta) * self._k_a_theta)
         self._heading = None if s.heading_slowdown is None else float(s.heading_slowdown)
+        self._heading_scale = 0.0 if self._heading is None else 0.5 * math.pi / self._heading
         self._a_brake = None if s.a_brake_max is None else float(s.a_brake_max)
         self._a_lat = None if s.a_lat_max is None else float(s.a_lat_max)
         self._v_floor = float(s.lateral_speed_floor)
@@ -624,7 +626,9 @@ ight) \in [-\pi, \pi],
         # differs from C's in the last bit now and then, and the C loop must give the same bits
         v_sp = math.sqrt(fx * fx + fy * fy)
         if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
-            self.theta_des = wind_up(math.atan2(fy, fx), self.theta_des)
+            # both fields are the error vector times a factor >= 0 (> 0 here): atan2 of the
+            # error is the field's direction, and needs neither the square root nor the division
+            self.theta_des = wind_up(math.atan2(ey, ex), self.theta_des)
         e_theta = math.remainder(self.theta_des - theta, _TWO_PI)  # the short way (Notes)
         w = self._k_a_theta * e_theta
         kb = self._k_b_theta
@@ -632,7 +636,7 @@ ight) \in [-\pi, \pi],
         if self._heading is not None:
             wid = self._heading
             a = abs(e_theta)
-            v_sp *= math.cos(0.5 * math.pi * a / wid) if a < wid else 0.0
+            v_sp *= math.cos(a * self._heading_scale) if a < wid else 0.0  # cos(pi/2 a / wid)
         if self._a_brake is not None:
             v_sp = min(v_sp, math.sqrt(2.0 * self._a_brake * n))
         if self._a_lat is not None:

@@ -26,6 +26,7 @@
 
 #define TWDDR_PI ((twddr_real)3.14159265358979323846)
 #define TWO_PI ((twddr_real)6.28318530717958647692)
+#define INV_TWO_PI ((twddr_real)(1.0 / 6.28318530717958647692)) /* planner.py _INV_TWO_PI */
 /* Loop signs of controllers/cascade.py */
 #define PITCH_SIGN ((twddr_real)-1.0)
 #define VELOCITY_SIGN ((twddr_real)1.0)
@@ -240,8 +241,8 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
     }
     v_sp = R_SQRT(fx * fx + fy * fy); /* eq. (64), as the Python planner computes it (bit for bit) */
     if (v_sp > 0) { /* eq. (65)-(67): wind_up, the branch of atan2 nearest the previous value */
-        twddr_real ang = R_ATAN2(fy, fx);
-        pl->theta_des = ang + TWO_PI * R_NEARBYINT((pl->theta_des - ang) / TWO_PI);
+        twddr_real ang = R_ATAN2(ey, ex); /* the field is the error times a factor > 0 here */
+        pl->theta_des = ang + TWO_PI * R_NEARBYINT((pl->theta_des - ang) * INV_TWO_PI);
     }
     e_theta = pl->theta_des - theta; /* math.remainder(., 2 pi), exact; it is e itself for |e| <= pi */
     if (!(R_FABS(e_theta) <= TWDDR_PI)) e_theta = R_REMAINDER(e_theta, TWO_PI);
@@ -250,7 +251,7 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
     w_sp = w > kb ? kb : (w < -kb ? -kb : w);
     if (pl->has_heading) {
         twddr_real wid = pl->heading, a = R_FABS(e_theta);
-        v_sp *= a < wid ? R_COS((twddr_real)0.5 * TWDDR_PI * a / wid) : 0;
+        v_sp *= a < wid ? R_COS(a * pl->heading_scale) : 0; /* cos(pi/2 a / wid) */
     }
     if (pl->has_brake) v_sp = rmin(v_sp, R_SQRT(2 * pl->a_brake * n));
     if (pl->has_lat) {

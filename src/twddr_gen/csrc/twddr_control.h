@@ -133,6 +133,7 @@ typedef struct {
     twddr_real k_b_theta;   /* |rho_theta k_a_theta| [rad/s] */
     int has_heading;        /* 1: heading slowdown of width `heading` */
     twddr_real heading;     /* w [rad] */
+    twddr_real heading_scale; /* pi / (2 w) [1/rad]: the slowdown is cos(|e_theta| heading_scale) */
     int has_brake;          /* 1: v_sp <= sqrt(2 a_brake |e|) */
     twddr_real a_brake;     /* [m/s^2] */
     int has_lat;            /* 1: |theta_dot_sp| <= a_lat / max(|v|, v_floor) */

@@ -96,7 +96,7 @@ def _structs(real: Any) -> dict[str, Any]:
     class PlannerS(ctypes.Structure):
         _fields_ = [("soft", ctypes.c_int)] + [(n, real) for n in ("rho", "v_far", "v_near", "k_a", "k_b",
                                                                     "k_a_theta", "k_b_theta")]
-        _fields_ += [("has_heading", ctypes.c_int), ("heading", real), ("has_brake", ctypes.c_int),
+        _fields_ += [("has_heading", ctypes.c_int), ("heading", real), ("heading_scale", real), ("has_brake", ctypes.c_int),
                      ("a_brake", real), ("has_lat", ctypes.c_int), ("a_lat", real), ("v_floor", real),
                      ("theta_des", real)]
 
@@ -256,7 +256,7 @@ def _fill_planner(dst: Any, p: Planner) -> None:
     dst.soft = p._soft
     dst.rho, dst.v_far, dst.v_near, dst.k_a, dst.k_b = p._rho, p._v_far, p._v_near, p._k_a, p._k_b
     dst.k_a_theta, dst.k_b_theta = p._k_a_theta, p._k_b_theta
-    dst.has_heading, dst.heading = p._heading is not None, p._heading or 0.0
+    dst.has_heading, dst.heading, dst.heading_scale = p._heading is not None, p._heading or 0.0, p._heading_scale
     dst.has_brake, dst.a_brake = p._a_brake is not None, p._a_brake or 0.0
     dst.has_lat, dst.a_lat = p._a_lat is not None, p._a_lat or 0.0
     dst.v_floor = p._v_floor
