@@ -160,7 +160,7 @@ TURN_DEF = """/* sin and cos of (angle + delta) from s = sin(angle), c = cos(ang
  * (below delta^6/5040 relative for sin, delta^6/720 for cos: 7e-19 and 5e-18) is under the rounding
  * of the sum, and from libm above that. The RK4 steps turn the stage-1 sines and cosines to each
  * later stage's angle with it: one libm sincos per angle and step instead of four. */
-void twddr_turn(double s, double c, double delta, double *s_out, double *c_out)
+static inline void twddr_turn_(double s, double c, double delta, double *s_out, double *c_out)
 {
     double sd, cd;
     if (fabs(delta) <= 0.00390625) {
@@ -175,12 +175,17 @@ void twddr_turn(double s, double c, double delta, double *s_out, double *c_out)
     *c_out = c * cd - s * sd;
 }
 
+void twddr_turn(double s, double c, double delta, double *s_out, double *c_out)
+{
+    twddr_turn_(s, c, delta, s_out, c_out);
+}
+
 /* trig[4] (sin alpha, cos alpha, sin theta, cos theta) of the stage angles alpha + f*rate[3],
  * theta + f*rate[2] from those of stage 1 (trig1). */
-static void twddr_stage_trig_(const double trig1[4], const double rate[TWDDR_NX], double f, double trig[4])
+static inline void twddr_stage_trig_(const double trig1[4], const double rate[TWDDR_NX], double f, double trig[4])
 {
-    twddr_turn(trig1[0], trig1[1], f * rate[3], &trig[0], &trig[1]);
-    twddr_turn(trig1[2], trig1[3], f * rate[2], &trig[2], &trig[3]);
+    twddr_turn_(trig1[0], trig1[1], f * rate[3], &trig[0], &trig[1]);
+    twddr_turn_(trig1[2], trig1[3], f * rate[2], &trig[2], &trig[3]);
 }"""
 
 
@@ -205,7 +210,7 @@ def _rk4_k(prefix, read):
             f" * stage (pass its accelerations rate0 + 4 and the incoming trig to twddr_{prefix}reactions_k for\n"
             f" * the ground forces at this sample). state and state_next may be the same array. */\n"
             f"{sig};")
-    rhs = f"twddr_{prefix}rhs_k"
+    rhs = f"twddr_{prefix}rhs_k_"
 
     def stage(rate, step):
         return "\n".join(f"        zt[{i}] = z[{i}] + {step} * {rate}[{i}];" for i in read)
@@ -297,7 +302,12 @@ def _prepared_text(prep, printer):
         doc += [f" *   [{i}] {d}" for i, d in enumerate(fn.out_docs)]
         doc.append(" */")
         decls += ["\n".join(doc), sig + ";", ""]
-        defs += [_body(fn, _TreePrinter(), block, sig, used_k), ""]
+        # the body as a static inline function, which the RK4 steps inline (a call would pass the
+        # stage's speeds and the results through memory on the critical path), and the public one
+        inner = sig.replace(f"void twddr_{fn.name}(", f"static inline void twddr_{fn.name}_(", 1)
+        call_args = ", ".join([g.name for g in fn.args] + ["k", "out"])
+        defs += [_body(fn, _TreePrinter(), block, inner, used_k), "",
+                 f"{sig}\n{{\n    twddr_{fn.name}_({call_args});\n}}", ""]
     return decls, defs
 
 
