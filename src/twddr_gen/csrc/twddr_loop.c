@@ -109,6 +109,8 @@ static void sense(twddr_loop *L, int k, const double *z, const double *u_before,
     if (L->theta_dot_hat) L->theta_dot_hat[k] = (double)est[2];
 }
 
+static void sample_outputs(twddr_loop *L, int k);
+
 int twddr_loop_advance(twddr_loop *L, int k_stop)
 {
     int k;
@@ -197,6 +199,7 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
             L->loads[2 * k] = reactions[3];
             L->loads[2 * k + 1] = reactions[4];
         }
+        sample_outputs(L, k);
         a = nxt[IAL];
         if (!(-HALF_PI <= a && a <= HALF_PI)) {
             /* engine.py: fell at k + 1; a non-finite record ends at its last finite row */
@@ -240,33 +243,33 @@ static void slip_ratio(const double f[3], const double N[2], double mu, double o
     }
 }
 
-void twddr_loop_finish(twddr_loop *L)
+/* The per-sample outputs at sample k once its forces and loads are in (engine.py's post-processing):
+ * a motor run's currents, the slip ratios, the saturated / slipped / lifted flags. Computed as the
+ * loop runs, where they overlap the next step's dependency chain instead of costing a pass of
+ * their own afterwards. */
+static void sample_outputs(twddr_loop *L, int k)
 {
-    int k;
-    for (k = 0; k < L->end; ++k) {
-        const double *z = L->states + TWDDR_NX * k, *u = L->inputs + TWDDR_NU * k;
-        if (L->plant == TWDDR_PLANT_MOTOR && L->currents) {
-            double out[4];
-            twddr_motor_outputs(z, u, L->p, L->motor, out);
-            L->currents[2 * k] = out[0];
-            L->currents[2 * k + 1] = out[1];
+    const double *z = L->states + TWDDR_NX * k, *u = L->inputs + TWDDR_NU * k;
+    if (L->plant == TWDDR_PLANT_MOTOR && L->currents) {
+        double out[4];
+        twddr_motor_outputs(z, u, L->p, L->motor, out);
+        L->currents[2 * k] = out[0];
+        L->currents[2 * k + 1] = out[1];
+    }
+    if (L->ratio && L->forces && L->loads) slip_ratio(L->forces + 3 * k, L->loads + 2 * k, L->mu, L->ratio + 2 * k);
+    if (L->flags) {
+        /* engine.py: saturated, slipped, lifted */
+        const double *tq = L->plant == TWDDR_PLANT_MOTOR ? L->torques + 2 * k : u;
+        double lim = L->torque_limit;
+        uint8_t f = 0;
+        if (lim > 0.0 && (fabs(tq[0]) >= lim || fabs(tq[1]) >= lim)) f |= 1;
+        if (L->plant == TWDDR_PLANT_MOTOR) {
+            double vm = L->v_max * (1.0 - 1e-9);
+            if (fabs(u[ITL]) >= vm || fabs(u[ITR]) >= vm) f |= 1;
         }
-        if (L->ratio && L->forces && L->loads) slip_ratio(L->forces + 3 * k, L->loads + 2 * k, L->mu,
-                                                          L->ratio + 2 * k);
-        if (L->flags) {
-            /* engine.py: saturated, slipped, lifted */
-            const double *tq = L->plant == TWDDR_PLANT_MOTOR ? L->torques + 2 * k : u;
-            double lim = L->torque_limit;
-            uint8_t f = 0;
-            if (lim > 0.0 && (fabs(tq[0]) >= lim || fabs(tq[1]) >= lim)) f |= 1;
-            if (L->plant == TWDDR_PLANT_MOTOR) {
-                double vm = L->v_max * (1.0 - 1e-9);
-                if (fabs(u[ITL]) >= vm || fabs(u[ITR]) >= vm) f |= 1;
-            }
-            if (L->ratio && (L->ratio[2 * k] > 1.0 || L->ratio[2 * k + 1] > 1.0)) f |= 2;
-            if (L->loads && (L->loads[2 * k] < 0.0 || L->loads[2 * k + 1] < 0.0)) f |= 4;
-            L->flags[k] = f;
-        }
+        if (L->ratio && (L->ratio[2 * k] > 1.0 || L->ratio[2 * k + 1] > 1.0)) f |= 2;
+        if (L->loads && (L->loads[2 * k] < 0.0 || L->loads[2 * k + 1] < 0.0)) f |= 4;
+        L->flags[k] = f;
     }
 }
 
@@ -276,7 +279,6 @@ int twddr_loop_batch(twddr_loop *runs, int count)
     for (i = 0; i < count; ++i) {
         twddr_loop_start(&runs[i]);
         if (twddr_loop_advance(&runs[i], runs[i].n) != TWDDR_RUNNING) ++stopped;
-        twddr_loop_finish(&runs[i]);
     }
     return stopped;
 }

@@ -90,10 +90,10 @@ typedef struct {
     int64_t *counts;        /* [n][2] encoder counts (sensed; else NULL) */
     double *forces;         /* [n][3] constraint forces [N] (at each step; NULL: skip) */
     double *loads;          /* [n][2] wheel loads [N] (at each step; NULL: skip) */
-    double *currents;       /* [n][2] armature currents [A] (motor plant, twddr_loop_finish; NULL: skip) */
+    double *currents;       /* [n][2] armature currents [A] (motor plant; NULL: skip) */
     double *ratio;          /* [n][2] horizontal force over mu times the load per wheel (engine.wheel_slip_ratio;
-                             * twddr_loop_finish, needs forces and loads; NULL: skip) */
-    uint8_t *flags;         /* [n] per sample (twddr_loop_finish; NULL: skip): bit 0 saturated (a wheel torque at
+                             * needs forces and loads; NULL: skip) */
+    uint8_t *flags;         /* [n] per sample (NULL: skip): bit 0 saturated (a wheel torque at
                              * the torque limit, or a motor's voltage at V_max to 1e-9 of it), bit 1 slipped (a
                              * ratio above 1; needs ratio), bit 2 lifted (a load below 0; needs loads) */
     double torque_limit;    /* the saturation test's limit [N m] (0: none) */
@@ -117,10 +117,7 @@ int twddr_loop_constants_size(void);
 void twddr_loop_start(twddr_loop *L);
 /* Run intervals until k_stop (or the end of the run, or a fall); returns L->reason. */
 int twddr_loop_advance(twddr_loop *L, int k_stop);
-/* The slip ratios, flags and (motor) currents at samples 0 .. end-1, where their arrays are set
- * (the forces and loads are written as the loop runs). */
-void twddr_loop_finish(twddr_loop *L);
-/* A batch: start, advance to the end and finish each of count runs; returns how many fell or
+/* A batch: start and advance to the end each of count runs; returns how many fell or
  * stopped non-finite. */
 int twddr_loop_batch(twddr_loop *runs, int count);
 

@@ -176,8 +176,6 @@ def library(precision: str = "double") -> ctypes.CDLL | None:
     lib.twddr_loop_start.restype = None
     lib.twddr_loop_advance.argtypes = [lp, ctypes.c_int]
     lib.twddr_loop_advance.restype = ctypes.c_int
-    lib.twddr_loop_finish.argtypes = [lp]
-    lib.twddr_loop_finish.restype = None
     lib.twddr_loop_batch.argtypes = [lp, ctypes.c_int]
     lib.twddr_loop_batch.restype = ctypes.c_int
     lib.twddr_loop_constants_size.restype = ctypes.c_int
@@ -437,8 +435,6 @@ def execute(runs: Sequence[LoopRun], k_stop: int | None = None) -> None:
             run.lib.twddr_loop_start(ctypes.byref(run.loop))
             run.started = True
         run.lib.twddr_loop_advance(ctypes.byref(run.loop), int(k_stop))
-        if run.loop.reason != RUNNING or run.loop.k >= run.loop.n:
-            run.lib.twddr_loop_finish(ctypes.byref(run.loop))
         run.end, run.reason = run.loop.end, run.loop.reason
         return
     groups: dict[int, list[LoopRun]] = {}
