@@ -50,12 +50,17 @@ class StudyRun:
     chunks: int
 
 
-def _warm() -> None:
-    """On each worker before the study: import the simulation and load the compiled loop and the
-    generated model (what a worker's first chunk would otherwise pay inside the study's wall)."""
+def _warm(task: Callable[[Sequence[Run], SimSettings], list[dict[str, Any]]] | None = None,
+          runs: Sequence[Run] = (), settings: SimSettings | None = None) -> None:
+    """On each worker before the study: import the simulation, load the compiled loop and the
+    generated model, and run ``task`` on ``runs`` (the study's first run, thrown away: the first
+    run in a process pays its first calls, allocations and cold caches), what a worker's first
+    chunk would otherwise pay inside the study's wall."""
     model.generated_module()
     model.c_library()
     cloop.library()
+    if task is not None and runs and settings is not None:
+        task(runs, settings)
 
 
 def chunk_size(n_runs: int, workers: int, per_worker: int = 4, most: int = 200) -> int:
@@ -109,7 +114,8 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         n_workers = len(client.scheduler_info()["workers"]) or workers
         order = sorted(range(len(runs)), key=lambda k: (runs[k].run, k))  # interleave the scenarios
         parts = chunks([runs[k] for k in order], size or chunk_size(len(runs), n_workers))
-        client.run(_warm)  # the workers' start-up (imports, the compiled loop), not the study's time
+        # the workers' start-up (imports, the compiled loop, a first run), not the study's time
+        client.run(_warm, task if task is run_chunk else None, parts[0][:1] if parts else [], settings)
         t0 = time.perf_counter()
         # The settings go by value in each task (a few kB), not scattered: a worker that dies may
         # hold a finished chunk the client has not fetched yet, and the scheduler can recompute it
