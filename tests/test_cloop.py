@@ -511,6 +511,18 @@ def test_firmware_of_a_profile_without_an_lqr_builds_and_says_so(tmp_path):
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "no lqr" in done.stderr
 
 
+def _build_and_run_loop(out: Path) -> tuple[float, float]:
+    """Compile ``out``'s loop.c and stubs.c with the controller library under the strict flags, run
+    it, and return the two wheel torques it prints."""
+    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
+    exe = out / "loop"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
+                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
+                   check=True)
+    tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    return tl, tr
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_path):
     """The README's firmware main loop compiles with -std=c99 -Wall -Wextra -pedantic -Werror and,
@@ -534,12 +546,7 @@ def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_
         "{ *a = 0.01; *v = 0; *w = 0; pose[0] = pose[1] = pose[2] = 0; }\n"
         "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
         "int main(void) { control_task(10, 10); return 1; }\n")
-    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
-    exe = out / "loop"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
-                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
-                   check=True)
-    tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    tl, tr = _build_and_run_loop(out)
     s = load_profile("recommended").settings
     c, pl = Cascade(s.gains, s.actuator, s.sample_time_s), Planner(s.planner)
     c.reset(0.01, 0.0, 0.0)
@@ -577,12 +584,7 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
         "  counts[0] = 3 * (ticks - 1); counts[1] = 4 * (ticks - 1); pose[0] = pose[1] = pose[2] = 0; }\n"
         "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
         "int main(void) { lqr_task(10, 10); return 1; }\n")
-    csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
-    exe = out / "loop"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
-                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
-                   check=True)
-    tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
+    tl, tr = _build_and_run_loop(out)
     s = load_profile("recommended").settings
     gain = kalman_gain(s, DEFAULT)
     kf, c, pl = gain.filter(), LQR(s.lqr, s.actuator, s.sample_time_s), Planner(s.planner)

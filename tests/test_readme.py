@@ -14,11 +14,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CC = shutil.which("gcc") or shutil.which("cc")
 
 
-@pytest.mark.skipif(CC is None, reason="no C compiler")
-def test_readme_c_example(tmp_path):
+def _run_generated_c_example(tmp_path, index):
+    """The numbers printed by the README's ``index``-th C example of "Using the generated C",
+    compiled with the strict flags (no warning) against generated/twddr_model.c."""
     text = (ROOT / "README.md").read_text()
     section = text.split("## Using the generated C in your own program", 1)[1]
-    code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
+    code = re.findall(r"```c\n(.*?)```", section, re.S)[index]
     (tmp_path / "example.c").write_text(code)
     exe = tmp_path / "example"
     res = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2",
@@ -27,7 +28,12 @@ def test_readme_c_example(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 0 and not res.stderr, res.stderr
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
-    nums = [float(v) for v in re.findall(r"-?\d+\.\d+", out)]
+    return code, [float(v) for v in re.findall(r"-?\d+\.\d+", out)]
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler")
+def test_readme_c_example(tmp_path):
+    _, nums = _run_generated_c_example(tmp_path, 0)
     x = np.array([0, 0, 0, 0.05, 0, 0, 0.0])
     u = np.array([0.2, 0.2, 0, 0])
     assert nums[0] == pytest.approx(model.rhs(x, u)[6], abs=1e-4)
@@ -52,19 +58,8 @@ def test_readme_prepared_c_example(tmp_path):
     """The README's second C example (the prepared per-step functions) compiles under the strict
     flags and prints the plain model's numbers: N_L at 9 ms (1e-3 N, the printed digits) and
     alpha at 10 ms (1e-5 rad)."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Using the generated C in your own program", 1)[1]
-    code = re.findall(r"```c\n(.*?)```", section, re.S)[1]
+    code, nums = _run_generated_c_example(tmp_path, 1)
     assert "twddr_rk4_step_k" in code
-    (tmp_path / "prepared.c").write_text(code)
-    exe = tmp_path / "prepared"
-    res = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2",
-                          f"-I{ROOT / 'generated'}", str(tmp_path / "prepared.c"),
-                          str(ROOT / "generated" / "twddr_model.c"), "-lm", "-o", str(exe)],
-                         capture_output=True, text=True)
-    assert res.returncode == 0 and not res.stderr, res.stderr
-    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
-    nums = [float(v) for v in re.findall(r"-?\d+\.\d+", out)]
     x = np.array([0, 0, 0, 0.05, 0, 0, 0.0])
     u = np.array([0.2, 0.2, 0, 0])
     x9 = model.rk4_step(x, u, h=1e-3, n_steps=9, use_c=False)

@@ -116,38 +116,51 @@ void twddr_rk4_step(const double state[TWDDR_NX], const double inputs[TWDDR_NU],
                     const double p[TWDDR_NP], double h, int n_steps,
                     double state_next[TWDDR_NX]);"""
 
-RK4_DEF = """void twddr_rk4_step(const double state[TWDDR_NX], const double inputs[TWDDR_NU],
-                    const double p[TWDDR_NP], double h, int n_steps,
-                    double state_next[TWDDR_NX])
+TRIG_DECL = """/* sin(alpha), cos(alpha), sin(theta), cos(theta) of a state (libm's): the trig[4] the
+ * prepared functions take and twddr_rk4_step_k carries. */
+void twddr_trig(const double state[TWDDR_NX], double trig[4]);"""
+
+TRIG_DEF = """static inline void twddr_trig_(const double state[TWDDR_NX], double trig[4])
 {
-    double k[TWDDR_NK], trig[4];
-    twddr_constants(p, k);
     trig[0] = sin(state[3]);
     trig[1] = cos(state[3]);
     trig[2] = sin(state[2]);
     trig[3] = cos(state[2]);
-    twddr_rk4_step_k(state, inputs, k, h, n_steps, state_next, trig, 0);
+}
+
+void twddr_trig(const double state[TWDDR_NX], double trig[4])
+{
+    twddr_trig_(state, trig);
 }"""
 
+
+def _rk4_wrapper(prefix, motor):
+    """``twddr_<prefix>rk4_step``: the plain RK4 step, on the prepared functions (constants and the
+    sines computed for the one call)."""
+    name = f"twddr_{prefix}rk4_step"
+    pad = " " * (len(name) + 6)
+    margs = "const double motor[TWDDR_NM], " if motor else ""
+    nk = f"TWDDR_{prefix.upper()}NK"
+    consts = f"twddr_{prefix}constants(p, {'motor, ' if motor else ''}k);"
+    return f"""void {name}(const double state[TWDDR_NX], const double inputs[TWDDR_NU],
+{pad}const double p[TWDDR_NP], {margs}double h, int n_steps,
+{pad}double state_next[TWDDR_NX])
+{{
+    double k[{nk}], trig[4];
+    {consts}
+    twddr_trig_(state, trig);
+    twddr_{prefix}rk4_step_k(state, inputs, k, h, n_steps, state_next, trig, 0);
+}}"""
+
+
+RK4_DEF = _rk4_wrapper("", False)
+MOTOR_RK4_DEF = _rk4_wrapper("motor_", True)
 
 MOTOR_RK4_DECL = """/* The same RK4 for the motor-driven model: inputs[4] are V_L, V_R [V], F_d, tau_d;
  * motor[6] as for twddr_motor_rhs. state and state_next may be the same array. */
 void twddr_motor_rk4_step(const double state[TWDDR_NX], const double inputs[TWDDR_NU],
                           const double p[TWDDR_NP], const double motor[TWDDR_NM], double h,
                           int n_steps, double state_next[TWDDR_NX]);"""
-
-MOTOR_RK4_DEF = """void twddr_motor_rk4_step(const double state[TWDDR_NX], const double inputs[TWDDR_NU],
-                          const double p[TWDDR_NP], const double motor[TWDDR_NM], double h,
-                          int n_steps, double state_next[TWDDR_NX])
-{
-    double k[TWDDR_MOTOR_NK], trig[4];
-    twddr_motor_constants(p, motor, k);
-    trig[0] = sin(state[3]);
-    trig[1] = cos(state[3]);
-    trig[2] = sin(state[2]);
-    trig[3] = cos(state[2]);
-    twddr_motor_rk4_step_k(state, inputs, k, h, n_steps, state_next, trig, 0);
-}"""
 
 
 TURN_DECL = """/* sin and cos of (angle + delta) from s = sin(angle), c = cos(angle), for a small delta to
@@ -223,12 +236,7 @@ def _rk4_k(prefix, read):
     for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
     for (i = 0; i < 4; ++i) t1[i] = trig[i];
     for (step = 0; step < n_steps; ++step) {{
-        if (step > 0) {{
-            t1[0] = sin(z[3]);
-            t1[1] = cos(z[3]);
-            t1[2] = sin(z[2]);
-            t1[3] = cos(z[2]);
-        }}
+        if (step > 0) twddr_trig_(z, t1);
         {rhs}(z, t1, inputs, k, k1);
         if (step == 0 && rate0)
             for (i = 0; i < TWDDR_NX; ++i) rate0[i] = k1[i];
@@ -244,10 +252,7 @@ def _rk4_k(prefix, read):
         for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }}
     for (i = 0; i < TWDDR_NX; ++i) state_next[i] = z[i];
-    trig[0] = sin(z[3]);
-    trig[1] = cos(z[3]);
-    trig[2] = sin(z[2]);
-    trig[3] = cos(z[2]);
+    twddr_trig_(z, trig);
 }}"""
     return decl, body
 
@@ -345,11 +350,11 @@ def render(functions, prepared=()):
         decls, defs = _prepared_text(prep, printer)
         h += decls
         prep_defs += defs
-    h += [TURN_DECL, "", RK4_DECL, "", MOTOR_RK4_DECL, ""] + rk4_decls + ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
+    h += [TRIG_DECL, "", TURN_DECL, "", RK4_DECL, "", MOTOR_RK4_DECL, ""] + rk4_decls + ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
     c = [_banner(), '#include <math.h>', '', '#include "twddr_model.h"', "",
          "const char *twddr_model_id(void)", "{", f'    return "{inputs_sha256()}";', "}", ""]
     for fn in functions:
         c += [_body(fn, printer), ""]
     c += prep_defs
-    c += [TURN_DEF, ""] + rk4_defs + [RK4_DEF, "", MOTOR_RK4_DEF, ""]
+    c += [TRIG_DEF, "", TURN_DEF, ""] + rk4_defs + [RK4_DEF, "", MOTOR_RK4_DEF, ""]
     return "\n".join(h), "\n".join(c)

@@ -24,10 +24,7 @@ void twddr_loop_start(twddr_loop *L)
     const double *z0 = L->states;
     if (L->plant == TWDDR_PLANT_MOTOR) twddr_motor_constants(L->p, L->motor, L->constants);
     else twddr_constants(L->p, L->constants);
-    L->trig[0] = sin(z0[IAL]);
-    L->trig[1] = cos(z0[IAL]);
-    L->trig[2] = sin(z0[ITH]);
-    L->trig[3] = cos(z0[ITH]);
+    twddr_trig(z0, L->trig);
     controller_reset(L, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
     if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
     twddr_delay_reset(&L->delay, L->delay.samples);
