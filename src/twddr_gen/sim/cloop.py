@@ -52,7 +52,7 @@ from ..controllers.motor_driver import MotorDriver
 from ..controllers.pid import PID
 from ..controllers.planner import Planner
 from ..params import Motor, Params
-from .sensors import imu_errors
+from .sensors import checked_kalman, imu_errors
 
 __all__ = ["PRECISIONS", "DELAY_MAX", "RUNNING", "FELL", "NON_FINITE", "library", "unsupported", "LoopRun",
            "prepare", "execute"]
@@ -381,14 +381,8 @@ def prepare(cascade: Cascade | LQR, n: int, n_sub: int, h: float, params: Params
         e.r, e.d, e.g0 = float(params.r), float(params.d), G0
         L.estimator_kind = _ESTIMATORS[estimator.kind]
         if estimator.kind == "kalman":  # as SensedLoop
-            if kalman is None:
-                raise ValueError("estimator kind = 'kalman' needs its designed filter: pass "
-                                 "kalman=twddr_gen.linear.estimation.kalman_for(settings, params, motor)")
-            if abs(kalman.sample_time_s - ts) > 1e-12:
-                raise ValueError(f"the Kalman filter was designed at {kalman.sample_time_s:g} s, the loop runs at "
-                                 f"{ts:g} s; design it at the loop's sample time")
             kf = L.kalman
-            _fill_kalman(kf, kalman)
+            _fill_kalman(kf, checked_kalman(kalman, ts))
             kf.ts, kf.count_rad = float(ts), sensors.encoder.count_rad
             kf.r, kf.d, kf.g0 = float(params.r), float(params.d), G0
     for name, arr in a.items():

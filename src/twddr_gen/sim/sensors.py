@@ -36,7 +36,7 @@ from ..params import Motor, Params
 from .disturbances import rng_for
 
 __all__ = ["GYRO_NOISE_STREAM", "GYRO_BIAS_STREAM", "TURN_ON_STREAM", "ACCEL_NOISE_STREAM", "ImuErrors",
-           "imu_errors", "measure_imu", "quantize", "encoder_counts", "encoder_angles", "SensedLoop"]
+           "imu_errors", "measure_imu", "quantize", "encoder_counts", "encoder_angles", "checked_kalman", "SensedLoop"]
 
 GYRO_NOISE_STREAM = 11  #: white noise of the gyro
 GYRO_BIAS_STREAM = 12  #: the gyro bias's random walk
@@ -106,6 +106,18 @@ def _quantize1(x: float, lsb: float, full_scale: float) -> float:
     return y if lsb == 0.0 else round(y / lsb) * lsb
 
 
+def checked_kalman(kalman: KalmanGain | None, sample_time_s: float) -> KalmanGain:
+    """The designed filter of an estimator ``kind = "kalman"``, refused (ValueError, one line) when
+    missing or designed at another sample time than the loop's (both loops check it here)."""
+    if kalman is None:
+        raise ValueError("estimator kind = 'kalman' needs its designed filter: pass "
+                         "kalman=twddr_gen.linear.estimation.kalman_for(settings, params, motor)")
+    if abs(kalman.sample_time_s - sample_time_s) > 1e-12:
+        raise ValueError(f"the Kalman filter was designed at {kalman.sample_time_s:g} s, the loop runs at "
+                         f"{sample_time_s:g} s; design it at the loop's sample time")
+    return kalman
+
+
 class SensedLoop:
     """What the controller reads each sample when an estimator runs.
 
@@ -163,13 +175,7 @@ class SensedLoop:
         self.filter = ComplementaryFilter(estimator.pitch_time_constant_s, sample_time_s)
         self._kf = None
         if estimator.kind == "kalman":
-            if kalman is None:
-                raise ValueError("estimator kind = 'kalman' needs its designed filter: pass "
-                                 "kalman=twddr_gen.linear.estimation.kalman_for(settings, params, motor)")
-            if abs(kalman.sample_time_s - sample_time_s) > 1e-12:
-                raise ValueError(f"the Kalman filter was designed at {kalman.sample_time_s:g} s, the loop runs at "
-                                 f"{sample_time_s:g} s; design it at the loop's sample time")
-            self._kf = kalman.filter()
+            self._kf = checked_kalman(kalman, sample_time_s).filter()
         self._tau_a = float(estimator.acceleration_filter_s)
         self._v_lp: float | None = None
         self.gb, self.gn = self.errors.gyro_bias.tolist(), self.errors.gyro_noise.tolist()
