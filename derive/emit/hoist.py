@@ -3,7 +3,7 @@
 A closed-loop run evaluates the right-hand side four times per RK4 step with the same
 parameters, and the ground reactions once per sample; a large share of each evaluation is
 arithmetic on the parameters alone (``1/r**2``, ``J*2/r**2 + 2*M + m``, ``I_y + m*L**2``,
-...), divisions among it. :func:`hoist` rewrites a list of expressions as
+...), divisions among it. :class:`Hoister` rewrites a list of expressions as
 
 * constants ``k0, k1, ...``: expressions in the parameters only, computed once per run
   (``twddr_constants``), and
