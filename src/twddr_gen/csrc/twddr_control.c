@@ -13,6 +13,8 @@
 #define R_FABS fabsf
 #define R_REMAINDER remainderf
 #define R_NEARBYINT nearbyintf
+#define ROUND_SHIFT 12582912.0f /* 1.5 * 2^23 */
+#define ROUND_EXACT_BELOW 4194304.0f /* 2^22 */
 #else
 #define R_ATAN2 atan2
 #define R_SIN sin
@@ -22,6 +24,8 @@
 #define R_FABS fabs
 #define R_REMAINDER remainder
 #define R_NEARBYINT nearbyint
+#define ROUND_SHIFT 6755399441055744.0 /* 1.5 * 2^52 */
+#define ROUND_EXACT_BELOW 2251799813685248.0 /* 2^51 */
 #endif
 
 #define TWDDR_PI ((twddr_real)3.14159265358979323846)
@@ -217,6 +221,19 @@ void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_d
 }
 
 /* -------------------------------------------------------------------------- planner */
+/* Python's round(x) (to the nearest integer, ties to even) without a libm call where |x| is below
+ * 2^51 (2^22 in float): adding and subtracting 1.5 * 2^ (mantissa bits) rounds in the default
+ * rounding mode, exactly (without -ffast-math the compiler keeps both operations); nearbyint above.
+ * It is on the planner's dependency chain every sample. */
+static twddr_real round_even(twddr_real x)
+{
+    if (R_FABS(x) < ROUND_EXACT_BELOW) {
+        const twddr_real shifted = x + ROUND_SHIFT; /* the assignment rounds to twddr_real (C99) */
+        return shifted - ROUND_SHIFT;
+    }
+    return R_NEARBYINT(x);
+}
+
 void twddr_planner_reset(twddr_planner *pl, twddr_real theta0) { pl->theta_des = theta0; }
 
 void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_real x, twddr_real y,
@@ -242,7 +259,7 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
     v_sp = R_SQRT(fx * fx + fy * fy); /* eq. (64), as the Python planner computes it (bit for bit) */
     if (v_sp > 0) { /* eq. (65)-(67): wind_up, the branch of atan2 nearest the previous value */
         twddr_real ang = R_ATAN2(ey, ex); /* the field is the error times a factor > 0 here */
-        pl->theta_des = ang + TWO_PI * R_NEARBYINT((pl->theta_des - ang) * INV_TWO_PI);
+        pl->theta_des = ang + TWO_PI * round_even((pl->theta_des - ang) * INV_TWO_PI);
     }
     e_theta = pl->theta_des - theta; /* math.remainder(., 2 pi), exact; it is e itself for |e| <= pi */
     if (!(R_FABS(e_theta) <= TWDDR_PI)) e_theta = R_REMAINDER(e_theta, TWO_PI);
