@@ -766,9 +766,10 @@ def _c_loop_trajectory(
 ) -> Trajectory:
     """:func:`simulate`'s run in the C loop (:mod:`.cloop`), assembled into the Trajectory the Python
     loop would give; the ground forces, the derived loads, the slip ratios, the saturation, slip
-    and lift flags and a motor run's currents come from the C side, evaluated at each sample from
-    the logged state and held input as the Python loop's post-processing evaluates them (with
-    another ``wheel_loads`` function, the loads, ratios and those two flags are NumPy's)."""
+    and lift flags and a motor run's currents come from the C side, at each sample as the loop
+    runs (the forces and loads from the RK4 step's first stage, ``twddr_reactions_k``: the Python
+    loop's post-processing quantities by another formula, equal to rounding; with another
+    ``wheel_loads`` function, the loads, ratios and those two flags are NumPy's)."""
     ts = cascade.sample_time_s
     t_wall0 = time.perf_counter()
     derived = wheel_loads is derived_wheel_loads
