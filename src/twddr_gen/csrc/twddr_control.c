@@ -346,19 +346,28 @@ void twddr_estimator_reset(twddr_estimator *e)
     e->prev_counts[1] = 0;
 }
 
+/* The wheels' rates relative to the body from two successive encoder counts (count_rad c [rad],
+ * period ts [s]): zero at the first sample (prev taken from counts); prev moves on to counts.
+ * Both estimators read the encoders through it. */
+static void encoder_rates(int64_t prev[2], const int64_t counts[2], int first, twddr_real c, twddr_real ts,
+                          twddr_real *wl, twddr_real *wr)
+{
+    if (first) {
+        prev[0] = counts[0];
+        prev[1] = counts[1];
+    }
+    *wl = (twddr_real)(counts[0] - prev[0]) * c / ts;
+    *wr = (twddr_real)(counts[1] - prev[1]) * c / ts;
+    prev[0] = counts[0];
+    prev[1] = counts[1];
+}
+
 void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
                             const int64_t counts[2], twddr_real out[5])
 {
     twddr_real c = e->count_rad, wl, wr, v_hat, ax = accel[0], az = accel[2], a;
     int first = !e->started;
-    if (first) {
-        e->prev_counts[0] = counts[0];
-        e->prev_counts[1] = counts[1];
-    }
-    wl = (twddr_real)(counts[0] - e->prev_counts[0]) * c / e->ts;
-    wr = (twddr_real)(counts[1] - e->prev_counts[1]) * c / e->ts;
-    e->prev_counts[0] = counts[0];
-    e->prev_counts[1] = counts[1];
+    encoder_rates(e->prev_counts, counts, first, c, e->ts, &wl, &wr);
     v_hat = e->r * ((twddr_real)0.5 * (wl + wr) + gyro[1]);
     if (e->tau_a > 0) { /* the forward acceleration off the accelerometer */
         twddr_real dv, a_prev;
@@ -560,14 +569,7 @@ void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr
                          const int64_t counts[2], const twddr_real u_before[2], twddr_real out[6])
 {
     twddr_real c = kf->count_rad, wl, wr, y[TWDDR_KALMAN_NY], est[TWDDR_KALMAN_NX];
-    if (!kf->started) {
-        kf->prev_counts[0] = counts[0];
-        kf->prev_counts[1] = counts[1];
-    }
-    wl = (twddr_real)(counts[0] - kf->prev_counts[0]) * c / kf->ts;
-    wr = (twddr_real)(counts[1] - kf->prev_counts[1]) * c / kf->ts;
-    kf->prev_counts[0] = counts[0];
-    kf->prev_counts[1] = counts[1];
+    encoder_rates(kf->prev_counts, counts, !kf->started, c, kf->ts, &wl, &wr);
     if (!kf->started) { /* start from the accelerometer's tilt where it reads about g */
         twddr_real g_read = R_HYPOT(accel[0], accel[2]), x0[TWDDR_KALMAN_NX];
         x0[0] = ((twddr_real)0.8 * kf->g0 < g_read && g_read < (twddr_real)1.2 * kf->g0)
