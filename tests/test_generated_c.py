@@ -198,7 +198,8 @@ def test_prepared_rk4_equals_the_python_rk4_and_carries_libm_sines(lib, prefix, 
     """twddr_<prefix>rk4_step_k (its later stages' sines turned from the first) equals the RK4 in
     Python over the NumPy rhs to 1e-12 relative after 50 steps, at pitch and yaw rates whose stage
     angle steps lie below (0.5 rad/s) and above (30 rad/s) the Taylor branch's 2^-8 rad; the sines
-    it hands on are libm's of the new state exactly; rate0 is the rhs at the start (1e-12)."""
+    it hands on (turned, step by step, by the increments) within 2e-15 of libm's of the new state;
+    rate0 is the rhs at the start (1e-12)."""
     x = np.array([0.0, 0.0, 0.2, 0.1, 0.3, rate, -rate])
     u = np.array([0.4, -0.1, 2.0, 0.3]) if prefix == "" else np.array([3.0, -2.0, 2.0, 0.3])
     p = DEFAULT.as_array()
@@ -218,8 +219,29 @@ def test_prepared_rk4_equals_the_python_rk4_and_carries_libm_sines(lib, prefix, 
         ref = model.motor_rk4_step(x, u, None, None, 1e-3, 50, use_c=False)
         ref_rate = model.generated_module().motor_rhs(x, u, p, mv)
     assert _rel(out, ref) < 1e-12
-    np.testing.assert_array_equal(trig, _trig(out))
+    assert np.abs(trig - _trig(out)).max() < 2e-15
     assert _rel(rate0, ref_rate) < 1e-12
+
+
+@pytest.mark.parametrize("rate", [0.5, 30.0])
+def test_carried_sines_stay_within_1e_14_of_libm_between_refreshes(lib, rate):
+    """The sines a caller carries through TWDDR_TRIG_REFRESH one-step calls of twddr_rk4_step_k
+    (as twddr_loop and engine.py's Python loop do between refreshes) stay within 1e-14 of libm's
+    of each new state (the bound derive/emit/spec.py states), at a slow and a fast turn (the
+    stage angle steps below and above the Taylor branch's 2^-8 rad)."""
+    refresh = model.generated_module().TRIG_REFRESH
+    x = np.ascontiguousarray([0.0, 0.0, 0.2, 0.1, 0.3, rate, -rate])
+    u = np.ascontiguousarray([0.02, -0.02, 0.0, 0.0])
+    k = _constants(lib, "", DEFAULT.as_array())
+    trig = np.ascontiguousarray(_trig(x))
+    fn = lib.twddr_rk4_step_k
+    fn.argtypes = [DP, DP, DP, ctypes.c_double, ctypes.c_int, DP, DP, DP]
+    fn.restype = None
+    worst = 0.0
+    for _ in range(refresh):
+        fn(_ptr(x), _ptr(u), _ptr(k), 1e-3, 1, _ptr(x), _ptr(trig), None)
+        worst = max(worst, float(np.abs(trig - _trig(x)).max()))
+    assert worst < 1e-14, worst
 
 
 def test_turn_gives_sin_and_cos_of_the_turned_angle_to_rounding(lib):

@@ -18,6 +18,7 @@ from twddr_gen.params import MOTOR_NAMES, PARAM_NAMES
 from ..symbols import INPUT_NAMES, MOTOR_INPUT_NAMES, STATE, STATE_NAMES
 from .common import banner_lines, cse_block, inputs_sha256, used_symbols
 from .hoist import Hoister, early_reciprocals
+from .spec import TRIG_REFRESH
 
 _EXPAND_POW = create_expand_pow_optimization(3)
 
@@ -215,10 +216,12 @@ def _rk4_k(prefix, read):
            f"{pad}double rate0[TWDDR_NX])")
     decl = (f"/* twddr_{prefix}rk4_step on the constants k of twddr_{prefix}constants (compute them once per run).\n"
             f" * trig[4]: in, sin(alpha), cos(alpha), sin(theta), cos(theta) of state; out, those of\n"
-            f" * state_next (libm's), for the next step: a simulator computes them once per step, at its\n"
-            f" * end, where they overlap the controller's work instead of delaying the plant's. The later\n"
-            f" * stages' are turned from the first (twddr_turn): equal to libm's to rounding\n"
-            f" * (tests/test_generated_c.py).\n"
+            f" * state_next, for the next step. No libm call: the stages' sines are turned from the\n"
+            f" * incoming ones (twddr_turn) and the outgoing ones by the step's own increments of alpha and\n"
+            f" * theta, each turn within an ulp or two of libm's sin and cos (tests/test_generated_c.py).\n"
+            f" * A caller that carries trig from step to step refreshes it from twddr_trig every\n"
+            f" * TWDDR_TRIG_REFRESH steps, so that the turns' rounding cannot pile up (twddr_loop does, at\n"
+            f" * the samples k divisible by it).\n"
             f" * rate0[7]: if not NULL (and n_steps >= 1), the state derivative at (state, inputs), the first\n"
             f" * stage (pass its accelerations rate0 + 4 and the incoming trig to twddr_{prefix}reactions_k for\n"
             f" * the ground forces at this sample). state and state_next may be the same array. */\n"
@@ -236,7 +239,6 @@ def _rk4_k(prefix, read):
     for (i = 0; i < TWDDR_NX; ++i) z[i] = state[i];
     for (i = 0; i < 4; ++i) t1[i] = trig[i];
     for (step = 0; step < n_steps; ++step) {{
-        if (step > 0) twddr_trig_(z, t1);
         {rhs}(z, t1, inputs, k, k1);
         if (step == 0 && rate0)
             for (i = 0; i < TWDDR_NX; ++i) rate0[i] = k1[i];
@@ -249,10 +251,15 @@ def _rk4_k(prefix, read):
 {stage("k3", "h")}
         twddr_stage_trig_(t1, k3, h, t);
         {rhs}(zt, t, inputs, k, k4);
-        for (i = 0; i < TWDDR_NX; ++i) z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        for (i = 0; i < TWDDR_NX; ++i) zt[i] = z[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        /* the new angles' sines: the old ones turned by the increments (exact differences where
+         * the angle keeps its binade, as it does over a step) */
+        twddr_turn_(t1[0], t1[1], zt[3] - z[3], &t1[0], &t1[1]);
+        twddr_turn_(t1[2], t1[3], zt[2] - z[2], &t1[2], &t1[3]);
+        for (i = 0; i < TWDDR_NX; ++i) z[i] = zt[i];
     }}
     for (i = 0; i < TWDDR_NX; ++i) state_next[i] = z[i];
-    twddr_trig_(z, trig);
+    for (i = 0; i < 4; ++i) trig[i] = t1[i];
 }}"""
     return decl, body
 
@@ -333,7 +340,8 @@ def render(functions, prepared=()):
          "#define TWDDR_NU 4  /* inputs */",
          "#define TWDDR_NP 12 /* parameters */",
          "#define TWDDR_NF 3  /* constraint forces */",
-         f"#define TWDDR_NM {len(MOTOR_NAMES)}  /* motor constants */", "",
+         f"#define TWDDR_NM {len(MOTOR_NAMES)}  /* motor constants */",
+         f"#define TWDDR_TRIG_REFRESH {TRIG_REFRESH} /* steps between refreshes of carried sines (twddr_rk4_step_k) */", "",
          "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
          "/* sha256 of the generator's inputs; equals the banner's, to detect a stale build. */",
          "const char *twddr_model_id(void);", ""]

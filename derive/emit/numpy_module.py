@@ -7,6 +7,7 @@ from twddr_gen.params import MOTOR_NAMES, PARAM_NAMES
 
 from ..symbols import INPUT_NAMES, MOTOR_INPUT_NAMES, STATE_NAMES
 from .common import banner_lines, cse_block, used_symbols
+from .spec import TRIG_REFRESH
 
 #: Functions that also get a pure-Python ``math`` twin for one state (``<name>_scalar``).
 SCALAR_TWINS = ("rhs", "accelerations", "constraint_forces", "wheel_loads", "energy",
@@ -101,6 +102,8 @@ def render(functions):
         "MOTOR_OUTPUT_NAMES = ('i_L', 'i_R', 'tau_L', 'tau_R')",
         "CONSTRAINT_FORCE_NAMES = ('traction_L', 'traction_R', 'lateral')",
         "WHEEL_LOAD_NAMES = ('normal_L', 'normal_R')",
+        "#: steps between refreshes of the sines the C RK4 step twddr_rk4_step_k carries (TWDDR_TRIG_REFRESH)",
+        f"TRIG_REFRESH = {TRIG_REFRESH}",
         HELPERS,
     ]
     parts = []

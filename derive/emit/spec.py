@@ -112,6 +112,13 @@ def functions():
             + sensor_functions())
 
 
+#: Steps between refreshes (from libm) of the sines and cosines a caller of the C RK4 step
+#: ``twddr_rk4_step_k`` carries: each step turns them by its increments; 256 turns keep them within
+#: a few 1e-15 of libm's (measured 2.2e-15; tests/test_generated_c.py bounds it at 1e-14), where
+#: 100,000 without a refresh drift to ~5e-14. ``TWDDR_TRIG_REFRESH`` in C, ``TRIG_REFRESH`` in the
+#: generated Python module.
+TRIG_REFRESH = 256
+
 #: The sines and cosines of the state's two angles, which the RK4 step of the prepared functions
 #: carries from stage to stage (derive/emit/c_module.py) instead of calling libm at each stage.
 TRIG_ARG = ArgGroup("trig", tuple(sp.Symbol(n, real=True) for n in ("sin_alpha", "cos_alpha", "sin_theta",

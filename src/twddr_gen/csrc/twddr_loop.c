@@ -118,7 +118,10 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
         int lqr = L->controller == TWDDR_CONTROLLER_LQR;
         double a, rate0[TWDDR_NX], trig0[4], reactions[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
         int i;
-        for (i = 0; i < 4; ++i) trig0[i] = L->trig[i]; /* the state's (L->trig moves on to the next) */
+        /* the state's sines, carried by the RK4 steps and refreshed from libm every TWDDR_TRIG_REFRESH
+         * samples (engine.py's Python loop the same) */
+        if (k % TWDDR_TRIG_REFRESH == 0 && k > 0) twddr_trig(z, L->trig);
+        for (i = 0; i < 4; ++i) trig0[i] = L->trig[i]; /* (L->trig moves on to the next) */
         if (!L->sensed) {
             al = (twddr_real)z[IAL];
             v = (twddr_real)z[IV];

@@ -560,22 +560,36 @@ def simulate(
         # A fresh function object (model's prototype is untouched), called with ctypes
         # arrays and no argtypes, so no argument is converted on the way in (the README's
         # "Measured figures" give the speed).
-        rk4: Any = lib["twddr_rk4_step" if motor is None else "twddr_motor_rk4_step"]
+        rk4: Any = lib["twddr_rk4_step_k" if motor is None else "twddr_motor_rk4_step_k"]
         rk4.argtypes = None
         rk4.restype = None
+        # the C loop's plant step exactly: the prepared constants once per run, the state's sines
+        # carried from step to step and refreshed from libm every TRIG_REFRESH samples
+        # (twddr_rk4_step_k); K, TRIG and None take the places of P, MV and the first stage's rate
+        trig_fn: Any = lib["twddr_trig"]
+        trig_fn.argtypes = None
+        trig_fn.restype = None
+        TRIG = (ctypes.c_double * 4)()
+        K = (ctypes.c_double * int(lib["twddr_loop_constants_size"]()))()
+        constants: Any = lib["twddr_constants" if motor is None else "twddr_motor_constants"]
+        constants.argtypes = None
+        constants.restype = None
+        if motor is None:
+            constants(P, K)
+        else:
+            constants(P, MV, K)
+        refresh = model.generated_module().TRIG_REFRESH
         path = "c"
-    elif motor is None:
-        def rk4_python(row: Any, u: Any, _p: Any, _h: Any, _ns: Any, nxt: Any) -> None:
-            nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
+    else:  # the same call, on the generated pure-Python code (no carried sines)
+        def rk4_python(row: Any, u: Any, _k: Any, _h: Any, _ns: Any, nxt: Any, _trig: Any, _rate: Any) -> None:
+            if motor is None:
+                nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
+            else:
+                nxt[:] = model.motor_rk4_step(row[:], u[:], params, motor, h, nsub, use_c=False).tolist()
 
         rk4 = rk4_python
-
-        path = "python"
-    else:
-        def rk4_motor_python(row: Any, u: Any, _p: Any, _m: Any, _h: Any, _ns: Any, nxt: Any) -> None:
-            nxt[:] = model.motor_rk4_step(row[:], u[:], params, motor, h, nsub, use_c=False).tolist()
-
-        rk4 = rk4_motor_python
+        K = TRIG = trig_fn = None
+        refresh = n + 1
         path = "python"
 
     plan = planner
@@ -616,6 +630,8 @@ def simulate(
         while k0 < n and reason == "completed":
             k1 = min(n, k0 + chunk)
             for k in range(k0, k1):
+                if k % refresh == 0 and trig_fn is not None:
+                    trig_fn(row, TRIG)
                 if read is None:
                     al = row[ial]
                     v = row[iv]
@@ -642,7 +658,7 @@ def simulate(
                         tl, tr, _, _ = late((tl, tr, 0.0, 0.0))
                     u[itl] = tl
                     u[itr] = tr
-                    rk4(row, u, P, h_c, nsub_c, nxt)
+                    rk4(row, u, K, h_c, nsub_c, nxt, TRIG, None)
                 else:
                     if read is None:
                         rl, rr = wrates((v, w), pv)
@@ -653,7 +669,7 @@ def simulate(
                     u[itl] = vl
                     u[itr] = vr
                     TQ[k] = (tl, tr)
-                    rk4(row, u, P, MV, h_c, nsub_c, nxt)
+                    rk4(row, u, K, h_c, nsub_c, nxt, TRIG, None)
                 AREF[k] = cascade.alpha_ref
                 row = nxt
                 a = nxt[ial]
