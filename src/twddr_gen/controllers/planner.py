@@ -612,19 +612,16 @@ ight) \in [-\pi, \pi],
         """
         ex = tx - x
         ey = ty - y
-        n = math.sqrt(ex * ex + ey * ey)
-        if self._soft:  # eq. (62)
-            if n <= self._rho:
-                fx, fy = self._k_a * ex, self._k_a * ey
-            else:
-                sn = n if n > 0.0 else 1.0
-                fx, fy = self._k_b * ex / sn, self._k_b * ey / sn
-        else:  # the truncated cone of Fig. 7
-            q = self._v_far / n if n > self._rho else (self._v_near / n if n > 0.0 else 0.0)
-            fx, fy = ex * q, ey * q
-        # eq. (64); sqrt of the sum of squares, not math.hypot: Python's hypot is its own algorithm and
+        # sqrt of the sum of squares, not math.hypot: Python's hypot is its own algorithm and
         # differs from C's in the last bit now and then, and the C loop must give the same bits
-        v_sp = math.sqrt(fx * fx + fy * fy)
+        n = math.sqrt(ex * ex + ey * ey)
+        # eq. (64), the field's magnitude, in closed form: both fields point along the error, with
+        # |F| = k_a n inside rho and k_b outside for eq. (62), v_near and v_far for the cone of
+        # Fig. 7 (0 where the error vanishes); no vector to build, no second square root
+        if self._soft:
+            v_sp = self._k_a * n if n <= self._rho else self._k_b
+        else:
+            v_sp = self._v_far if n > self._rho else (self._v_near if n > 0.0 else 0.0)
         if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
             # both fields are the error vector times a factor >= 0 (> 0 here): atan2 of the
             # error is the field's direction, and needs neither the square root nor the division

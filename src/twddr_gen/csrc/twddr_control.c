@@ -241,22 +241,11 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
 {
     twddr_real ex = tx - x, ey = ty - y;
     twddr_real n = R_SQRT(ex * ex + ey * ey);
-    twddr_real fx, fy, v_sp, e_theta, w, kb, w_sp;
-    if (pl->soft) { /* eq. (62) */
-        if (n <= pl->rho) {
-            fx = pl->k_a * ex;
-            fy = pl->k_a * ey;
-        } else {
-            twddr_real sn = n > 0 ? n : 1;
-            fx = pl->k_b * ex / sn;
-            fy = pl->k_b * ey / sn;
-        }
-    } else { /* the truncated cone of Fig. 7 */
-        twddr_real q = n > pl->rho ? pl->v_far / n : (n > 0 ? pl->v_near / n : 0);
-        fx = ex * q;
-        fy = ey * q;
-    }
-    v_sp = R_SQRT(fx * fx + fy * fy); /* eq. (64), as the Python planner computes it (bit for bit) */
+    twddr_real v_sp, e_theta, w, kb, w_sp;
+    /* eq. (64), the magnitude of the field along the error, in closed form (as planner.py):
+     * k_a n inside rho, k_b outside (eq. (62)); v_near, v_far for the cone of Fig. 7 */
+    if (pl->soft) v_sp = n <= pl->rho ? pl->k_a * n : pl->k_b;
+    else v_sp = n > pl->rho ? pl->v_far : (n > 0 ? pl->v_near : 0);
     if (v_sp > 0) { /* eq. (65)-(67): wind_up, the branch of atan2 nearest the previous value */
         twddr_real ang = R_ATAN2(ey, ex); /* the field is the error times a factor > 0 here */
         pl->theta_des = ang + TWO_PI * round_even((pl->theta_des - ang) * INV_TWO_PI);
