@@ -444,11 +444,44 @@ def test_batch_equals_runs_one_by_one():
 
 
 
+def test_recycling_reuses_only_released_blocks():
+    """cloop.recycling: a run prepared after release() gets a released block (the same memory, no
+    fresh pages), one prepared before it a new block; a block too small is not handed out; the
+    context ends with its block."""
+    s = load_profile("recommended").settings
+    short = s.replace(run_lengths=s.run_lengths.scaled(0.1))
+
+    def block(settings):
+        captured = []
+        original = cloop.prepare
+
+        def spy(*a, **k):
+            captured.append(original(*a, **k))
+            return captured[-1]
+
+        cloop.prepare = spy
+        try:
+            run_scenario(build_scenario("7.1", settings), settings)
+        finally:
+            cloop.prepare = original
+        return captured[0]["states"].base.ctypes.data
+
+    with cloop.recycling() as memory:
+        a = block(short)
+        b = block(short)
+        assert a != b  # a is still lent
+        memory.release()
+        assert block(short) in (a, b)
+        memory.release()
+        assert block(s) not in (a, b)  # the full-length run needs more than either
+    assert cloop._RECYCLER.get() is None
+
+
 @pytest.mark.parametrize("batch_steps", [200_000, 2500])
 def test_study_chunk_in_batches_gives_the_rows_of_runs_one_by_one(batch_steps, monkeypatch):
-    """run_chunk (batch calls of the chunk's runs: one, or several of at most 2500 steps) gives
-    run_one's rows, timing columns aside, for a mix of scenarios and sampled robots; every row's
-    wall_s is positive."""
+    """run_chunk (batch calls of the chunk's runs: one, or several of at most 2500 steps, each in
+    the memory the batch before released, cloop.recycling) gives run_one's rows, timing columns
+    aside, for a mix of scenarios and sampled robots; every row's wall_s is positive."""
     monkeypatch.setattr(study_module, "BATCH_STEPS", batch_steps)
     s = load_profile("recommended").settings
     s = s.replace(run_lengths=s.run_lengths.scaled(0.2))

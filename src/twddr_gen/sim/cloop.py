@@ -36,9 +36,11 @@ from __future__ import annotations
 import ctypes
 import importlib.util
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,7 +57,7 @@ from ..params import Motor, Params
 from .sensors import checked_kalman, imu_errors
 
 __all__ = ["PRECISIONS", "DELAY_MAX", "RUNNING", "FELL", "NON_FINITE", "library", "unsupported", "LoopRun",
-           "prepare", "execute"]
+           "prepare", "execute", "Recycler", "recycling"]
 
 #: The builds: the simulator's (``double``) and the microcontroller's (``float``).
 PRECISIONS: tuple[str, ...] = ("double", "float")
@@ -397,9 +399,9 @@ def _arena(layout: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, NDArray[
     One block instead of a dozen, and a block of 4 MB or more (a long run's: 7 MB for the 41 s
     run) starts on a 2 MB boundary and spans whole 2 MB pages, which NumPy advises the kernel to
     back with transparent huge pages: a handful of page faults instead of ~2000 first touches
-    of 4 kB pages, which cost a fresh process about a third of the loop's own time here. A
-    shorter run's block (a study's) is reused by the allocator from run to run. The views keep
-    the block alive as long as any of them is.
+    of 4 kB pages, which cost a fresh process about a third of the loop's own time here. Inside
+    :func:`recycling`, the block is one the caller has released (no fresh pages at all). The
+    views keep the block alive as long as any of them is.
     """
     offsets, total = {}, 0
     for name, (shape, dtype) in layout.items():
@@ -407,7 +409,8 @@ def _arena(layout: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, NDArray[
         total += -(-math.prod(shape) * np.dtype(dtype).itemsize // 64) * 64
     align = _HUGE if total >= 2 * _HUGE else 64
     span = -(-total // align) * align
-    block = np.empty(span + align, dtype=np.uint8)
+    pool = _RECYCLER.get()
+    block = np.empty(span + align, dtype=np.uint8) if pool is None else pool.take(span + align)
     start = (-block.ctypes.data) % align
     return {name: np.ndarray(shape, dtype=dtype, buffer=block, offset=start + offsets[name])
             for name, (shape, dtype) in layout.items()}
@@ -415,6 +418,52 @@ def _arena(layout: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, NDArray[
 
 #: A transparent huge page on x86-64 [bytes].
 _HUGE = 2 * 1024 * 1024
+
+
+class Recycler:
+    """The blocks of :func:`recycling`: handed out by ``take``, reusable after ``release``."""
+
+    def __init__(self) -> None:
+        self._free: list[NDArray[np.uint8]] = []
+        self._lent: list[NDArray[np.uint8]] = []
+
+    def take(self, nbytes: int) -> NDArray[np.uint8]:
+        """A block of at least ``nbytes`` bytes: the smallest released one that is large enough, else a new one."""
+        fits = [i for i, b in enumerate(self._free) if b.nbytes >= nbytes]
+        if fits:
+            block = self._free.pop(min(fits, key=lambda i: self._free[i].nbytes))
+        else:
+            block = np.empty(nbytes, dtype=np.uint8)
+        self._lent.append(block)
+        return block
+
+    def release(self) -> None:
+        """Every block taken so far may be handed out again: the caller holds no array of those runs."""
+        self._free += self._lent
+        self._lent = []
+
+
+#: The recycler of the current :func:`recycling` context (context-local), or None.
+_RECYCLER: ContextVar[Recycler | None] = ContextVar("twddr_recycler", default=None)
+
+
+@contextmanager
+def recycling() -> Iterator[Recycler]:
+    """Runs prepared inside reuse the memory of earlier ones once the caller calls ``release()``.
+
+    For a caller that drops each batch's trajectories before it simulates the next (a study
+    chunk, :func:`~twddr_gen.sim.study.run_chunk`): a fresh block for every run costs the
+    kernel's first touch of each of its pages (a 10 s run's 2 MB, about 500 page faults, as
+    long as the loop itself here); a released block is already mapped. After ``release()``,
+    the arrays of the runs before it are overwritten by the next runs: read what you need
+    first.
+    """
+    pool = Recycler()
+    token = _RECYCLER.set(pool)
+    try:
+        yield pool
+    finally:
+        _RECYCLER.reset(token)
 
 
 def execute(runs: Sequence[LoopRun], k_stop: int | None = None) -> None:

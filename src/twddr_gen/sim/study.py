@@ -26,6 +26,7 @@ from ..config.settings import SimSettings
 from ..config.uncertainty import MOMENT_NAMES, Uncertainty
 from ..controllers.estimators import KalmanGain
 from ..params import PARAM_NAMES, Motor, Params
+from . import cloop
 from .metrics import compute_metrics
 from .scenarios import SCENARIO_IDS, STATIONARY_TARGETS, build_scenario, run_scenario, run_scenarios
 
@@ -46,8 +47,9 @@ __all__ = [
 DISTURBANCE_STREAM, PARAMS_STREAM = 0, 1
 #: Row columns that are not metrics (identity, sampled robot, timing, settings).
 _NOT_METRICS = frozenset(("run", "seed", "wall_s", "realtime_factor", "mu") + PARAM_NAMES + MOMENT_NAMES)
-#: Control steps of the runs that go to the compiled loop together (about 40 MB of logs).
-BATCH_STEPS = 200_000
+#: Control steps of the runs that go to the compiled loop together: about 10 MB of logs (0.2 kB a
+#: step), which the next batch reuses (:func:`~.cloop.recycling`) while they are still in the cache.
+BATCH_STEPS = 50_000
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
 
@@ -141,7 +143,8 @@ def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling"
 
     On the rolling plant the chunk's runs go to the compiled loop in batch calls of at most
     :data:`BATCH_STEPS` control steps together (:func:`~.scenarios.run_scenarios`; a batch
-    holds every log of its runs at once, about 0.2 kB a step), the rows :func:`run_one`'s,
+    holds every log of its runs at once, about 0.2 kB a step, in the memory the batch before
+    used: ``cloop.recycling``), the rows :func:`run_one`'s,
     each ``wall_s`` the run's own setup, metrics and share of its batch call.
     """
     if plant != "rolling":
@@ -149,17 +152,20 @@ def run_chunk(runs: Sequence[Run], settings: SimSettings, plant: str = "rolling"
     rows: list[dict[str, Any]] = []
     batch: list[tuple[Run, Any, SimSettings, float]] = []
     steps = 0
-    for i, r in enumerate(runs):
-        t0 = time.perf_counter()
-        s = settings.replace(seed=r.seed)
-        sc = build_scenario(r.scenario, s)
-        batch.append((r, sc, s, time.perf_counter() - t0))
-        steps += int(sc.duration_s / s.sample_time_s) + 1
-        if steps >= BATCH_STEPS or i == len(runs) - 1:
-            trajs = run_scenarios([(sc, s, r.params) for r, sc, s, _ in batch], motor, kalman)
-            rows += [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
-                     for (r, sc, s, spent), traj in zip(batch, trajs)]
-            batch, steps = [], 0
+    with cloop.recycling() as memory:  # each batch's logs in the memory of the one before
+        for i, r in enumerate(runs):
+            t0 = time.perf_counter()
+            s = settings.replace(seed=r.seed)
+            sc = build_scenario(r.scenario, s)
+            batch.append((r, sc, s, time.perf_counter() - t0))
+            steps += int(sc.duration_s / s.sample_time_s) + 1
+            if steps >= BATCH_STEPS or i == len(runs) - 1:
+                trajs = run_scenarios([(sc, s, r.params) for r, sc, s, _ in batch], motor, kalman)
+                rows += [_row(r, sc, traj, s, time.perf_counter(), spent + traj.wall_s)
+                         for (r, sc, s, spent), traj in zip(batch, trajs)]
+                del trajs  # the rows hold numbers only: the batch's arrays may be reused
+                memory.release()
+                batch, steps = [], 0
     return rows
 
 
