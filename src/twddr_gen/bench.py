@@ -7,6 +7,8 @@ The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw
    C (:mod:`twddr_gen.sim.cloop`, the default; its float-controller build too) beside the
    Python loop (the reference: one compiled C RK4 step per control step, via ctypes), best
    and median of a few alternated repetitions;
+   and the ``realtime_factor`` that ``python -m twddr_gen.simulate`` writes to ``metrics.json``
+   for the same run, each in a fresh process (cold caches, first calls, fresh memory);
 2. the same for the fallback (RK4 in Python over the generated pure-Python right-hand
    side), and for the fast path with the planner's NumPy ``Planner.update`` instead of
    the engine's float version, to show what each choice buys;
@@ -22,8 +24,8 @@ file given with ``--gains`` if one is.
 
 Usage::
 
-    python -m twddr_gen.bench [--profile P] [--gains F] [--repeat N] [--no-fallback] [--no-mujoco]
-                              [--no-profile]
+    python -m twddr_gen.bench [--profile P] [--gains F] [--repeat N] [--fresh N] [--no-fallback]
+                              [--no-mujoco] [--no-profile]
 """
 
 from __future__ import annotations
@@ -32,11 +34,15 @@ import argparse
 import cProfile
 import ctypes
 import io
+import json
 import pstats
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import timeit
+from pathlib import Path
 from typing import Any, Sequence
 
 from . import model
@@ -92,6 +98,22 @@ def _rhs_in_c(lib: Any, p: Any) -> str:
             f"{best['motor'] * 1e9:5.1f} ns ({best['motor'] / best['torque']:.2f}x)")
 
 
+def _fresh_line(profile: str, gains: str | None, count: int) -> str:
+    """The run as ``python -m twddr_gen.simulate`` makes it, each time in a fresh process: the
+    ``realtime_factor`` of its ``metrics.json`` (its wall time: the call that sets the C loop up,
+    runs it and assembles the trajectory), best and median of ``count``."""
+    factors = []
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "twddr_gen.simulate", RUN_ID, "--profile", profile, "--out", tmp, "--quiet"]
+        if gains:
+            cmd += ["--gains", gains]
+        for _ in range(count):
+            subprocess.run(cmd, check=True, capture_output=True)
+            factors.append(json.loads((Path(tmp) / "metrics.json").read_text())[RUN_ID]["realtime_factor"])
+    return (f"  {'fresh process: simulate, its metrics.json':44s} {max(factors):7.0f}x real time best, median "
+            f"{statistics.median(factors):.0f}x (n={count})")
+
+
 def _parts(gains: Any) -> list[str]:
     """Cost of each part of one control step, in microseconds per call."""
     n = 100_000
@@ -126,7 +148,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--profile", metavar="P", default="recommended",
                     help="profile to time (default: recommended)")
     ap.add_argument("--gains", metavar="F", help="gain file (default: the profile's gains)")
-    ap.add_argument("--repeat", type=int, default=5, help="repetitions of the fast path (default 5)")
+    ap.add_argument("--repeat", type=int, default=15,
+                    help="repetitions of the fast path (default 15: the host's speed drifts)")
+    ap.add_argument("--fresh", type=int, default=5, metavar="N",
+                    help="runs of `python -m twddr_gen.simulate` in fresh processes (default 5; 0: none)")
     ap.add_argument("--no-fallback", action="store_true", help="skip the slow Python path")
     ap.add_argument("--no-mujoco", action="store_true", help="skip the plant with contacts (MuJoCo)")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
@@ -159,6 +184,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 walls[label].append(last[label].wall_s)
         for label, _ in kinds:
             print(_line(label, walls[label], last[label].simulated_s, last[label].message))
+        if args.fresh > 0 and cloop.library() is not None:
+            print(_fresh_line(args.profile, args.gains, args.fresh))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))

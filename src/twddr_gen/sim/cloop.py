@@ -339,8 +339,6 @@ def prepare(cascade: Cascade | LQR, n: int, n_sub: int, h: float, params: Params
         "t": ((n + 1,), np.float64),
         # filled by engine's assembly: u = tau_L + tau_R and phi = tau_R - tau_L
         "u": ((n,), np.float64), "phi": ((n,), np.float64)}
-    if target_xy is not None:  # the planner's input and the trajectory's copy
-        layout["target"] = ((n, 2), np.float64)
     if loads:
         layout.update(loads=((n, 2), np.float64), ratio=((n, 2), np.float64))
         L.mu = float(mu)
@@ -355,8 +353,8 @@ def prepare(cascade: Cascade | LQR, n: int, n_sub: int, h: float, params: Params
     a["f_d"] = np.ascontiguousarray(f_d, dtype=float)
     a["tau_d"] = np.ascontiguousarray(tau_d, dtype=float)
     L.torque_limit = cascade.torque_limit_Nm or 0.0
-    if target_xy is not None:
-        a["target"][:] = target_xy
+    if target_xy is not None:  # the planner's input, read in place (simulate computed it for this run)
+        a["target"] = np.ascontiguousarray(target_xy, dtype=float)
     if motor is not None:
         L.v_max = float(motor.V_max)
     if sensed:

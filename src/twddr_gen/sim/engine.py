@@ -569,8 +569,8 @@ def simulate(
         trig_fn: Any = lib["twddr_trig"]
         trig_fn.argtypes = None
         trig_fn.restype = None
-        TRIG = (ctypes.c_double * 4)()
-        K = (ctypes.c_double * int(lib["twddr_loop_constants_size"]()))()
+        TRIG: Any = (ctypes.c_double * 4)()
+        K: Any = (ctypes.c_double * int(lib["twddr_loop_constants_size"]()))()
         constants: Any = lib["twddr_constants" if motor is None else "twddr_motor_constants"]
         constants.argtypes = None
         constants.restype = None
