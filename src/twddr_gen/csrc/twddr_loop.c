@@ -212,13 +212,16 @@ int twddr_loop_advance(twddr_loop *L, int k_stop)
             }
             break;
         }
-        for (i = 0; i < TWDDR_NX; ++i) {
-            if (!isfinite(nxt[i])) break;
-        }
-        if (i < TWDDR_NX) {
-            L->end = k;
-            L->reason = TWDDR_NON_FINITE;
-            break;
+        {
+            /* any component non-finite: x - x is NaN for an infinity or a NaN and +0 otherwise, so
+             * the sum is 0 exactly when every component is finite (one test, no branch each) */
+            double zero = 0.0;
+            for (i = 0; i < TWDDR_NX; ++i) zero += nxt[i] - nxt[i];
+            if (!(zero == 0.0)) {
+                L->end = k;
+                L->reason = TWDDR_NON_FINITE;
+                break;
+            }
         }
         L->end = k + 1;
     }
@@ -234,11 +237,11 @@ static void slip_ratio(const double f[3], const double N[2], double mu, double o
     int i;
     for (i = 0; i < 2; ++i) {
         double share = total > 0 ? (N[i] > 0.0 ? N[i] : 0.0) / total : 0.5;
-        double a = fabs(f[i]), b = fabs(f[2] * share);
-        /* NumPy's hypot to an ulp at a third of its cost; hypot itself where squares would over- or
-         * underflow (a diverging run's forces) */
-        double horizontal = (a < 1e150 && b < 1e150 && (a > 1e-150 || b > 1e-150)) ? sqrt(a * a + b * b)
-                                                                                    : hypot(a, b);
+        double a = f[i], b = f[2] * share;
+        /* NumPy's hypot to an ulp at a third of its cost; hypot itself where the squares over- or
+         * underflowed (a diverging run's forces), which the root shows: outside (1e-150, 1e150) */
+        double horizontal = sqrt(a * a + b * b);
+        if (!(horizontal > 1e-150 && horizontal < 1e150)) horizontal = hypot(a, b);
         out[i] = N[i] > 0 ? horizontal / (mu * N[i]) : (horizontal > 0 ? HUGE_VAL : 0.0);
     }
 }
