@@ -229,6 +229,19 @@ def test_a_divergence_is_reported_not_raised():
     assert "not finite" in run.message
 
 
+def test_an_overflow_in_the_python_fallback_is_reported_as_the_c_loop_reports_it():
+    """Table 1's 7.2 diverges from round-off until a state overflows (at 0.645 s): the pure-Python
+    fallback, whose floats raise OverflowError where C's give inf, ends it as the C loop does,
+    "non-finite" at the same sample, instead of raising."""
+    s = SimSettings()
+    sc = build_scenario("7.2", s)
+    fallback = run_scenario(sc, s, use_c=False)
+    compiled = run_scenario(sc, s)
+    assert fallback.path == "python" and fallback.end_reason == compiled.end_reason == "non-finite"
+    assert len(fallback.t) == len(compiled.t) and fallback.fall_time_s == compiled.fall_time_s
+    assert np.isfinite(fallback.states).all()
+
+
 # ---------------------------------------------------------------- impulses
 def test_impulses_have_the_stated_period_width_and_bounds():
     """7.1's force as the engine applied it: one pulse per 1 s period from 0.5 s, each

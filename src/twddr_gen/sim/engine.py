@@ -582,10 +582,15 @@ def simulate(
         path = "c"
     else:  # the same call, on the generated pure-Python code (no carried sines)
         def rk4_python(row: Any, u: Any, _k: Any, _h: Any, _ns: Any, nxt: Any, _trig: Any, _rate: Any) -> None:
-            if motor is None:
-                nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
-            else:
-                nxt[:] = model.motor_rk4_step(row[:], u[:], params, motor, h, nsub, use_c=False).tolist()
+            try:
+                if motor is None:
+                    nxt[:] = model.rk4_step(row[:], u[:], params, h, nsub, use_c=False).tolist()
+                else:
+                    nxt[:] = model.motor_rk4_step(row[:], u[:], params, motor, h, nsub, use_c=False).tolist()
+            except (OverflowError, ValueError):
+                # Python floats raise where C's give inf or NaN (x**2 beyond 1e308, sin(inf)): a
+                # diverging state, which the loop then ends as the C step's would, "non-finite"
+                nxt[:] = [math.nan] * _NX
 
         rk4 = rk4_python
         K = TRIG = trig_fn = None
