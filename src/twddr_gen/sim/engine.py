@@ -563,9 +563,9 @@ def simulate(
         rk4: Any = lib["twddr_rk4_step_k" if motor is None else "twddr_motor_rk4_step_k"]
         rk4.argtypes = None
         rk4.restype = None
-        # the C loop's plant step exactly: the prepared constants once per run, the state's sines
-        # carried from step to step and refreshed from libm every TRIG_REFRESH samples
-        # (twddr_rk4_step_k); K, TRIG and None take the places of P, MV and the first stage's rate
+        # the C loop's plant step exactly (twddr_rk4_step_k): the prepared constants K once per
+        # run, the state's sines TRIG carried from step to step and refreshed from libm every
+        # TRIG_REFRESH samples, no first-stage derivative (None)
         trig_fn: Any = lib["twddr_trig"]
         trig_fn.argtypes = None
         trig_fn.restype = None
@@ -578,7 +578,6 @@ def simulate(
             constants(P, K)
         else:
             constants(P, MV, K)
-        refresh = model.generated_module().TRIG_REFRESH
         path = "c"
     else:  # the same call, on the generated pure-Python code (no carried sines)
         def rk4_python(row: Any, u: Any, _k: Any, _h: Any, _ns: Any, nxt: Any, _trig: Any, _rate: Any) -> None:
@@ -594,8 +593,8 @@ def simulate(
 
         rk4 = rk4_python
         K = TRIG = trig_fn = None
-        refresh = n + 1
         path = "python"
+    refresh = model.generated_module().TRIG_REFRESH
 
     plan = planner
     if planner is not None:
@@ -635,7 +634,7 @@ def simulate(
         while k0 < n and reason == "completed":
             k1 = min(n, k0 + chunk)
             for k in range(k0, k1):
-                if k % refresh == 0 and trig_fn is not None:
+                if trig_fn is not None and k % refresh == 0:
                     trig_fn(row, TRIG)
                 if read is None:
                     al = row[ial]
