@@ -173,7 +173,8 @@ TURN_DEF = """/* sin and cos of (angle + delta) from s = sin(angle), c = cos(ang
  * with sin and cos of a small delta (|delta| <= 2^-8) from their Taylor series, whose truncation
  * (below delta^6/5040 relative for sin, delta^6/720 for cos: 7e-19 and 5e-18) is under the rounding
  * of the sum, and from libm above that. The RK4 steps turn the stage-1 sines and cosines to each
- * later stage's angle with it: one libm sincos per angle and step instead of four. */
+ * later stage's angle with it, and to the new state's: no libm call per step (the caller refreshes
+ * them every TWDDR_TRIG_REFRESH steps) instead of four sincos per angle. */
 static inline void twddr_turn_(double s, double c, double delta, double *s_out, double *c_out)
 {
     double sd, cd;
