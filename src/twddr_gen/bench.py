@@ -8,7 +8,9 @@ The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw
    Python loop (the reference: one compiled C RK4 step per control step, via ctypes), best
    and median of a few alternated repetitions;
    and the ``realtime_factor`` that ``python -m twddr_gen.simulate`` writes to ``metrics.json``
-   for the same run, each in a fresh process (cold caches, first calls, fresh memory);
+   for the same run, each in a fresh process (cold caches, first calls, fresh memory); and,
+   where valgrind is installed, the instructions a step of the C loop takes (callgrind, inside
+   ``twddr_loop_advance``: the same count whatever else the host does, where its timings drift);
 2. the same for the fallback (RK4 in Python over the generated pure-Python right-hand
    side), and for the fast path with the planner's NumPy ``Planner.update`` instead of
    the engine's float version, to show what each choice buys;
@@ -25,7 +27,7 @@ file given with ``--gains`` if one is.
 Usage::
 
     python -m twddr_gen.bench [--profile P] [--gains F] [--repeat N] [--fresh N] [--no-fallback]
-                              [--no-mujoco] [--no-profile]
+                              [--no-mujoco] [--no-profile] [--no-callgrind]
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ import ctypes
 import io
 import json
 import pstats
+import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -114,6 +118,36 @@ def _fresh_line(profile: str, gains: str | None, count: int) -> str:
             f"{statistics.median(factors):.0f}x (n={count})")
 
 
+#: One run of the benchmark in a child process (argv: profile, gains file or "").
+_ONE_RUN = (
+    "import sys\n"
+    "from twddr_gen.bench import _run\n"
+    "from twddr_gen.config.gains import load_gains\n"
+    "from twddr_gen.config.profiles import load_profile\n"
+    "s = load_profile(sys.argv[1]).settings\n"
+    "s = s.replace(gains=load_gains(sys.argv[2])) if sys.argv[2] else s\n"
+    "_run(s, use_c=True, c_loop=True)\n"
+)
+
+
+def _callgrind_line(profile: str, gains: str | None) -> str:
+    """Instructions per control step of the C loop: one run under ``valgrind --tool=callgrind``,
+    counting inside ``twddr_loop_advance`` only (the loop, everything it calls, libm included)."""
+    if shutil.which("valgrind") is None:
+        return "  instructions a step (callgrind): valgrind not installed, not counted"
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = ["valgrind", "--tool=callgrind", "--collect-atstart=no", "--toggle-collect=twddr_loop_advance",
+               f"--callgrind-out-file={Path(tmp) / 'cg.out'}", sys.executable, "-c", _ONE_RUN, profile, gains or ""]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    found = re.search(r"Collected : (\d+)", res.stderr)
+    if res.returncode != 0 or found is None:
+        return f"  instructions a step (callgrind): valgrind failed (exit {res.returncode}), not counted"
+    settings = load_profile(profile).settings
+    steps = round(build_scenario(RUN_ID, settings).duration_s / settings.sample_time_s)
+    return (f"  {'instructions a step of the C loop (callgrind)':44s} {int(found.group(1)) / steps:7.0f} "
+            f"(twddr_loop_advance and all it calls, {steps} steps)")
+
+
 def _parts(gains: Any) -> list[str]:
     """Cost of each part of one control step, in microseconds per call."""
     n = 100_000
@@ -155,6 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--no-fallback", action="store_true", help="skip the slow Python path")
     ap.add_argument("--no-mujoco", action="store_true", help="skip the plant with contacts (MuJoCo)")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
+    ap.add_argument("--no-callgrind", action="store_true", help="skip the instruction count (valgrind)")
     args = ap.parse_args(argv)
     try:
         profile = load_profile(args.profile)
@@ -186,6 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(_line(label, walls[label], last[label].simulated_s, last[label].message))
         if args.fresh > 0 and cloop.library() is not None:
             print(_fresh_line(args.profile, args.gains, args.fresh))
+        if not args.no_callgrind and cloop.library() is not None:
+            print(_callgrind_line(args.profile, args.gains))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
