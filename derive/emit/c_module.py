@@ -212,9 +212,12 @@ def _rk4_k(prefix, read):
     nk = f"TWDDR_{prefix.upper()}NK"
     name = f"twddr_{prefix}rk4_step_k"
     pad = " " * (len(name) + 6)
-    sig = (f"void {name}(const double state[TWDDR_NX], const double inputs[TWDDR_NU], const double k[{nk}],\n"
-           f"{pad}double h, int n_steps, double state_next[TWDDR_NX], double trig[4],\n"
-           f"{pad}double rate0[TWDDR_NX])")
+    # inputs, k, trig and rate0 alias nothing else of the call (state and state_next may be one
+    # array): restrict lets the compiler keep the held inputs and the constants in registers over
+    # the stages, where a store to rate0 or trig could otherwise have changed them
+    sig = (f"void {name}(const double state[TWDDR_NX], const double inputs[TWDDR_RESTRICT TWDDR_NU],\n"
+           f"{pad}const double k[TWDDR_RESTRICT {nk}], double h, int n_steps, double state_next[TWDDR_NX],\n"
+           f"{pad}double trig[TWDDR_RESTRICT 4], double rate0[TWDDR_RESTRICT TWDDR_NX])")
     decl = (f"/* twddr_{prefix}rk4_step on the constants k of twddr_{prefix}constants (compute them once per run).\n"
             f" * trig[4]: in, sin(alpha), cos(alpha), sin(theta), cos(theta) of state; out, those of\n"
             f" * state_next, for the next step. No libm call: the stages' sines are turned from the\n"
@@ -222,7 +225,8 @@ def _rk4_k(prefix, read):
             f" * theta, each turn within an ulp or two of libm's sin and cos (tests/test_generated_c.py).\n"
             f" * A caller that carries trig from step to step refreshes it from twddr_trig every\n"
             f" * TWDDR_TRIG_REFRESH steps, so that the turns' rounding cannot pile up (twddr_loop does, at\n"
-            f" * the samples k divisible by it).\n"
+            f" * the samples k divisible by it). inputs, k, trig and rate0 must not overlap each other\n"
+            f" * or the states (C99 restrict).\n"
             f" * rate0[7]: if not NULL (and n_steps >= 1), the state derivative at (state, inputs), the first\n"
             f" * stage (pass its accelerations rate0 + 4 and the incoming trig to twddr_{prefix}reactions_k for\n"
             f" * the ground forces at this sample). state and state_next may be the same array. */\n"
@@ -343,6 +347,8 @@ def render(functions, prepared=()):
          "#define TWDDR_NF 3  /* constraint forces */",
          f"#define TWDDR_NM {len(MOTOR_NAMES)}  /* motor constants */",
          f"#define TWDDR_TRIG_REFRESH {TRIG_REFRESH} /* steps between refreshes of carried sines (twddr_rk4_step_k) */", "",
+         "/* C99 restrict for the prepared RK4 step's arrays, nothing in C++ (no such keyword) */",
+         "#ifdef __cplusplus", "#define TWDDR_RESTRICT", "#else", "#define TWDDR_RESTRICT restrict", "#endif", "",
          "#ifdef __cplusplus", 'extern "C" {', "#endif", "",
          "/* sha256 of the generator's inputs; equals the banner's, to detect a stale build. */",
          "const char *twddr_model_id(void);", ""]
