@@ -48,7 +48,7 @@ DISTURBANCE_STREAM, PARAMS_STREAM = 0, 1
 #: Row columns that are not metrics (identity, sampled robot, timing, settings).
 _NOT_METRICS = frozenset(("run", "seed", "wall_s", "realtime_factor", "mu") + PARAM_NAMES + MOMENT_NAMES)
 #: Control steps of the runs that go to the compiled loop together: about 10 MB of logs (0.2 kB a
-#: step), which the next batch reuses (:func:`~.cloop.recycling`) while they are still in the cache.
+#: step), whose memory the next batch reuses (:func:`~.cloop.recycling`: pages already mapped).
 BATCH_STEPS = 50_000
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
