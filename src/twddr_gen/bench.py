@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from . import model
+from ._hoststat import StealMeter
 from .config.gains import GainsError, load_gains
 from .config.profiles import ProfileError, load_profile
 from .config.settings import SimSettings
@@ -213,14 +214,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             kinds.insert(1, ("whole loop in C, float controller", {"c_loop": True, "precision": "float"}))
         walls: dict[str, list[float]] = {label: [] for label, _ in kinds}
         last: dict[str, Trajectory] = {}
-        for _ in range(max(1, args.repeat)):  # alternated, so that a busy machine slows all alike
-            for label, kw in kinds:
-                last[label] = _run(settings, use_c=True, **kw)
-                walls[label].append(last[label].wall_s)
-        for label, _ in kinds:
-            print(_line(label, walls[label], last[label].simulated_s, last[label].message))
-        if args.fresh > 0 and cloop.library() is not None:
-            print(_fresh_line(args.profile, args.gains, args.fresh))
+        with StealMeter() as steal:
+            for _ in range(max(1, args.repeat)):  # alternated, so that a busy machine slows all alike
+                for label, kw in kinds:
+                    last[label] = _run(settings, use_c=True, **kw)
+                    walls[label].append(last[label].wall_s)
+            for label, _ in kinds:
+                print(_line(label, walls[label], last[label].simulated_s, last[label].message))
+            if args.fresh > 0 and cloop.library() is not None:
+                print(_fresh_line(args.profile, args.gains, args.fresh))
+        print(steal.line())
         if not args.no_callgrind and cloop.library() is not None:
             print(_callgrind_line(args.profile, args.gains))
     if not args.no_fallback or lib is None:

@@ -15,6 +15,7 @@ import statistics
 import time
 from typing import Sequence
 
+from .._hoststat import StealMeter
 from ..config.profiles import load_profile
 from ..config.uncertainty import NO_UNCERTAINTY
 from ..params import DEFAULT
@@ -38,19 +39,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     one = run_chunk(runs[:20], settings)
     per_run = statistics.median(r["wall_s"] for r in one)
     walls, busy = [], []
-    for _ in range(max(1, args.repeat)):
-        res = execute(runs, settings, workers=args.workers)
-        walls.append(plan_s + res.wall_s)
-        busy.append(sum(r["wall_s"] for r in res.rows))
+    with StealMeter() as steal:
+        for _ in range(max(1, args.repeat)):
+            res = execute(runs, settings, workers=args.workers)
+            walls.append(plan_s + res.wall_s)
+            busy.append(sum(r["wall_s"] for r in res.rows))
     best = min(walls)
     i = walls.index(best)
     overhead = best - busy[i] / res.workers
     print(f"{args.runs} runs of 7.1 (recommended profile, nominal robot) on {res.workers} workers "
           f"({res.chunks} chunks): study wall {best:.2f} s best, {statistics.median(walls):.2f} s median of "
-          f"{len(walls)} (target <= 10 s)")
+          f"{len(walls)} (targets: 10 s, issue 9; 2 s, issue 14)")
     print(f"one run in a worker: {1e3 * busy[i] / len(res.rows):.1f} ms (in this process alone: "
           f"{1e3 * per_run:.1f} ms); planning {1e3 * plan_s:.0f} ms; wall beyond the runs' own time per "
           f"worker: {overhead:.2f} s ({1e3 * overhead / res.chunks:.1f} ms per chunk)")
+    print(steal.line().strip())
     return 0
 
 
