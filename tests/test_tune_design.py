@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import control as ct
 import numpy as np
@@ -13,6 +14,8 @@ from twddr_gen.config.gains import TABLE1
 from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
 from twddr_gen.params import DEFAULT, load_params
 from twddr_gen.config.targets import Targets
+from twddr_gen.controllers.pid import PIDGains
+from twddr_gen.linear import design as dsg
 from twddr_gen.linear.design import analyse_gains, design_gains
 
 
@@ -128,3 +131,29 @@ def _pade_margins(params, gains, targets):
     out["yaw_rate"] = margins(ct.minreal(YAW_RATE_SIGN * c_y * ct.tf(ct.ss(a_y, b_y, 1.0, 0.0)) * pade,
                                          verbose=False))
     return out
+
+
+def test_models_evaluated_in_a_worker_process_give_this_processs_parts():
+    """A robust design's models evaluated through worker processes (design._Spread, the
+    tuner's ``--workers``) give the parts this process computes, exactly (repr of every
+    cost, violation, metric and margin, bit for bit): the design cannot depend on the
+    number of workers. Three models (nominal, heavier, lighter with a lower c), the
+    committed-style gains and an unstable pitch candidate, every loop."""
+    tight = Targets().tightened(0.01)
+    robots = [DEFAULT, replace(DEFAULT, m=DEFAULT.m * 1.2), replace(DEFAULT, m=DEFAULT.m * 0.8, c=0.4)]
+    here = [dsg._Evaluator(p, tight) for p in robots]
+    pitch = PIDGains(344.2, 1823.0, 0.0, tight.derivative_filter_s)
+    unstable = PIDGains(1.0, 1.0, 0.0, tight.derivative_filter_s)
+    velocity = PIDGains(0.1237, 0.07462, 0.002983, tight.derivative_filter_s)
+    yaw = PIDGains(0.001458, 8.503, 0.01593, tight.derivative_filter_s)
+    cases = [("pitch", (pitch, tight.crossover_limit)), ("pitch", (unstable, tight.crossover_limit)),
+             ("velocity", (pitch, velocity)), ("velocity", (unstable, velocity)), ("yaw", (yaw,))]
+    spread = dsg._Spread(2)
+    try:
+        for kind, args in cases:
+            local = dsg._parts_of(here, kind, args)
+            remote = spread.parts(here, kind, args)
+            assert [repr(p) for p in remote] == [repr(p) for p in local], kind
+        assert any(p.unstable for p in dsg._parts_of(here, "pitch", (unstable, tight.crossover_limit)))
+    finally:
+        spread.close()

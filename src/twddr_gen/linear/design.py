@@ -74,8 +74,11 @@ sampled closed loop is stable (spectral radius < 1 at :math:`T_s`).
 
 from __future__ import annotations
 
+import itertools
 import math
+import multiprocessing
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
@@ -169,6 +172,10 @@ class _Evaluator:
         self.params = params
         self.motor = motor
         self.targets = targets
+        #: what a worker process builds its copy from, and the name it keeps it under (_Spread)
+        self.spec = (params, targets, motor)
+        self.key = next(_EVALUATOR_KEYS)
+        self._pitch_memo: tuple[tuple[PIDGains, float], _Part] | None = None
         self.delay = targets.loop_delay_s
         self.nyquist = math.pi / targets.sample_time_s
         ts = targets.sample_time_s
@@ -291,6 +298,24 @@ class _Evaluator:
                       md.hidden_origin())
         return part
 
+    def pitch_part_memo(self, ga: PIDGains, cap: float) -> _Part:
+        """:meth:`pitch_part`, remembered for the last candidate (a cascade cost asks for the
+        pitch part, then for the velocity part behind the same pitch gains)."""
+        key = (ga, cap)
+        if self._pitch_memo is None or self._pitch_memo[0] != key:
+            self._pitch_memo = (key, self.pitch_part(ga, cap))
+        return self._pitch_memo[1]
+
+    def velocity_behind_pitch(self, ga: PIDGains, gv: PIDGains) -> _Part:
+        """The velocity part behind pitch gains ``ga``, checked against this model's own pitch
+        crossover (unstable when the pitch loop is)."""
+        pp = self.pitch_part_memo(ga, self.targets.crossover_limit)
+        if pp.unstable:
+            bad = _Part()
+            bad.unstable = pp.unstable + 1e3
+            return bad
+        return self.velocity_part(ga, gv, pp.metrics.get("lowest_crossover", math.nan))
+
     def velocity_part(self, ga: PIDGains, gv: PIDGains, pitch_lowest_crossover: float) -> _Part:
         part = _Part()
         # v/alpha_ref with the pitch loop closed (states: balance plant, pitch PID)
@@ -355,15 +380,79 @@ def _combine(parts: Sequence[_Part]) -> _Part:
     return out
 
 
+#: Names of the evaluators, unique in a process (a worker keeps its copies under them).
+_EVALUATOR_KEYS = itertools.count()
+
+
+def _parts_of(evaluators: Sequence[_Evaluator], kind: str, args: tuple[object, ...]) -> list[_Part]:
+    """One loop's part of each model for one candidate: ``kind`` "pitch" (``args`` = gains, cap),
+    "velocity" (pitch gains, velocity gains) or "yaw" (gains)."""
+    if kind == "pitch":
+        return [e.pitch_part_memo(*args) for e in evaluators]  # type: ignore[arg-type]
+    if kind == "velocity":
+        return [e.velocity_behind_pitch(*args) for e in evaluators]  # type: ignore[arg-type]
+    return [e.yaw_part(*args) for e in evaluators]  # type: ignore[arg-type]
+
+
+#: A worker process's copies of the evaluators it was sent, by key.
+_WORKER_EVALUATORS: dict[int, _Evaluator] = {}
+
+
+def _worker_parts(specs: Sequence[tuple[int, tuple[Params | None, Targets, Motor | None]]], kind: str,
+                  args: tuple[object, ...]) -> list[_Part]:
+    """:func:`_parts_of` in a worker process, on its copies of the evaluators (built on first use)."""
+    evaluators = []
+    for key, spec in specs:
+        if key not in _WORKER_EVALUATORS:
+            _WORKER_EVALUATORS[key] = _Evaluator(*spec)
+        evaluators.append(_WORKER_EVALUATORS[key])
+    return _parts_of(evaluators, kind, args)
+
+
+class _Spread:
+    """A robust design's model evaluations shared between this process and worker processes.
+
+    The models of a candidate are dealt round-robin into ``workers`` groups: this process
+    evaluates one group while the worker processes evaluate the others (each on its own copy
+    of the evaluators, built once from their ``spec``). The parts come back in model order,
+    and a worker computes exactly what this process would: the design is the same, bit for
+    bit, with any number of workers. ``forkserver`` workers: no fork of a process that already
+    runs BLAS threads.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.groups = workers
+        self._pool = ProcessPoolExecutor(max_workers=workers - 1,
+                                         mp_context=multiprocessing.get_context("forkserver"))
+
+    def parts(self, evaluators: Sequence[_Evaluator], kind: str, args: tuple[object, ...]) -> list[_Part]:
+        n = len(evaluators)
+        groups = [list(range(g, n, self.groups)) for g in range(self.groups)]
+        local, remote = groups[-1], [g for g in groups[:-1] if g]
+        futures: list[Future[list[_Part]]] = [
+            self._pool.submit(_worker_parts, [(evaluators[i].key, evaluators[i].spec) for i in g], kind, args)
+            for g in remote]
+        out: list[_Part | None] = [None] * n
+        for i, part in zip(local, _parts_of([evaluators[i] for i in local], kind, args)):
+            out[i] = part
+        for g, fut in zip(remote, futures):
+            for i, part in zip(g, fut.result()):
+                out[i] = part
+        return [p for p in out if p is not None]
+
+    def close(self) -> None:
+        self._pool.shutdown(cancel_futures=True)
+
+
 class _Robust:
     """Several models' evaluators as one, with :class:`_Evaluator`'s interface.
 
     The first is the nominal model (natural gain scales, reported metrics). The velocity
     loop's crossover-ratio target is checked per model against that model's own pitch
-    crossover.
+    crossover. ``spread``: the models evaluated in parallel (:class:`_Spread`), else here.
     """
 
-    def __init__(self, evaluators: Sequence[_Evaluator]) -> None:
+    def __init__(self, evaluators: Sequence[_Evaluator], spread: _Spread | None = None) -> None:
         self.models = list(evaluators)
         nominal = self.models[0]
         self.targets = nominal.targets
@@ -371,34 +460,25 @@ class _Robust:
         self.yaw_plant_tf = nominal.yaw_plant_tf
         zs = [e.z_rhp for e in self.models if math.isfinite(e.z_rhp)]
         self.z_rhp = min(zs) if zs else math.nan
-        self._pitch_key: tuple[PIDGains, float] | None = None
-        self._pitch_parts: list[_Part] = []
+        self._spread = spread
 
     def gains(self, log_gains: Sequence[float] | np.ndarray, loop: str) -> PIDGains:
         return _gains(log_gains, loop, self.targets)
 
-    def _pitch(self, ga: PIDGains, cap: float) -> list[_Part]:
-        if self._pitch_key != (ga, cap):
-            self._pitch_parts = [e.pitch_part(ga, cap) for e in self.models]
-            self._pitch_key = (ga, cap)
-        return self._pitch_parts
+    def _parts(self, kind: str, args: tuple[object, ...]) -> list[_Part]:
+        if self._spread is None or len(self.models) < 2:
+            return _parts_of(self.models, kind, args)
+        return self._spread.parts(self.models, kind, args)
 
     def pitch_part(self, ga: PIDGains, cap: float) -> _Part:
-        return _combine(self._pitch(ga, cap))
+        return _combine(self._parts("pitch", (ga, cap)))
 
     def velocity_part(self, ga: PIDGains, gv: PIDGains, pitch_lowest_crossover: float) -> _Part:
-        parts = []
-        for e, pp in zip(self.models, self._pitch(ga, self.targets.crossover_limit)):
-            if pp.unstable:
-                bad = _Part()
-                bad.unstable = pp.unstable + 1e3
-                parts.append(bad)
-            else:
-                parts.append(e.velocity_part(ga, gv, pp.metrics.get("lowest_crossover", math.nan)))
-        return _combine(parts)
+        """(``pitch_lowest_crossover`` unused: each model is checked against its own.)"""
+        return _combine(self._parts("velocity", (ga, gv)))
 
     def yaw_part(self, gy: PIDGains) -> _Part:
-        return _combine([e.yaw_part(gy) for e in self.models])
+        return _combine(self._parts("yaw", (gy,)))
 
 
 def _total(parts: Sequence[_Part], cost_parts: Sequence[_Part]) -> float:
@@ -534,7 +614,7 @@ def design_gains(params: Params | None = None, targets: Targets | None = None,
                  start: LoopGains | None = None,
                  progress: Callable[[str, str], None] | None = None,
                  models: Sequence[tuple[str, Params]] = (), pool: Sequence[tuple[str, Params]] = (),
-                 rounds: int = 3, per_round: int = 2, motor: Motor | None = None) -> Design:
+                 rounds: int = 3, per_round: int = 2, motor: Motor | None = None, workers: int = 1) -> Design:
     """Design pitch, velocity and yaw-rate gains (method in the module docstring).
 
     Parameters
@@ -561,6 +641,10 @@ def design_gains(params: Params | None = None, targets: Targets | None = None,
         :func:`twddr_gen.model.driven_linear_matrices` (:func:`twddr_gen.linear.loops.plant_matrices`),
         and every model of a robust design (``models``, ``pool``) carries the same motor.
         None: the torque model (the paper's).
+    workers : int
+        Processes a robust design evaluates its models in (this one and ``workers - 1``
+        worker processes, :class:`_Spread`); the design is the same with any number. 1:
+        everything here (and always, without ``models``).
 
     Returns
     -------
@@ -574,12 +658,25 @@ def design_gains(params: Params | None = None, targets: Targets | None = None,
     twddr_gen.linear.loops.LoopPlantError
         A loop plant is uncontrollable.
     """
+    spread = _Spread(workers) if models and workers > 1 else None
+    try:
+        return _design(params, targets, start, progress, models, pool, rounds, per_round, motor, spread)
+    finally:
+        if spread is not None:
+            spread.close()
+
+
+def _design(params: Params | None, targets: Targets | None, start: LoopGains | None,
+            progress: Callable[[str, str], None] | None, models: Sequence[tuple[str, Params]],
+            pool: Sequence[tuple[str, Params]], rounds: int, per_round: int, motor: Motor | None,
+            spread: _Spread | None) -> Design:
+    """:func:`design_gains`'s work, its robust models evaluated through ``spread`` (or here)."""
     targets = targets or Targets()
     tight = targets.tightened(0.01)
     nominal_ev = _Evaluator(params, tight, motor)
     ev: _Evaluator | _Robust = nominal_ev
     if models:
-        ev = _Robust([nominal_ev] + [_Evaluator(p, tight, motor) for _, p in models])
+        ev = _Robust([nominal_ev] + [_Evaluator(p, tight, motor) for _, p in models], spread)
     say = progress or (lambda loop, msg: None)
     ts = targets.sample_time_s
     cap = tight.crossover_limit
@@ -706,7 +803,7 @@ def design_gains(params: Params | None = None, targets: Targets | None = None,
         for _, label, robot in bad[:per_round]:
             design_models.append((label, robot))
             model_evaluators.append(_Evaluator(robot, tight, motor))
-        ev = _Robust([nominal_ev] + model_evaluators)
+        ev = _Robust([nominal_ev] + model_evaluators, spread)
         t2 = time.perf_counter()
         pitch, velocity, yaw, counts = refine(pitch, velocity, yaw)
         for k, n in counts.items():

@@ -62,7 +62,7 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
              start: LoopGains | None = None,
              models: Sequence[tuple[str, Params]] = (),
              pool: Sequence[tuple[str, Params]] = (),
-             motor: Motor | None = None) -> TuneResult:
+             motor: Motor | None = None, workers: int = 1) -> TuneResult:
     """Analyse a baseline gain set (Table 1 by default), then design gains; no files written.
 
     Parameters
@@ -92,6 +92,8 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
         and the gains designed on the plant the cascade sees through the inverted motor law
         (:func:`twddr_gen.model.driven_linear_matrices`), every robust model with the same
         motor. None: the torque model.
+    workers : int
+        Processes the robust design evaluates its models in (``design_gains``'s ``workers``).
 
     Raises
     ------
@@ -125,7 +127,7 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
     t1 = time.perf_counter()
     design = design_gains(params, targets, baseline if start is None else start,
                           progress=lambda loop, msg: say(f"{loop}: {msg}"), models=models, pool=pool,
-                          motor=motor)
+                          motor=motor, workers=workers)
     seconds["design"] = time.perf_counter() - t1
     for dl in design.loops:
         a = dl.analysis

@@ -6,7 +6,7 @@ Usage::
                              [--pm DEG] [--gm DB] [--ms X] [--gains F] [--ratio X]
                              [--settling S] [--sample-time S] [--max-crossover W] [--quiet]
                              [--robust [--uncertainty F] [--robust-samples N] [--pool-samples N] [--check-samples N]
-                              [--robust-seed S]]
+                              [--robust-seed S]] [--workers N]
 
 Writes ``DIR/report.md`` (default ``out/tune``), root-locus, Bode and step PNGs per
 loop, ``DIR/gains.toml`` (the designed gains, in the format
@@ -61,6 +61,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import shlex
 import sys
 import time
@@ -153,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "profile's, else 32)")
     p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0), default=None,
                    help="with --robust: seed of the draws (default: the profile's, else 0)")
+    p.add_argument("--workers", metavar="N", type=_count("--workers", 1), default=os.cpu_count() or 1,
+                   help="with --robust: processes the design models are evaluated in (default: one per core, "
+                        f"{os.cpu_count() or 1} here); the design is the same with any number")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -312,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             result = run_tune(params, targets, baseline, label, source, defaulted, progress=say,
                               start=TABLE1 if args.profile else None, models=design_models, pool=pool,
-                              motor=motor)
+                              motor=motor, workers=args.workers)
         except LoopPlantError as exc:
             raise _BadInput(str(exc)) from None
         extra: list[Section] = []
