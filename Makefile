@@ -114,10 +114,11 @@ demo-runs: $(STAMP)
 	$(PY) -m twddr_gen.simulate.limits_map --profile recommended --limits 2,5,10,20,40,80,160,none --out out/limits
 
 # A shorter robust design than the one recommended.toml holds (no extra draws to start from, a pool
-# of 8, 8 check draws: about 100 s); `python -m twddr_gen.tune --profile recommended` is the full one
-# (about 4 minutes; tests/test_recommended.py checks the shipped gains are its result).
+# of 8, 8 check draws: about 100 s; one process, as demo-runs has the other core);
+# `python -m twddr_gen.tune --profile recommended` is the full one (about 3 minutes on two cores,
+# 5 on one; tests/test_recommended.py checks the shipped gains are its result).
 demo-tune-recommended: $(STAMP)
-	$(PY) -m twddr_gen.tune --profile recommended --robust-samples 0 --pool-samples 8 --check-samples 8 --out out/tune-recommended
+	$(PY) -m twddr_gen.tune --profile recommended --robust-samples 0 --pool-samples 8 --check-samples 8 --workers 1 --out out/tune-recommended
 
 # The README's figures: a copy of a few of demo's plots (committed, docs/figures/).
 FIGURES := paper/7.1.png paper/7.2.png recommended/7.1.png recommended/7.2.png recommended/7.3b.png \

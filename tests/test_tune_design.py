@@ -11,7 +11,7 @@ import pytest
 
 from twddr_gen import model
 from twddr_gen.config.gains import TABLE1
-from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN
+from twddr_gen.controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, YAW_RATE_SIGN, LoopGains
 from twddr_gen.params import DEFAULT, load_params
 from twddr_gen.config.targets import Targets
 from twddr_gen.controllers.pid import PIDGains
@@ -157,3 +157,7 @@ def test_models_evaluated_in_a_worker_process_give_this_processs_parts():
         assert any(p.unstable for p in dsg._parts_of(here, "pitch", (unstable, tight.crossover_limit)))
     finally:
         spread.close()
+    # the full checks of a gain set on each model (check_models), in worker processes and here
+    gains = LoopGains(pitch, velocity, yaw)
+    labelled = [(f"robot {i}", p) for i, p in enumerate(robots)]
+    assert repr(dsg.check_models(gains, labelled, workers=2)) == repr(dsg.check_models(gains, labelled))

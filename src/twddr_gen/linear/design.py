@@ -561,14 +561,23 @@ class ModelSetCheck:
 
 
 def check_models(gains: LoopGains, models: Sequence[tuple[str, Params]], targets: Targets | None = None,
-                 motor: Motor | None = None) -> ModelSetCheck:
+                 motor: Motor | None = None, workers: int = 1) -> ModelSetCheck:
     """Check every target of ``gains`` on each labelled model (full analysis, as the
-    nominal checks: :func:`analyse_gains`); ``motor``: each model driven by this motor."""
-    out = []
-    for label, params in models:
-        _, checks = analyse_gains(gains, params, targets, label, motor)
-        out.append(ModelCheck(label, params, checks))
-    return ModelSetCheck(tuple(out))
+    nominal checks: :func:`analyse_gains`); ``motor``: each model driven by this motor.
+    ``workers`` > 1: the models checked in that many worker processes (the same checks)."""
+    jobs = [(gains, label, params, targets, motor) for label, params in models]
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                 mp_context=multiprocessing.get_context("forkserver")) as pool:
+            return ModelSetCheck(tuple(pool.map(_check_model, jobs)))
+    return ModelSetCheck(tuple(_check_model(job) for job in jobs))
+
+
+def _check_model(job: tuple[LoopGains, str, Params, Targets | None, Motor | None]) -> ModelCheck:
+    """One model of :func:`check_models`."""
+    gains, label, params, targets, motor = job
+    _, checks = analyse_gains(gains, params, targets, label, motor)
+    return ModelCheck(label, params, checks)
 
 
 @dataclass(frozen=True)
@@ -829,7 +838,8 @@ def _design(params: Params | None, targets: Targets | None, start: LoopGains | N
     gains = LoopGains(pitch, velocity, yaw)
     robust = None
     if design_models:
-        robust = check_models(gains, [("nominal", params or DEFAULT)] + design_models, targets, motor)
+        robust = check_models(gains, [("nominal", params or DEFAULT)] + design_models, targets, motor,
+                              spread.groups if spread is not None else 1)
         say("robust", f"checked on {len(design_models) + 1} design models: "
             + ("every target holds on each" if robust.met else
                f"{sum(not m.met for m in robust.models)} model(s) fail a target"))

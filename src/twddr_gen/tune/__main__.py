@@ -321,8 +321,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise _BadInput(str(exc)) from None
         extra: list[Section] = []
         if targets.robust and result.design.robust is not None:
-            checked = (check_models(result.design.gains, check_models_, targets, motor) if check_models_
-                       else None)
+            checked = (check_models(result.design.gains, check_models_, targets, motor, args.workers)
+                       if check_models_ else None)
             if checked is not None:
                 say(f"checked on {len(check_models_)} further draws: " + (
                     "every target holds on each" if checked.met else
