@@ -21,7 +21,8 @@ from twddr_gen.config.uncertainty import (DEFAULT_UNCERTAINTY, NO_UNCERTAINTY, U
 from twddr_gen.params import DEFAULT, load_params
 from twddr_gen.robust.cli import main
 from twddr_gen.robust.execute import execute
-from twddr_gen.sim.study import plan_runs, run_chunk, run_one, summarize, wilson_interval
+from twddr_gen.sim import cloop
+from twddr_gen.sim.study import plan_runs, run_chunk, run_chunk_python_loop, run_one, summarize, wilson_interval
 from twddr_gen.simulate.__main__ import main as simulate_main
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers run this module's task
@@ -142,6 +143,20 @@ def test_same_study_on_one_and_two_workers_gives_the_same_rows():
     two = execute(runs, RECOMMENDED, workers=2, size=3)
     assert one.workers == 1 and two.workers == 2
     assert _strip(one.rows) == _strip(two.rows) == _strip(run_chunk(runs, RECOMMENDED))
+
+
+def test_study_rows_of_the_python_loop_are_the_compiled_loops(monkeypatch):
+    """The rows a study chunk makes in the Python loop (the reference; make bench-robust times
+    it) equal the compiled loop's, every metric exactly (the two loops agree bit for bit),
+    on sampled robots of 7.1 and 7.2; the C part runs in batches, the Python runs one by one
+    (and never call the compiled loop: it is made to fail while they run)."""
+    runs = plan_runs(["7.1", "7.2"], 3, 5, DEFAULT_UNCERTAINTY, DEFAULT)
+    compiled = _strip(run_chunk(runs, RECOMMENDED))
+
+    def no_c_loop(*args, **kwargs):
+        raise AssertionError("the Python loop's chunk called the compiled loop")
+    monkeypatch.setattr(cloop, "execute", no_c_loop)
+    assert _strip(run_chunk_python_loop(runs, RECOMMENDED)) == compiled
 
 
 def _die_once(runs, settings):

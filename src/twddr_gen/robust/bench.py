@@ -4,7 +4,9 @@
 parameters through a LocalCluster of one worker per core: the study's own wall time
 (``summary.json``'s ``study.wall_s``: planning, running, gathering; not the cluster's
 start-up), the cost of one run in a worker, and the scheduling overhead (the wall time
-beyond the runs' own time divided over the workers). The README's table quotes it.
+beyond the runs' own time divided over the workers); then, unless ``--no-python``, the same
+study once with every run in the Python loop (the reference), and whether its rows give the
+compiled loop's outcomes. The README's table quotes it.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from .._hoststat import StealMeter
 from ..config.profiles import load_profile
 from ..config.uncertainty import NO_UNCERTAINTY
 from ..params import DEFAULT
-from ..sim.study import plan_runs, run_chunk
+from ..sim.study import plan_runs, run_chunk, run_chunk_python_loop
 from .execute import execute
 
 __all__ = ["main"]
@@ -31,6 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=1000, help="runs of 7.1 (default 1000)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="LocalCluster workers")
     ap.add_argument("--repeat", type=int, default=3, help="studies timed (default 3)")
+    ap.add_argument("--no-python", action="store_true", help="skip the study in the Python loop (about 30 s)")
     args = ap.parse_args(argv)
     settings = load_profile("recommended").settings
     t0 = time.perf_counter()
@@ -54,6 +57,15 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{1e3 * per_run:.1f} ms); planning {1e3 * plan_s:.0f} ms; wall beyond the runs' own time per "
           f"worker: {overhead:.2f} s ({1e3 * overhead / res.chunks:.1f} ms per chunk)")
     print(steal.line().strip())
+    if not args.no_python:
+        py = execute(runs, settings, workers=args.workers, task=run_chunk_python_loop)
+        same = [r["fell"] for r in py.rows] == [r["fell"] for r in res.rows]
+        alpha = max(abs(a["max_abs_alpha_rad"] - b["max_abs_alpha_rad"]) for a, b in zip(py.rows, res.rows))
+        print(f"the same study in the Python loop (the reference): study wall {plan_s + py.wall_s:.2f} s, "
+              f"{1e3 * sum(r['wall_s'] for r in py.rows) / len(py.rows):.1f} ms a run in a worker; "
+              f"{'the same' if same else 'DIFFERENT'} outcomes, "
+              + ("every run's max |alpha| the compiled loop's to the rows' 4 decimals" if alpha == 0.0 else
+                 f"max |alpha| per run within {alpha:.1g} rad of the compiled loop's"))
     return 0
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "plan_runs",
     "run_one",
     "run_chunk",
+    "run_chunk_python_loop",
     "BATCH_STEPS",
     "chunks",
     "wilson_interval",
@@ -99,7 +100,7 @@ def plan_runs(scenarios: Sequence[str], n_runs: int, study_seed: int, uncertaint
 
 
 def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Motor | None = None,
-            kalman: KalmanGain | None = None) -> dict[str, Any]:
+            kalman: KalmanGain | None = None, c_loop: bool | None = None) -> dict[str, Any]:
     """Simulate one run; its row: identity, sampled values, outcome, metrics, timing.
 
     The metrics are those of ``metrics.json`` (:func:`~twddr_gen.sim.metrics.compute_metrics`),
@@ -107,13 +108,20 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
     model) or ``"mujoco"`` (contacts, :mod:`.contact`); ``motor``: the wheels driven through
     these DC motors (the robot file's ``[motor]`` table; the uncertainty samples the body only);
     ``kalman``: the filter of an estimator ``"kalman"``, designed on the nominal robot (every
-    sampled robot runs the same firmware).
+    sampled robot runs the same firmware); ``c_loop``: as :func:`~.scenarios.run_scenario`'s
+    (False: the Python loop, the reference).
     """
     s = settings.replace(seed=run.seed)
     sc = build_scenario(run.scenario, s)
     t0 = time.perf_counter()
-    traj = run_scenario(sc, s, run.params, plant=plant, motor=motor, kalman=kalman)
+    traj = run_scenario(sc, s, run.params, plant=plant, motor=motor, kalman=kalman, c_loop=c_loop)
     return _row(run, sc, traj, s, t0, 0.0)
+
+
+def run_chunk_python_loop(runs: Sequence[Run], settings: SimSettings) -> list[dict[str, Any]]:
+    """:func:`run_chunk` with every run in the Python loop (the reference; one run at a time),
+    for a study's time and rows beside the compiled loop's (``make bench-robust``)."""
+    return [run_one(r, settings, c_loop=False) for r in runs]
 
 
 def _row(run: Run, sc: Any, traj: Any, s: SimSettings, t0: float, spent_s: float) -> dict[str, Any]:
