@@ -155,8 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0), default=None,
                    help="with --robust: seed of the draws (default: the profile's, else 0)")
     p.add_argument("--workers", metavar="N", type=_count("--workers", 1), default=os.cpu_count() or 1,
-                   help="with --robust: processes the design models are evaluated in (default: one per core, "
-                        f"{os.cpu_count() or 1} here); the design is the same with any number")
+                   help="a robust design's (--robust, or a profile's [tune] robust): processes its models are "
+                        f"evaluated in (default: one per core, {os.cpu_count() or 1} here); the design is the same "
+                        "with any number")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
