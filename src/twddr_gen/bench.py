@@ -62,6 +62,8 @@ from .sim.engine import Trajectory
 from .sim.scenarios import build_scenario, run_scenario
 
 RUN_ID = "7.4ccw"
+#: The label of the compiled loop's line.
+_C_LOOP = "whole loop in C (the default)"
 
 
 def _run(settings: SimSettings, use_c: bool | None, plant: str = "rolling", c_loop: bool | None = None,
@@ -131,9 +133,12 @@ _ONE_RUN = (
 )
 
 
-def _callgrind_line(profile: str, gains: str | None) -> str:
+def _callgrind_line(profile: str, gains: str | None, best_wall_s: float | None = None) -> str:
     """Instructions per control step of the C loop: one run under ``valgrind --tool=callgrind``,
-    counting inside ``twddr_loop_advance`` only (the loop, everything it calls, libm included)."""
+    counting inside ``twddr_loop_advance`` only (the loop, everything it calls, libm included).
+    With ``best_wall_s`` (the C loop's best run), also the instructions a nanosecond that run
+    retired: the count does not change with the host, so this figure shows the host's speed
+    (its set-up and assembly counted in, so a little low)."""
     if shutil.which("valgrind") is None:
         return "  instructions a step (callgrind): valgrind not installed, not counted"
     with tempfile.TemporaryDirectory() as tmp:
@@ -145,8 +150,11 @@ def _callgrind_line(profile: str, gains: str | None) -> str:
         return f"  instructions a step (callgrind): valgrind failed (exit {res.returncode}), not counted"
     settings = load_profile(profile).settings
     steps = round(build_scenario(RUN_ID, settings).duration_s / settings.sample_time_s)
-    return (f"  {'instructions a step of the C loop (callgrind)':44s} {int(found.group(1)) / steps:7.0f} "
-            f"(twddr_loop_advance and all it calls, {steps} steps)")
+    per_step = int(found.group(1)) / steps
+    rate = "" if best_wall_s is None else (f"; the best run above: {per_step * steps / best_wall_s * 1e-9:.1f} "
+                                           "a ns, fewer on a slower host")
+    return (f"  {'instructions a step of the C loop (callgrind)':44s} {per_step:7.0f} "
+            f"(twddr_loop_advance and all it calls, {steps} steps){rate}")
 
 
 def _parts(gains: Any) -> list[str]:
@@ -209,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if lib is not None:
         kinds: list[tuple[str, dict[str, Any]]] = [("Python loop: C RK4 step + float planner", {"c_loop": False})]
         if cloop.library() is not None:
-            kinds.insert(0, ("whole loop in C (the default)", {"c_loop": True}))
+            kinds.insert(0, (_C_LOOP, {"c_loop": True}))
         if cloop.library("float") is not None:
             kinds.insert(1, ("whole loop in C, float controller", {"c_loop": True, "precision": "float"}))
         walls: dict[str, list[float]] = {label: [] for label, _ in kinds}
@@ -225,7 +233,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(_fresh_line(args.profile, args.gains, args.fresh))
         print(steal.line())
         if not args.no_callgrind and cloop.library() is not None:
-            print(_callgrind_line(args.profile, args.gains))
+            c_walls = walls.get(_C_LOOP)
+            print(_callgrind_line(args.profile, args.gains, min(c_walls) if c_walls else None))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
