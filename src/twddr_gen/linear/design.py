@@ -394,6 +394,12 @@ def _parts_of(evaluators: Sequence[_Evaluator], kind: str, args: tuple[object, .
     return [e.yaw_part(*args) for e in evaluators]  # type: ignore[arg-type]
 
 
+def _process_pool(workers: int) -> ProcessPoolExecutor:
+    """Worker processes for the design's evaluations: ``forkserver`` ones (no fork of a process
+    that already runs BLAS threads)."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver"))
+
+
 #: A worker process's copies of the evaluators it was sent, by key.
 _WORKER_EVALUATORS: dict[int, _Evaluator] = {}
 
@@ -416,14 +422,12 @@ class _Spread:
     evaluates one group while the worker processes evaluate the others (each on its own copy
     of the evaluators, built once from their ``spec``). The parts come back in model order,
     and a worker computes exactly what this process would: the design is the same, bit for
-    bit, with any number of workers. ``forkserver`` workers: no fork of a process that already
-    runs BLAS threads.
+    bit, with any number of workers.
     """
 
     def __init__(self, workers: int) -> None:
         self.groups = workers
-        self._pool = ProcessPoolExecutor(max_workers=workers - 1,
-                                         mp_context=multiprocessing.get_context("forkserver"))
+        self._pool = _process_pool(workers - 1)
 
     def parts(self, evaluators: Sequence[_Evaluator], kind: str, args: tuple[object, ...]) -> list[_Part]:
         n = len(evaluators)
@@ -567,8 +571,7 @@ def check_models(gains: LoopGains, models: Sequence[tuple[str, Params]], targets
     ``workers`` > 1: the models checked in that many worker processes (the same checks)."""
     jobs = [(gains, label, params, targets, motor) for label, params in models]
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                 mp_context=multiprocessing.get_context("forkserver")) as pool:
+        with _process_pool(min(workers, len(jobs))) as pool:
             return ModelSetCheck(tuple(pool.map(_check_model, jobs)))
     return ModelSetCheck(tuple(_check_model(job) for job in jobs))
 
