@@ -12,7 +12,7 @@
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
-#   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster
+#   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
 #   make figures          make demo, copy the README's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations
 #   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror,
