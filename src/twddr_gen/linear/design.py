@@ -396,8 +396,9 @@ def _parts_of(evaluators: Sequence[_Evaluator], kind: str, args: tuple[object, .
 
 def _process_pool(workers: int) -> ProcessPoolExecutor:
     """Worker processes for the design's evaluations: ``forkserver`` ones (no fork of a process
-    that already runs BLAS threads)."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver"))
+    that already runs BLAS threads), ``spawn`` where there is no forkserver (Windows)."""
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
 
 
 #: A worker process's copies of the evaluators it was sent, by key.
