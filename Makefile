@@ -3,7 +3,9 @@
 #
 #   make demo             the main job: the three profiles' Section 7 runs (report), tuning reports, limits map, short
 #                         robustness studies and the region of attraction -> out/
-#   make test             the test suite (the README's test command)
+#   make test             the fast tier of the tests (the README's test command; about a minute and a half)
+#   make test-all         every test: the fast tier and the slow one (CI runs it)
+#   make test-no-avx512   the fast tier with NumPy's and OpenBLAS's AVX-512 kernels off (CI runs it)
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
 #   make lint             pyflakes over derive/, src/ and tests/ (generated/ is excluded)
@@ -26,7 +28,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
+.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
 
 venv: $(STAMP)
 
@@ -61,8 +63,24 @@ check-install:
 	      list(m.linear_system().state_labels))"; \
 	rc=$$?; rm -rf $$tmp; exit $$rc
 
+# The fast tier on both cores (pytest-xdist), in a shuffled order (pytest-randomly; the seed is in
+# the first lines: replay with --randomly-seed=N), with the line coverage of src/twddr_gen; at least 85 %.
+TEST_COV := --cov=src/twddr_gen --cov-report=term:skip-covered --cov-fail-under=85
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadscope $(TEST_COV)
+
+# Everything: the fast tier and the slow one (tests marked slow: the full robust designs, every run at
+# full length, the derivation under a second hash seed).
+test-all: $(STAMP)
+	$(PY) -m pytest -q -n 2 --dist loadscope --runslow
+
+# The fast tier again with NumPy's AVX-512 kernels and OpenBLAS's AVX-512 kernels switched off: the
+# suite must not depend on which SIMD kernels the CPU offers (the machines of this kind differ).
+test-no-avx512: $(STAMP)
+	NPY_DISABLE_CPU_FEATURES="$(NO_AVX512)" OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 --dist loadscope $(TEST_COV)
+# NumPy 2.4's dispatch targets with AVX-512 (X86_V4 is the AVX-512 baseline; `python -c "import numpy;
+# numpy.show_config()"` lists them); NumPy warns at import if one of them is not a dispatch target.
+NO_AVX512 := X86_V4 AVX512_ICL AVX512_SPR
 
 lint: $(STAMP)
 	$(PY) -m pyflakes derive src tests

@@ -5,7 +5,8 @@ realistic one on its motor-driven robot with its sensors, the delay and the comp
 estimator, and every controller and estimator: the recommended profile's LQR, the realistic
 profile with the Kalman filter, with an LQR designed for its motor robot, and with both: C loop
 against Python loop, every logged array to 1e-9 relative per column, floored at 1e-6 of the
-column's unit (measured: bit for bit); the C controller's functions, the LQR and the Kalman
+column's unit (measured: bit for bit); the fast tier over each run's first second, the slow tier
+over the whole run; the C controller's functions, the LQR and the Kalman
 filter against the Python objects on random inputs that reach every limit and mode, to 1e-12,
 the Kalman filter exactly); behaviours (runs the C
 loop does not support take the Python loop, and demanding C for them says why; the
@@ -27,6 +28,7 @@ import pytest
 
 from twddr_gen import model
 from twddr_gen.config.profiles import load_profile, profile_robot
+from dataclasses import replace
 from functools import lru_cache
 
 from twddr_gen.config.sensors import G0, EstimatorSettings
@@ -61,7 +63,17 @@ RTOL, FLOOR = 1e-9, 1e-6
 FORCE_FLOOR = {"ground_forces": 1e-3, "wheel_loads": 1e-3, "traction_over_load": 1e-3}
 ARRAYS = ("t", "states", "inputs", "v_sp", "theta_dot_sp", "theta_des", "alpha_ref", "u", "phi",
           "ground_forces", "wheel_loads", "traction_over_load")
-FLAGS = ("saturated", "slipped", "lifted")
+
+
+#: The fast tier's prefix of every run [s]: it holds each scenario's first push (at 0.5 s), the
+#: planner's start and 7.5's first wheel lift (0.5 s on the realistic robot); the slow tier runs
+#: the whole run.
+PREFIX_S = 1.0
+
+
+def _scale(ref: np.ndarray, floor: float, shared: bool) -> np.ndarray:
+    r2 = np.where(np.isfinite(ref), ref, 0.0).reshape(len(ref), -1)
+    return np.maximum(np.abs(r2).max(axis=None if shared else 0), floor)
 
 
 def _close(name: str, got: np.ndarray, ref: np.ndarray, floor: float = FLOOR, shared: bool = False) -> None:
@@ -104,20 +116,63 @@ def _settings(profile: str, controller: str | None, estimator: str | None):
     return s, params, motor, kalman_for(s, params, motor)
 
 
-def _runs(profile: str, scenario: str, controller: str | None = None, estimator: str | None = None):
-    """One scenario of a profile (on its robot) through the C loop and through the Python loop."""
+def _runs(profile: str, scenario: str, controller: str | None = None, estimator: str | None = None,
+          duration_s: float | None = None):
+    """One scenario of a profile (on its robot) through the C loop and through the Python loop; its
+    first ``duration_s`` seconds (the same disturbances and targets) or the whole run."""
     s, params, motor, kalman = _settings(profile, controller, estimator)
     sc = build_scenario(scenario, s)
+    if duration_s is not None:
+        sc = replace(sc, duration_s=min(duration_s, sc.duration_s))
     return [run_scenario(sc, s, params, motor=motor, c_loop=c_loop, kalman=kalman) for c_loop in (True, False)]
 
 
-def _assert_same(c, py) -> None:
+def _ratio_close(c, py, mu: float) -> None:
+    """``traction_over_load`` ``r = H / (mu N)`` per wheel, checked to the tolerance its inputs imply.
+
+    The ratio is not computed by the same operations in the two loops: the C loop's forces and
+    loads come from its RK4 step's first stage, the Python loop's from the generated NumPy
+    functions over the record (whose sines are NumPy's SIMD kernels, chosen by the CPU). Forces
+    ``H`` and loads ``N`` agree to ``RTOL`` of their scale (checked above); the quotient
+    magnifies a load's error by ``r / N``, without bound where a wheel lifts (7.5: N crosses 0,
+    r reaches 1e5). So each entry must agree to ``RTOL |r| + dH / (mu |N|) + |r| dN / |N|``
+    (first-order propagation of ``dH, dN = RTOL x`` their floored scales), and where
+    ``|N| <= dN`` the sign of the load, hence whether the ratio is finite, is not determined
+    by the inputs and the entry is not compared. The flags follow: ``lifted`` must agree on every
+    row whose loads are all determined, ``slipped`` on every row whose ratios are all farther
+    from 1 than their tolerance."""
+    rc, rp = np.asarray(c.traction_over_load, float), np.asarray(py.traction_over_load, float)
+    assert rc.shape == rp.shape, f"traction_over_load: shape {rc.shape} != {rp.shape}"
+    if rp.size == 0:
+        return
+    dH = RTOL * _scale(np.asarray(py.ground_forces, float), FORCE_FLOOR["ground_forces"], True)
+    dN = RTOL * _scale(np.asarray(py.wheel_loads, float), FORCE_FLOOR["wheel_loads"], True)
+    N = np.abs(np.asarray(py.wheel_loads, float))
+    determined = N > dN
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tol = RTOL * np.maximum(np.abs(rp), FORCE_FLOOR["traction_over_load"]) + dH / (mu * N) + np.abs(rp) * dN / N
+    both = determined & np.isfinite(rp)
+    np.testing.assert_array_equal(np.isfinite(rc)[determined], np.isfinite(rp)[determined],
+                                  err_msg="traction_over_load: finite where the load is determined")
+    err = np.abs(rc - rp)[both]
+    worst = float((err / tol[both]).max()) if err.size else 0.0
+    assert worst <= 1.0, f"traction_over_load: error {worst:.2f} x its propagated tolerance"
+    rows = determined.all(axis=1)
+    np.testing.assert_array_equal(c.lifted[rows], py.lifted[rows], err_msg="lifted")
+    with np.errstate(invalid="ignore"):
+        clear = rows & (~np.isfinite(rp) | (np.abs(rp - 1.0) > tol)).all(axis=1)
+    np.testing.assert_array_equal(c.slipped[clear], py.slipped[clear], err_msg="slipped")
+    assert rows.mean() > 0.9, "the rows whose lift is undetermined must stay a small part of the run"
+
+
+def _assert_same(c, py, mu: float) -> None:
     assert c.path == "c-loop" and py.path == "c"
     assert (c.end_reason, c.message, c.fell, c.fall_time_s) == (py.end_reason, py.message, py.fell, py.fall_time_s)
     for name in ARRAYS:
-        _close(name, getattr(c, name), getattr(py, name), FORCE_FLOOR.get(name, FLOOR), name in FORCE_FLOOR)
-    for name in FLAGS:
-        np.testing.assert_array_equal(getattr(c, name), getattr(py, name), err_msg=name)
+        if name != "traction_over_load":
+            _close(name, getattr(c, name), getattr(py, name), FORCE_FLOOR.get(name, FLOOR), name in FORCE_FLOOR)
+    _ratio_close(c, py, mu)
+    np.testing.assert_array_equal(c.saturated, py.saturated, err_msg="saturated")
     assert sorted(c.extras) == sorted(py.extras)
     for key in c.extras:
         _close(f"extras[{key}]", c.extras[key], py.extras[key])
@@ -126,19 +181,41 @@ def _assert_same(c, py) -> None:
         _close("target", c.target, py.target)
 
 
-@pytest.mark.parametrize("scenario", SCENARIO_IDS)
-@pytest.mark.parametrize("profile,controller,estimator", VARIANTS,
-                         ids=["-".join(p for p in v if p) for v in VARIANTS])
-def test_c_loop_equals_python_loop(profile, controller, estimator, scenario):
-    """Every Section 7 run of every shipped profile and controller (the LQR, the Kalman filter): the
-    same trajectory, to 1e-9 relative per column (floored at 1e-6); the same end (the paper's falls
-    and its non-finite 7.2 included)."""
-    c, py = _runs(profile, scenario, controller, estimator)
-    _assert_same(c, py)
+def _check_equal_loops(profile, controller, estimator, scenario, duration_s):
+    c, py = _runs(profile, scenario, controller, estimator, duration_s)
+    _assert_same(c, py, _settings(profile, controller, estimator)[0].mu)
     if profile == "realistic":  # the sensed, delayed, motor-driven path was taken
         assert "alpha_hat" in c.extras and "voltages" in c.extras
     if estimator == "kalman":  # the filter's own pitch rate, not the gyro's
         assert not np.array_equal(c.extras["alpha_dot_hat"], c.extras["imu"][:, 1])
+    return c
+
+
+_VARIANT_IDS = ["-".join(p for p in v if p) for v in VARIANTS]
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_IDS)
+@pytest.mark.parametrize("profile,controller,estimator", VARIANTS, ids=_VARIANT_IDS)
+def test_c_loop_equals_python_loop_over_the_first_seconds(profile, controller, estimator, scenario):
+    """Every Section 7 run of every shipped profile and controller (the LQR, the Kalman filter), its
+    first second: the same trajectory, to 1e-9 relative per column (floored at 1e-6; measured: bit
+    for bit, both loops doing the same scalar operations in the same order, the C RK4 step in
+    both); the ground-force ratio to the tolerance its inputs imply (:func:`_ratio_close`); the
+    same end (the paper's falls included)."""
+    c = _check_equal_loops(profile, controller, estimator, scenario, PREFIX_S)
+    assert c.t[-1] == pytest.approx(PREFIX_S) or c.fell or c.end_reason != "completed"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", SCENARIO_IDS)
+@pytest.mark.parametrize("profile,controller,estimator", VARIANTS, ids=_VARIANT_IDS)
+def test_c_loop_equals_python_loop(profile, controller, estimator, scenario):
+    """The same over the whole run (41 s of 7.4 and 7.5; the paper's non-finite 7.2 to its last
+    finite state): the trajectories stay bit for bit because no step holds a NumPy reduction or
+    a BLAS call whose kernel depends on the CPU (the Kalman filter sums its rows left to right,
+    as the C filter does), so a run that becomes chaotic (a lifted wheel, a diverging state)
+    diverges in neither."""
+    _check_equal_loops(profile, controller, estimator, scenario, None)
 
 
 # ------------------------------------------------------------- the C controller

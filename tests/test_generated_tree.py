@@ -19,28 +19,33 @@ def _files(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
+def _derive(out: Path, seed: str) -> str:
+    env = {**os.environ, "PYTHONHASHSEED": seed}
+    res = subprocess.run([sys.executable, "-m", "derive", "--out", str(out)], cwd=ROOT, env=env,
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
 @pytest.fixture(scope="module")
 def regenerated(tmp_path_factory):
-    """generated/ written twice, under two different PYTHONHASHSEEDs."""
-    outs = []
-    for seed in ("0", "4242"):
-        out = tmp_path_factory.mktemp(f"gen{seed}")
-        env = {**os.environ, "PYTHONHASHSEED": seed}
-        res = subprocess.run([sys.executable, "-m", "derive", "--out", str(out)], cwd=ROOT, env=env,
-                             capture_output=True, text=True)
-        assert res.returncode == 0, res.stderr
-        outs.append((out, res.stdout))
-    return outs
+    """generated/ written once, under PYTHONHASHSEED=0: (folder, what derive printed)."""
+    out = tmp_path_factory.mktemp("gen0")
+    return out, _derive(out, "0")
 
 
-def test_derive_is_deterministic_across_hash_seeds(regenerated):
-    (a, _), (b, _) = regenerated
-    assert _files(a) == _files(b)
+@pytest.mark.slow
+def test_derive_is_deterministic_across_hash_seeds(regenerated, tmp_path):
+    """A second derivation under another hash seed writes the same bytes (the fast tier's
+    derivation is the first; `make check-generated` diffs a third against the committed tree)."""
+    a, _ = regenerated
+    _derive(tmp_path, "4242")
+    assert _files(a) == _files(tmp_path)
 
 
 def test_committed_tree_is_up_to_date(regenerated):
     """The committed generated/ is exactly what derive/ writes (else: run `make derive`)."""
-    out, _ = regenerated[0]
+    out, _ = regenerated
     committed = {k: v for k, v in _files(GENERATED).items()}
     assert set(committed) == set(_files(out)), "file set differs: run `make derive`"
     stale = [n for n, data in _files(out).items() if committed[n] != data]
@@ -48,7 +53,7 @@ def test_committed_tree_is_up_to_date(regenerated):
 
 
 def test_derive_prints_each_stage_with_its_time(regenerated):
-    _, stdout = regenerated[0]
+    _, stdout = regenerated
     for stage in ("kinematics", "energy", "lagrange", "linearize", "emit"):
         assert any(line.strip().startswith(stage) and line.rstrip().endswith(" s") for line in stdout.splitlines())
 

@@ -185,7 +185,7 @@ def test_map_rows_and_order(small_map: LimitsMap) -> None:
     d = small_map.as_dict()
     assert [row["torque_limit_Nm"] for row in d["rows"]] == [5.0, None]
     assert d["rows"][0]["force_N"]["upright"]["magnitude_N"] == up[0]
-    assert small_map.runs > 0 and small_map.wall_s < 20.0
+    assert small_map.runs > 0 and small_map.wall_s > 0.0  # speed is `make bench`'s, not a test's
 
 
 def test_png_json_md_written(small_map: LimitsMap, tmp_path: Path) -> None:

@@ -99,6 +99,22 @@ def tuned(tmp_path_factory):
     return code, out, buf.getvalue()
 
 
+def test_shipped_gains_meet_every_target_on_the_motor_plant():
+    """The fast tier's half of the two tuner tests below: realistic.toml's gains, analysed on
+    the plant the cascade sees through its robot's DC motors (the plant the design is made on),
+    meet every one of the profile's tuner targets, with the computation delay it states. That
+    they are the tuner's own result is the slow tests' full re-design."""
+    from twddr_gen.config.targets import Targets
+    from twddr_gen.linear.design import analyse_gains
+    params, motor, _ = load_robot(profile_robot(PROFILE))
+    assert motor is not None
+    s = PROFILE.settings
+    targets = Targets(**dict(PROFILE.tune), sample_time_s=s.sample_time_s, delay_samples=s.delay_samples)
+    _, checks = analyse_gains(s.gains, params, targets, "shipped", motor)
+    assert checks and all(c.ok for c in checks), [c.text for c in checks if not c.ok]
+
+
+@pytest.mark.slow
 def test_tuner_designs_on_the_motor_plant_and_meets_every_target(tuned):
     """The design for the example motor robot meets every target (exit 0), says it is on the
     motor-driven plant with the motor's numbers, and its 7.1 check runs through the motors."""
@@ -111,6 +127,7 @@ def test_tuner_designs_on_the_motor_plant_and_meets_every_target(tuned):
     assert "Every target met." in (out / "gains.toml").read_text()
 
 
+@pytest.mark.slow
 def test_committed_gains_are_the_tuners_design(tuned):
     """realistic.toml's gains are what the tuner designs for it, compared as controllers:
     C(jw) at a tenth of, at and ten times each committed loop's crossover (on the driven

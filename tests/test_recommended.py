@@ -82,6 +82,35 @@ def test_metrics_carry_the_issue_5_keys(results, rid):
         assert isinstance(m["yaw_setpoint_continuous"], bool)
 
 
+def test_committed_gains_are_a_fixed_point_of_the_robust_design():
+    """The fast tier's half of the test below: the shipped gains are where the robust design
+    (``python -m twddr_gen.tune --profile recommended``) stops. Its constraint generation ends
+    when no robot of the pool violates a target; from the shipped gains none does (every
+    violation 0, on the same tightened targets and fast evaluation the design scores with,
+    twddr_gen.linear.design.pool_violations), and every target holds on the nominal robot
+    and on each design model (both ends of c and the drawn robots: the full analysis the
+    report gives, exit code 0). That the gains are the optimizer's own result, not just a
+    point that passes, is the slow test's full re-design."""
+    from twddr_gen.config.targets import Targets
+    from twddr_gen.config.uncertainty import choose_uncertainty
+    from twddr_gen.linear.design import check_models, pool_violations
+    from twddr_gen.params import DEFAULT
+    from twddr_gen.tune.__main__ import robust_models
+
+    tt = dict(PROFILE.tune)
+    targets = Targets(**tt, sample_time_s=PROFILE.settings.sample_time_s, delay_samples=PROFILE.settings.delay_samples)
+    assert targets.robust and targets.pool_samples > 0
+    uncertainty, _ = choose_uncertainty(None, PROFILE.uncertainty, PROFILE.name)
+    design, pool, _ = robust_models(uncertainty, DEFAULT, targets.robust_samples, targets.pool_samples,
+                                    targets.check_samples, targets.robust_seed)
+    gains = PROFILE.settings.gains
+    bad = [(label, v) for label, v in pool_violations(gains, pool, targets) if v > 0.0]
+    assert not bad, f"pool robots that would join the design: {bad}"
+    checked = check_models(gains, [("nominal", DEFAULT)] + design, targets)
+    assert checked.met, [(m.label, [c.text for c in m.checks if not c.ok]) for m in checked.models if not m.met]
+
+
+@pytest.mark.slow
 def test_committed_gains_are_the_tuners_design(tmp_path):
     """The profile's gains are what `python -m twddr_gen.tune --profile recommended` designs
     (a robust design: [tune] robust = true), and that design meets every one of the

@@ -7,7 +7,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 import tomllib
 from pathlib import Path
 
@@ -227,14 +226,15 @@ def test_bad_uncertainty_entry_and_output_path(tmp_path, capsys):
     assert str(f) in err and len(err.strip().splitlines()) == 1
 
 
-def test_a_scheduler_that_does_not_answer_is_bad_input_within_seconds(tmp_path):
-    t0 = time.perf_counter()
+def test_a_scheduler_that_does_not_answer_is_bad_input(tmp_path):
+    """Nothing listens on port 9 (discard): the command gives up after its own connect deadline
+    with one line and exit 2 (the subprocess timeout only guards against a hang; how long the
+    deadline takes is not asserted: speed belongs to the benchmarks)."""
     res = subprocess.run([sys.executable, "-m", "twddr_gen.robust", "7.1", "--runs", "1", "--scheduler",
                           "tcp://127.0.0.1:9", "--out", str(tmp_path / "o")], capture_output=True, text=True,
                          timeout=60)
     assert res.returncode == 2, res.stderr
     assert "did not answer within" in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    assert time.perf_counter() - t0 < 20.0
 
 
 def test_roa_is_a_subcommand(tmp_path, capsys):

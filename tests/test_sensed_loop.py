@@ -68,23 +68,15 @@ def test_a_sensor_rate_other_than_the_controllers_is_refused():
     assert "\n" not in str(err.value)
 
 
-def test_the_contact_plant_reads_its_own_sensors():
-    """MuJoCo's own gyro and hinge-angle sensors (a site on the body axis at the IMU's
-    height), perfect sensors, 7.3a where nothing slips: the gyro equals
-    twddr_gen.model.imu_readings at MuJoCo's own (mapped) state to 1e-4 rad/s (measured 5e-6:
-    MuJoCo's body may roll, the map drops it); at rest at the end the accelerometer reads g
-    along the body axis to 1e-3 m/s^2. Along the run its accelerometer equals the derived
-    specific force at MuJoCo's state *with MuJoCo's own accelerations* (the mean over each
-    sample: its next state minus one RK4 step of the rolling model from this one, added to
-    the rolling model's) to 0.03 m/s^2 (measured 0.015: the mean over a sample against the
-    instant), while with the rolling model's accelerations it differs by more than 0.05
-    m/s^2 (measured 0.11): the sensor models agree; the two plants' accelerations differ
-    (README, "Sensors, delay and estimation"). With the MPU-6050 the contact plant holds
-    the target on its estimates."""
+def _contact_sensors_agree(duration_s: float | None):
+    """Run 7.3a (its first ``duration_s`` seconds, or all of it) on the contact plant with perfect
+    sensors and check its gyro and accelerometer against the derived IMU (the test below)."""
     pytest.importorskip("mujoco")
     s = S.replace(estimator=ON, sensors=dataclasses.replace(PERFECT, imu=dataclasses.replace(PERFECT.imu,
                                                                                             height_m=0.1)))
     sc = build_scenario("7.3a", s)
+    if duration_s is not None:
+        sc = dataclasses.replace(sc, duration_s=duration_s)
     mj = run_scenario(sc, s, plant="mujoco")
     assert not mj.fell
     X = mj.states[:-1]
@@ -101,6 +93,30 @@ def test_the_contact_plant_reads_its_own_sensors():
     skip = 50  # the first samples: the tyres settle onto the ground
     assert np.max(np.abs(got[1:n, 3:] - with_own[:, 3:])[skip:]) < 0.03
     assert np.max(np.abs(got[1:n, 3] - with_rolling[:, 3])[skip:]) > 0.05
+    return sc, mj, X, got
+
+
+def test_the_contact_plant_reads_its_own_sensors_over_the_first_seconds():
+    """The test below over 7.3a's first 3 s (the start towards the target, where the two plants'
+    accelerations differ most): the gyro and the accelerometer within the same tolerances."""
+    _contact_sensors_agree(3.0)
+
+
+@pytest.mark.slow
+def test_the_contact_plant_reads_its_own_sensors():
+    """MuJoCo's own gyro and hinge-angle sensors (a site on the body axis at the IMU's
+    height), perfect sensors, 7.3a where nothing slips: the gyro equals
+    twddr_gen.model.imu_readings at MuJoCo's own (mapped) state to 1e-4 rad/s (measured 5e-6:
+    MuJoCo's body may roll, the map drops it); at rest at the end the accelerometer reads g
+    along the body axis to 1e-3 m/s^2. Along the run its accelerometer equals the derived
+    specific force at MuJoCo's state *with MuJoCo's own accelerations* (the mean over each
+    sample: its next state minus one RK4 step of the rolling model from this one, added to
+    the rolling model's) to 0.03 m/s^2 (measured 0.015: the mean over a sample against the
+    instant), while with the rolling model's accelerations it differs by more than 0.05
+    m/s^2 (measured 0.11): the sensor models agree; the two plants' accelerations differ
+    (README, "Sensors, delay and estimation"). With the MPU-6050 the contact plant holds
+    the target on its estimates."""
+    sc, mj, X, got = _contact_sensors_agree(None)
     end = got[-1]
     alpha = X[-1, 3]
     assert abs(end[3] + 9.81 * np.sin(alpha)) < 1e-3 and abs(end[5] - 9.81 * np.cos(alpha)) < 1e-3

@@ -7,7 +7,6 @@ import io
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -24,16 +23,17 @@ LOOPS = ("pitch", "velocity", "yaw_rate")
 
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
+    """`python -m twddr_gen.tune --out D` on Table 1 (a whole design and its figures: the slow
+    tier; the fast tier writes the same files from a made-up result, _fake_result)."""
     root = tmp_path_factory.mktemp("tune")
     out = root / "out"
     so, se = io.StringIO(), io.StringIO()
-    t0 = time.perf_counter()
     with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
         rc = main(["--out", str(out)])
-    return {"rc": rc, "out": out, "root": root, "stdout": so.getvalue(), "stderr": se.getvalue(),
-            "seconds": time.perf_counter() - t0}
+    return {"rc": rc, "out": out, "root": root, "stdout": so.getvalue(), "stderr": se.getvalue()}
 
 
+@pytest.mark.slow
 def test_default_run_meets_every_target(default_run):
     assert default_run["rc"] == EXIT_OK, default_run["stderr"]
     # re-analyse the written gains independently of the design run
@@ -42,6 +42,7 @@ def test_default_run_meets_every_target(default_run):
     assert all(c.ok for c in checks), [c.text for c in checks if not c.ok]
 
 
+@pytest.mark.slow
 def test_default_run_files(default_run):
     out = default_run["out"]
     report = (out / "report.md").read_text()
@@ -55,6 +56,7 @@ def test_default_run_files(default_run):
     assert not [p for p in default_run["root"].iterdir() if ".tmp-" in p.name or ".old-" in p.name]
 
 
+@pytest.mark.slow
 def test_default_run_progress_lines(default_run):
     lines = default_run["stdout"].splitlines()
     for loop in LOOPS:
@@ -173,6 +175,15 @@ def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
     assert rc == EXIT_TARGETS_NOT_MET
     assert "target not met: velocity: stable" in se and "pitch settling" in se
     assert (tmp_path / "out" / "report.md").exists() and (tmp_path / "out" / "gains.toml").exists()
+    # the fast tier's check of the files the slow test_default_run_files checks on a real design
+    report = (tmp_path / "out" / "report.md").read_text()
+    for loop in LOOPS:
+        assert f"| {loop} | Table 1 |" in report
+        for kind in ("root_locus", "bode", "step"):
+            png = tmp_path / "out" / f"{loop}_{kind}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+            assert f"]({png.name})" in report
+    assert "GM down" in report and "Nyquist" in report
 
 
 def test_write_replaces_the_old_output_as_a_whole(tmp_path, monkeypatch):

@@ -42,6 +42,41 @@ def test_table1_verdict_on_the_model():
     assert ay.stable and not by[("yaw_rate", "sampled stability")].ok
 
 
+def _assert_margins_are_python_controls(params, loops, targets):
+    """Each loop's sampled margins against python-control alone on a Pade-delayed loop built in
+    this file from model.linear_system() (:func:`_pade_margins`). Tolerances: PM 0.05 deg, GM
+    and Ms 0.1 % (the 6th-order Pade approximant is exact to 1e-9 rad below pi/T_s; the slack
+    is for the roots of the 10th-order polynomials stability_margins solves). ``loops``:
+    (loop name, gains, analysis) triples."""
+    gains = LoopGains(*(g for _, g, _ in loops))
+    ref = _pade_margins(params, gains, targets)
+    for name, _, analysis in loops:
+        pm, gm_up, gm_down, ms = ref[name]
+        m = analysis.margins_sampled
+        assert m.pm == pytest.approx(pm, abs=0.05), name
+        assert m.ms == pytest.approx(ms, rel=1e-3), name
+        assert (m.gm_up == gm_up == math.inf) or m.gm_up == pytest.approx(gm_up, rel=1e-3), name
+        # the reference counts a phase crossing below 1e-3 rad/s as the w = 0 limit, not a margin
+        # (:func:`_pade_margins`); so does this comparison
+        down = None if m.gm_down is None or m.w_gm_down < 1e-3 else m.gm_down
+        assert (down is None and gm_down is None) or down == pytest.approx(gm_down, rel=1e-3), name
+    return ref
+
+
+def test_margins_of_shipped_gains_are_python_controls():
+    """The fast tier's sibling of the perturbed-robot design below: the recommended profile's
+    shipped gains on Table 1's robot, analysed by the toolkit (refined margins of the sampled
+    loop), against python-control alone on the Pade-delayed loops, at the same tolerances."""
+    from twddr_gen.config.profiles import load_profile
+    gains = load_profile("recommended").settings.gains
+    targets = Targets()
+    analyses, _ = analyse_gains(gains, DEFAULT, targets)
+    ref = _assert_margins_are_python_controls(DEFAULT, [(a.loop.name, getattr(gains, a.loop.name), a)
+                                                        for a in analyses], targets)
+    assert all(ref[name][0] > 30.0 for name in ("pitch", "velocity", "yaw_rate"))  # a real margin, not 0
+
+
+@pytest.mark.slow
 def test_perturbed_robot_meets_targets_or_says_which_not(tmp_path):
     # a heavier robot with a higher centre of mass, from a user's file (L x 1.5, m x 2)
     path = tmp_path / "robot.toml"
@@ -51,18 +86,10 @@ def test_perturbed_robot_meets_targets_or_says_which_not(tmp_path):
     targets = Targets()
     d = design_gains(params, targets, TABLE1)
     if d.met:
-        # independent re-check: python-control alone on a Pade-delayed loop built in this
-        # file from model.linear_system(). Tolerances: PM 0.05 deg, GM and Ms 0.1 % (the
-        # 6th-order Pade approximant is exact to 1e-9 rad below pi/T_s; the slack is for
-        # the roots of the 10th-order polynomials stability_margins solves).
-        ref = _pade_margins(params, d.gains, targets)
+        ref = _assert_margins_are_python_controls(params, [(dl.loop, dl.gains, dl.analysis) for dl in d.loops],
+                                                  targets)
         for dl in d.loops:
             pm, gm_up, gm_down, ms = ref[dl.loop]
-            m = dl.analysis.margins_sampled
-            assert m.pm == pytest.approx(pm, abs=0.05), dl.loop
-            assert m.ms == pytest.approx(ms, rel=1e-3), dl.loop
-            assert (m.gm_up == gm_up == math.inf) or m.gm_up == pytest.approx(gm_up, rel=1e-3), dl.loop
-            assert (m.gm_down is None and gm_down is None) or m.gm_down == pytest.approx(gm_down, rel=1e-3), dl.loop
             # the targets hold on python-control's own numbers
             assert pm >= targets.pm_deg and ms <= targets.ms, dl.loop
             assert gm_up == math.inf or 20 * math.log10(gm_up) >= targets.gm_db, dl.loop
@@ -98,9 +125,9 @@ def _pade_margins(params, gains, targets):
     a_y, b_y = sys.A[k:k + 1, k:k + 1], 0.5 * (sys.B[k, i_r] - sys.B[k, i_l]) * np.ones((1, 1))
     pade = ct.tf(*ct.pade(targets.sample_time_s / 2.0, 6))
 
-    def pid(g):  # C(s) = Kp + Ki/s + Kd s/(Tf s + 1), and the set-point path Kp + Ki/s
+    def pid(g):  # C(s) = Kp + Ki/s + Kd s/(Tf s + 1), and the set-point path b Kp + Ki/s
         s = ct.tf("s")
-        return g.kp + g.ki / s + g.kd * s / (g.derivative_filter_s * s + 1), g.kp + g.ki / s
+        return g.kp + g.ki / s + g.kd * s / (g.derivative_filter_s * s + 1), g.setpoint_weight * g.kp + g.ki / s
 
     def margins(L):
         w_nyq = math.pi / targets.sample_time_s

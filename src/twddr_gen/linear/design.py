@@ -117,6 +117,7 @@ __all__ = [
     "Design",
     "design_gains",
     "analyse_gains",
+    "pool_violations",
 ]
 
 W_PENALTY: float = 100.0
@@ -859,6 +860,20 @@ def _violation(ev: _Evaluator, gains: LoopGains, cap: float) -> float:
     parts = [pp, ev.velocity_part(gains.pitch, gains.velocity, pp.metrics.get("lowest_crossover", math.nan)),
              ev.yaw_part(gains.yaw_rate)]
     return sum(p.unstable for p in parts) + sum(v for p in parts for v in p.violations.values())
+
+
+def pool_violations(gains: LoopGains, pool: Sequence[tuple[str, Params]], targets: Targets | None = None,
+                    motor: Motor | None = None) -> list[tuple[str, float]]:
+    """Each pool robot's total normalized target violation under ``gains``, as the robust
+    design's constraint generation scores it (stage 6: the fast evaluation on the targets
+    tightened by 1 %, the crossover held below the sampled limit); 0 where every target holds.
+
+    A design's gains are a fixed point of the constraint generation when every value is 0:
+    a round from them adds no robot and ends the design.
+    """
+    tight = (targets or Targets()).tightened(0.01)
+    return [(label, _violation(_Evaluator(robot, tight, motor), gains, tight.crossover_limit))
+            for label, robot in pool]
 
 
 def analyse_gains(gains: LoopGains, params: Params | None = None, targets: Targets | None = None,
