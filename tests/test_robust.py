@@ -226,6 +226,19 @@ def test_bad_uncertainty_entry_and_output_path(tmp_path, capsys):
     assert str(f) in err and len(err.strip().splitlines()) == 1
 
 
+def test_a_scheduler_that_does_not_answer_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """The fast tier's sibling of the process test below, in this process with a short connect
+    deadline: nothing listens on port 9; one line naming the scheduler, exit 2, nothing written."""
+    from twddr_gen.robust import execute as execute_module
+    monkeypatch.setattr(execute_module, "CONNECT_TIMEOUT_S", 0.5)
+    out = tmp_path / "o"
+    assert main(["7.1", "--runs", "1", "--scheduler", "tcp://127.0.0.1:9", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "tcp://127.0.0.1:9" in err and "did not answer within 0.5 s" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.slow
 def test_a_scheduler_that_does_not_answer_is_bad_input(tmp_path):
     """Nothing listens on port 9 (discard): the command gives up after its own connect deadline
     with one line and exit 2 (the subprocess timeout only guards against a hang; how long the
