@@ -154,7 +154,8 @@ def _ratio_close(c, py, mu: float) -> None:
     both = determined & np.isfinite(rp)
     np.testing.assert_array_equal(np.isfinite(rc)[determined], np.isfinite(rp)[determined],
                                   err_msg="traction_over_load: finite where the load is determined")
-    err = np.abs(rc - rp)[both]
+    with np.errstate(invalid="ignore"):  # inf - inf where a wheel is off the ground in both
+        err = np.abs(rc - rp)[both]
     worst = float((err / tol[both]).max()) if err.size else 0.0
     assert worst <= 1.0, f"traction_over_load: error {worst:.2f} x its propagated tolerance"
     rows = determined.all(axis=1)

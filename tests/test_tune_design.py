@@ -42,12 +42,14 @@ def test_table1_verdict_on_the_model():
     assert ay.stable and not by[("yaw_rate", "sampled stability")].ok
 
 
-def _assert_margins_are_python_controls(params, loops, targets):
+def _assert_margins_are_python_controls(params, loops, targets, at_zero=False):
     """Each loop's sampled margins against python-control alone on a Pade-delayed loop built in
     this file from model.linear_system() (:func:`_pade_margins`). Tolerances: PM 0.05 deg, GM
     and Ms 0.1 % (the 6th-order Pade approximant is exact to 1e-9 rad below pi/T_s; the slack
     is for the roots of the 10th-order polynomials stability_margins solves). ``loops``:
-    (loop name, gains, analysis) triples."""
+    (loop name, gains, analysis) triples. ``at_zero``: a gain-reduction margin the toolkit finds
+    exactly at w = 0 (where the pitch plant's zero at the origin meets the integrator, L(0) is
+    finite and negative) and python-control's stability_margins does not report is not compared."""
     gains = LoopGains(*(g for _, g, _ in loops))
     ref = _pade_margins(params, gains, targets)
     for name, _, analysis in loops:
@@ -56,9 +58,9 @@ def _assert_margins_are_python_controls(params, loops, targets):
         assert m.pm == pytest.approx(pm, abs=0.05), name
         assert m.ms == pytest.approx(ms, rel=1e-3), name
         assert (m.gm_up == gm_up == math.inf) or m.gm_up == pytest.approx(gm_up, rel=1e-3), name
-        # the reference counts a phase crossing below 1e-3 rad/s as the w = 0 limit, not a margin
-        # (:func:`_pade_margins`); so does this comparison
-        down = None if m.gm_down is None or m.w_gm_down < 1e-3 else m.gm_down
+        down = m.gm_down
+        if at_zero and down is not None and m.w_gm_down == 0.0 and gm_down is None:
+            down = None  # the w = 0 crossing the toolkit reads off L(0); stability_margins finds none there
         assert (down is None and gm_down is None) or down == pytest.approx(gm_down, rel=1e-3), name
     return ref
 
@@ -72,7 +74,7 @@ def test_margins_of_shipped_gains_are_python_controls():
     targets = Targets()
     analyses, _ = analyse_gains(gains, DEFAULT, targets)
     ref = _assert_margins_are_python_controls(DEFAULT, [(a.loop.name, getattr(gains, a.loop.name), a)
-                                                        for a in analyses], targets)
+                                                        for a in analyses], targets, at_zero=True)
     assert all(ref[name][0] > 30.0 for name in ("pitch", "velocity", "yaw_rate"))  # a real margin, not 0
 
 
