@@ -21,6 +21,7 @@ import math
 import re
 import shutil
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,6 @@ import pytest
 
 from twddr_gen import model
 from twddr_gen.config.profiles import load_profile, profile_robot
-from dataclasses import replace
 from functools import lru_cache
 
 from twddr_gen.config.sensors import G0, EstimatorSettings
@@ -85,8 +85,7 @@ def _close(name: str, got: np.ndarray, ref: np.ndarray, floor: float = FLOOR, sh
     np.testing.assert_array_equal(np.isinf(got), np.isinf(ref), err_msg=name)
     ok = np.isfinite(ref)
     g2, r2 = np.where(ok, got, 0.0).reshape(len(ref), -1), np.where(ok, ref, 0.0).reshape(len(ref), -1)
-    scale = np.maximum(np.abs(r2).max(axis=None if shared else 0), floor)
-    err = (np.abs(g2 - r2) / scale).max()
+    err = (np.abs(g2 - r2) / _scale(ref, floor, shared)).max()
     assert err <= RTOL, f"{name}: relative error {err:.2e} > {RTOL:g}"
 
 
@@ -197,7 +196,7 @@ _VARIANT_IDS = ["-".join(p for p in v if p) for v in VARIANTS]
 
 @pytest.mark.parametrize("scenario", SCENARIO_IDS)
 @pytest.mark.parametrize("profile,controller,estimator", VARIANTS, ids=_VARIANT_IDS)
-def test_c_loop_equals_python_loop_over_the_first_seconds(profile, controller, estimator, scenario):
+def test_c_loop_equals_python_loop_over_the_first_second(profile, controller, estimator, scenario):
     """Every Section 7 run of every shipped profile and controller (the LQR, the Kalman filter), its
     first second: the same trajectory, to 1e-9 relative per column (floored at 1e-6; measured: bit
     for bit, both loops doing the same scalar operations in the same order, the C RK4 step in

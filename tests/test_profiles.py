@@ -107,3 +107,18 @@ def test_gains_override_the_profile(tmp_path, capsys):
                           "--quiet"]) == 0
     e2 = json.loads((out2 / "metrics.json").read_text())["7.3a"]
     assert e2["config"]["torque_limit_Nm"] == 80.0 and e2["duration_s"] == 1.0
+
+
+def test_profile_targets_are_its_tune_table_at_its_sample_time():
+    """Profile.targets(): the [tune] table's values, the profile's own sample time and delay;
+    an override wins; an override out of range is one line naming it."""
+    prof = load_profile("realistic")
+    t = prof.targets()
+    assert (t.sample_time_s, t.delay_samples) == (prof.settings.sample_time_s, prof.settings.delay_samples)
+    assert t.delay_samples == 1  # the realistic profile's computation delay reaches the design
+    for key, value in prof.tune.items():
+        assert getattr(t, key) == value, key
+    assert prof.targets(pm_deg=50.0, delay_samples=0).pm_deg == 50.0
+    with pytest.raises(ValueError) as err:
+        prof.targets(pm_deg=-1.0)
+    assert "pm_deg" in str(err.value) and "\n" not in str(err.value)

@@ -104,12 +104,11 @@ def test_shipped_gains_meet_every_target_on_the_motor_plant():
     the plant the cascade sees through its robot's DC motors (the plant the design is made on),
     meet every one of the profile's tuner targets, with the computation delay it states. That
     they are the tuner's own result is the slow tests' full re-design."""
-    from twddr_gen.config.targets import Targets
     from twddr_gen.linear.design import analyse_gains
     params, motor, _ = load_robot(profile_robot(PROFILE))
     assert motor is not None
     s = PROFILE.settings
-    targets = Targets(**dict(PROFILE.tune), sample_time_s=s.sample_time_s, delay_samples=s.delay_samples)
+    targets = PROFILE.targets()
     _, checks = analyse_gains(s.gains, params, targets, "shipped", motor)
     assert checks and all(c.ok for c in checks), [c.text for c in checks if not c.ok]
 

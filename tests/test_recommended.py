@@ -91,14 +91,12 @@ def test_committed_gains_are_a_fixed_point_of_the_robust_design():
     and on each design model (both ends of c and the drawn robots: the full analysis the
     report gives, exit code 0). That the gains are the optimizer's own result, not just a
     point that passes, is the slow test's full re-design."""
-    from twddr_gen.config.targets import Targets
     from twddr_gen.config.uncertainty import choose_uncertainty
     from twddr_gen.linear.design import check_models, pool_violations
     from twddr_gen.params import DEFAULT
     from twddr_gen.tune.__main__ import robust_models
 
-    tt = dict(PROFILE.tune)
-    targets = Targets(**tt, sample_time_s=PROFILE.settings.sample_time_s, delay_samples=PROFILE.settings.delay_samples)
+    targets = PROFILE.targets()
     assert targets.robust and targets.pool_samples > 0
     uncertainty, _ = choose_uncertainty(None, PROFILE.uncertainty, PROFILE.name)
     design, pool, _ = robust_models(uncertainty, DEFAULT, targets.robust_samples, targets.pool_samples,

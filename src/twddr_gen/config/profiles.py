@@ -127,6 +127,20 @@ class Profile:
     uncertainty: Uncertainty | None = None
     robot: str | None = None
 
+    def targets(self, **overrides: Any) -> Targets:
+        """The tuner's targets of this profile: its ``[tune]`` table at its own sample time and
+        computation delay, with ``overrides`` (any :class:`Targets` field) on top.
+
+        Raises
+        ------
+        ValueError
+            An override out of range (one line).
+        """
+        values: dict[str, Any] = {**self.tune, "sample_time_s": self.settings.sample_time_s,
+                                  "delay_samples": self.settings.delay_samples}
+        values.update(overrides)
+        return Targets(**values)
+
     def replace_settings(self, **changes: Any) -> "Profile":
         """A copy whose settings have some fields changed (``gains=...``, ``seed=...``)."""
         return Profile(self.name, self.settings.replace(**changes), self.description, dict(self.tune),

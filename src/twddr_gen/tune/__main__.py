@@ -74,7 +74,6 @@ from .._cli import Parser, UsageError, fail
 from ..config.gains import TABLE1, GainsError, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
-from ..config.targets import Targets
 from ..config.uncertainty import Uncertainty, UncertaintyError, choose_uncertainty
 from ..linear.design import check_models
 from ..linear.loops import LoopPlantError
@@ -209,17 +208,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             profile = load_profile(args.profile or "paper")
         except ProfileError as exc:
             raise _BadInput(str(exc)) from None
-        tt: dict[str, Any] = dict(profile.tune)
         given = {"pm_deg": args.pm, "gm_db": args.gm, "ms": args.ms, "crossover_ratio": args.ratio,
                  "pitch_settling_s": args.settling, "max_crossover_rad_s": args.max_crossover,
                  "robust": True if args.robust else None, "robust_samples": args.robust_samples,
                  "pool_samples": args.pool_samples, "check_samples": args.check_samples,
-                 "robust_seed": args.robust_seed}
-        tt.update({k: v for k, v in given.items() if v is not None})
-        sample_time = args.sample_time or (profile.settings.sample_time_s if args.profile else DEFAULT_SAMPLE_TIME_S)
+                 "robust_seed": args.robust_seed, "sample_time_s": args.sample_time}
+        overrides: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
+        if not args.profile:  # the paper's targets at the default sample time, no computation delay
+            overrides.setdefault("sample_time_s", DEFAULT_SAMPLE_TIME_S)
+            overrides["delay_samples"] = 0
         try:
-            targets = Targets(**tt, sample_time_s=sample_time,
-                              delay_samples=profile.settings.delay_samples if args.profile else 0)
+            targets = profile.targets(**overrides)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
         try:
@@ -267,6 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if pid_only:
                 raise _BadInput(f"{', '.join(pid_only)} apply to --method pid only; the LQR's limits are the "
                                 "profile's [lqr.limits]")
+            sample_time = targets.sample_time_s
             settings = profile.settings.replace(sample_time_s=sample_time,
                                                 max_step_s=min(profile.settings.max_step_s, sample_time),
                                                 lqr=dataclasses.replace(profile.settings.lqr, sample_time_s=sample_time,
