@@ -33,6 +33,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("linear", ("twddr_gen.linear",)),
     ("commands", ("twddr_gen.simulate", "twddr_gen.tune", "twddr_gen.report", "twddr_gen.bench",
                   "twddr_gen.measured", "twddr_gen.robust", "twddr_gen.firmware")),
+    # the top-level API (twddr_gen.run / study / design): the commands' jobs as functions; the
+    # package's __init__ exports its names lazily (importlib, tests/test_api.py)
+    ("api", ("twddr_gen.api",)),
 )
 RANK = {name: i for i, (name, _) in enumerate(LAYERS)}
 #: Layers of equal standing: neither may import the other.
@@ -48,6 +51,7 @@ THIRD_PARTY = {
     "sim": {"numpy", "scipy", "mujoco"},
     "linear": {"numpy", "scipy", "control"},
     "commands": {"numpy", "scipy", "control", "matplotlib", "distributed", "dask"},
+    "api": set(),
 }
 FORBIDDEN_STDLIB = {
     "foundation": {"ctypes"},

@@ -158,3 +158,20 @@ def test_simulate_runs_the_profiles_robot(tmp_path):
                  "--quiet"]) == 0
     assert "max_current_A" not in json.loads((out2 / "metrics.json").read_text())["7.1"]["metrics"]
     assert Path(out2 / "metrics.md").is_file()
+
+
+@pytest.mark.slow
+def test_design_function_gives_the_tuners_gains(tuned):
+    """twddr_gen.design("realistic") designs what `python -m twddr_gen.tune --profile realistic`
+    writes: the same gains to the digits gains.toml keeps (the same design, run twice)."""
+    import twddr_gen
+    from twddr_gen.config.gains import load_gains
+
+    _, out, _ = tuned
+    d = twddr_gen.design("realistic")
+    assert d.met
+    written = load_gains(out / "gains.toml")
+    for loop in ("pitch", "velocity", "yaw_rate"):
+        g, w = getattr(d.gains, loop), getattr(written, loop)
+        for name in ("kp", "ki", "kd", "derivative_filter_s", "setpoint_weight"):
+            assert getattr(g, name) == pytest.approx(getattr(w, name), rel=1e-9, abs=1e-15), (loop, name)

@@ -39,7 +39,7 @@ from ..params import DEFAULT, ParamsError, load_robot
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
 from ..linear.estimation import kalman_for
 from ..sim.scenarios import SCENARIO_IDS
-from ..sim.study import plan_runs, run_chunk, summarize
+from ..sim.study import plan_runs, run_chunk
 from .execute import SchedulerError, execute
 from .outputs import write_study
 from .roa_output import roa_main
@@ -143,13 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
         return 130
-    summary = summarize(result.rows)
-    summary["study"] = {"wall_s": round(plan_s + result.wall_s, 3), "runs": len(result.rows),
-                        "workers": result.workers, "scheduler": result.scheduler, "chunks": result.chunks,
-                        "seed": args.seed, "runs_per_scenario": args.runs, "profile": profile.name,
-                        "controller": settings.controller,
-                        "plant": args.plant, "motor": None if motor is None else motor.as_dict(),
-                        "uncertainty": unc_text, "sampled": list(uncertainty.names)}
+    summary = result.summary(plan_s, seed=args.seed, runs_per_scenario=args.runs, profile=profile.name,
+                             controller=settings.controller, plant=args.plant,
+                             motor=None if motor is None else motor.as_dict(), uncertainty=unc_text,
+                             sampled=list(uncertainty.names))
     profile_arg = args.profile if args.profile in ("paper", "recommended") else str(Path(args.profile))
     if args.controller is not None:  # the replay commands run the same controller
         profile_arg += f" --controller {args.controller}"

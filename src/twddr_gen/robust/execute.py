@@ -27,7 +27,7 @@ from distributed import Client, LocalCluster, as_completed
 from .. import model
 from ..config.settings import SimSettings
 from ..sim import cloop
-from ..sim.study import Run, chunks, run_chunk
+from ..sim.study import Run, chunks, run_chunk, summarize
 
 __all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "execute"]
 
@@ -48,6 +48,15 @@ class StudyRun:
     workers: int
     scheduler: str  #: "LocalCluster" or the address
     chunks: int
+
+    def summary(self, plan_s: float, **study: Any) -> dict[str, Any]:
+        """What ``summary.json`` holds (its sensitivity aside): :func:`~twddr_gen.sim.study.summarize`
+        of the rows per scenario, and ``"study"``: the wall time with the planning's ``plan_s``
+        [s], the runs, workers, scheduler and chunks, then ``study``'s entries in their order."""
+        out = summarize(self.rows)
+        out["study"] = {"wall_s": round(plan_s + self.wall_s, 3), "runs": len(self.rows), "workers": self.workers,
+                        "scheduler": self.scheduler, "chunks": self.chunks, **study}
+        return out
 
 
 def _warm(task: Callable[[Sequence[Run], SimSettings], list[dict[str, Any]]] | None = None,

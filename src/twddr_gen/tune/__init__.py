@@ -26,12 +26,15 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+import numpy as np
+
 from .._output import output_folder
 from ..config.gains import TABLE1, write_gains
 from ..config.profiles import Profile, write_profile
 from ..controllers.cascade import LoopGains
 from ..linear.analysis import LoopAnalysis, Margins, StepMetrics, analyse_loop
 from ..config.targets import Targets
+from ..config.uncertainty import Uncertainty
 from ..linear.design import Design, TargetCheck, analyse_gains, check_targets, design_gains
 from ..model import model_id
 from ..params import DEFAULT, Motor, Params
@@ -50,9 +53,28 @@ __all__ = [
     "analyse_gains",
     "check_targets",
     "design_gains",
+    "robust_models",
     "run_tune",
     "write_outputs",
 ]
+
+
+def robust_models(uncertainty: Uncertainty, nominal: Params, n_design: int, n_pool: int, n_check: int, seed: int
+                  ) -> tuple[list[tuple[str, Params]], list[tuple[str, Params]], list[tuple[str, Params]]]:
+    """The design models (both ends of ``c`` when it is uncertain, then ``n_design``
+    draws), the pool (``n_pool`` further draws) and the check models (``n_check`` more),
+    labelled. Draw ``i`` comes from ``SeedSequence(seed, spawn_key=(i,))``: no draw is in
+    two sets."""
+    design: list[tuple[str, Params]] = []
+    for name, dist in uncertainty.entries:
+        if name == "c":
+            lo, hi = dist.bounds(nominal.c)
+            design += [(f"c = {lo:.3g}", nominal.replace(c=lo)), (f"c = {hi:.3g}", nominal.replace(c=hi))]
+    draws = []
+    for i in range(n_design + n_pool + n_check):
+        robot, _ = uncertainty.sample(nominal, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,))))
+        draws.append((f"draw {i}", robot))
+    return design + draws[:n_design], draws[n_design:n_design + n_pool], draws[n_design + n_pool:]
 
 
 def run_tune(params: Params | None = None, targets: Targets | None = None, baseline: LoopGains | None = None,

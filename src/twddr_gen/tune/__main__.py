@@ -68,17 +68,15 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-
 from .._cli import Parser, UsageError, fail
 from ..config.gains import TABLE1, GainsError, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
-from ..config.uncertainty import Uncertainty, UncertaintyError, choose_uncertainty
+from ..config.uncertainty import UncertaintyError, choose_uncertainty
 from ..linear.design import check_models
 from ..linear.loops import LoopPlantError
 from ..params import DEFAULT, Motor, Params, ParamsError, load_robot
-from . import run_tune, write_outputs
+from . import robust_models, run_tune, write_outputs
 from .lqr_tune import run_lqr_tune, write_lqr_outputs
 from .input_loop_report import input_loop_section
 from .report import Section, closed_loop_71_section, robust_section
@@ -171,24 +169,6 @@ def _count(name: str, lo: int):
             raise argparse.ArgumentTypeError(f"{name} {n} is out of range; give an integer >= {lo}")
         return n
     return parse
-
-
-def robust_models(uncertainty: Uncertainty, nominal: Params, n_design: int, n_pool: int, n_check: int, seed: int
-                  ) -> tuple[list[tuple[str, Params]], list[tuple[str, Params]], list[tuple[str, Params]]]:
-    """The design models (both ends of ``c`` when it is uncertain, then ``n_design``
-    draws), the pool (``n_pool`` further draws) and the check models (``n_check`` more),
-    labelled. Draw ``i`` comes from ``SeedSequence(seed, spawn_key=(i,))``: no draw is in
-    two sets."""
-    design: list[tuple[str, Params]] = []
-    for name, dist in uncertainty.entries:
-        if name == "c":
-            lo, hi = dist.bounds(nominal.c)
-            design += [(f"c = {lo:.3g}", nominal.replace(c=lo)), (f"c = {hi:.3g}", nominal.replace(c=hi))]
-    draws = []
-    for i in range(n_design + n_pool + n_check):
-        robot, _ = uncertainty.sample(nominal, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,))))
-        draws.append((f"draw {i}", robot))
-    return design + draws[:n_design], draws[n_design:n_design + n_pool], draws[n_design + n_pool:]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
