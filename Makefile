@@ -3,7 +3,7 @@
 #
 #   make demo             the main job: the three profiles' Section 7 runs (report), tuning reports, limits map, short
 #                         robustness studies and the region of attraction -> out/
-#   make test             the fast tier of the tests (the README's test command; about a minute and a half)
+#   make test             the fast tier of the tests (the README's test command; about two minutes)
 #   make test-all         every test: the fast tier and the slow one (CI runs it)
 #   make test-no-avx512   the fast tier with NumPy's and OpenBLAS's AVX-512 kernels off (CI runs it)
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
@@ -15,7 +15,7 @@
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
-#   make figures          make demo, copy the README's figures to docs/figures/, rewrite its measured tables
+#   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations
 #   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror,
 #                         double and float), a software-in-the-loop run, the replay of test vectors, callgrind
@@ -146,7 +146,7 @@ figures: demo
 	@mkdir -p docs/figures
 	@for f in $(FIGURES); do cp out/$$f docs/figures/$$(echo $$f | tr / _); done
 	@echo "copied $(words $(FIGURES)) figures to docs/figures/"
-	$(PY) -m twddr_gen.measured --readme README.md
+	$(PY) -m twddr_gen.measured --readme docs/simulation.md
 
 docs: $(STAMP)
 	$(PY) -m twddr_gen.config > docs/.CONFIGURATION.md.tmp && mv docs/.CONFIGURATION.md.tmp docs/CONFIGURATION.md

@@ -635,12 +635,12 @@ def _build_and_run_loop(out: Path) -> tuple[float, float]:
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_path):
-    """The README's firmware main loop compiles with -std=c99 -Wall -Wextra -pedantic -Werror and,
+    """The manual's firmware main loop (docs/firmware.md) compiles with -std=c99 -Wall -Wextra -pedantic -Werror and,
     against stub drivers (a constant 0.01 rad lean at the origin, target (10, 10)), gives after 100
     ticks the wheel torques of the Python planner and cascade of the same profile (to 1e-12 N m)."""
     from twddr_gen.firmware import main as firmware_main
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "firmware.md").read_text()
     section = text.split("## The controller in C: firmware, and the whole loop compiled", 1)[1]
     code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
     out = tmp_path / "fw"
@@ -669,13 +669,13 @@ def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp_path):
-    """The README's second firmware loop (the LQR on the Kalman filter) compiles with -std=c99 -Wall
+    """The manual's second firmware loop (the LQR on the Kalman filter) compiles with -std=c99 -Wall
     -Wextra -pedantic -Werror and, against stub drivers (constant IMU readings, encoders turning at
     constant rates, the robot at the origin, target (10, 10)), gives after 100 ticks the wheel torques
     of the Python planner, LQR and SteadyKalman of the same profile driven the same way (to 1e-12 N m)."""
     from twddr_gen.firmware import kalman_gain, main as firmware_main
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "firmware.md").read_text()
     section = text.split("**Picking the LQR and the Kalman filter**", 1)[1]
     code = re.search(r"```c\n(.*?)```", section, re.S).group(1)
     out = tmp_path / "fw"

@@ -1,4 +1,4 @@
-"""The README's measured table is what fresh runs give (python -m twddr_gen.measured)."""
+"""The manual's measured tables (docs/simulation.md) are what fresh runs give (python -m twddr_gen.measured)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from twddr_gen.measured import main, markers, measured_blocks, replace_block
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[1] / "docs" / "simulation.md"  # the page with the tables
 
 
 def test_readme_tables_come_from_the_runs():
@@ -19,7 +19,7 @@ def test_readme_tables_come_from_the_runs():
     for name, fresh in measured_blocks().items():
         begin, end = markers(name)
         block = text.split(begin, 1)[1].split(end, 1)[0].strip().splitlines()
-        assert block == fresh, f"README.md's {name} table is stale: run python -m twddr_gen.measured"
+        assert block == fresh, f"docs/simulation.md's {name} table is stale: run python -m twddr_gen.measured"
 
 
 def test_replace_block_needs_the_markers(tmp_path, capsys):

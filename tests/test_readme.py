@@ -1,4 +1,10 @@
-"""The README's C example compiles under the strict flags, runs, and prints the model's numbers."""
+"""The front page's and the manual's examples run as printed.
+
+README.md's Python example (the top-level API) and C example; docs/python-and-c.md's Python
+example and its two C examples (the plain functions, the prepared per-step ones): each C
+example compiles under the strict flags and prints the model's numbers; each relative link of
+the README and the manual names a file that exists.
+"""
 
 import re
 import shutil
@@ -14,11 +20,14 @@ ROOT = Path(__file__).resolve().parents[1]
 CC = shutil.which("gcc") or shutil.which("cc")
 
 
-def _run_generated_c_example(tmp_path, index):
-    """The numbers printed by the README's ``index``-th C example of "Using the generated C",
-    compiled with the strict flags (no warning) against generated/twddr_model.c."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Using the generated C in your own program", 1)[1]
+MANUAL = ROOT / "docs" / "python-and-c.md"
+
+
+def _run_generated_c_example(tmp_path, index, page=MANUAL, heading="## Using the generated C in your own program"):
+    """The numbers printed by the ``index``-th C example under ``heading`` of ``page``, compiled
+    with the strict flags (no warning) against generated/twddr_model.c."""
+    text = page.read_text()
+    section = text.split(heading, 1)[1]
     code = re.findall(r"```c\n(.*?)```", section, re.S)[index]
     (tmp_path / "example.c").write_text(code)
     exe = tmp_path / "example"
@@ -32,8 +41,10 @@ def _run_generated_c_example(tmp_path, index):
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler")
-def test_readme_c_example(tmp_path):
-    _, nums = _run_generated_c_example(tmp_path, 0)
+@pytest.mark.parametrize("page, heading", [(MANUAL, "## Using the generated C in your own program"),
+                                           (ROOT / "README.md", "## From C")], ids=["manual", "readme"])
+def test_readme_c_example(tmp_path, page, heading):
+    _, nums = _run_generated_c_example(tmp_path, 0, page, heading)
     x = np.array([0, 0, 0, 0.05, 0, 0, 0.0])
     u = np.array([0.2, 0.2, 0, 0])
     assert nums[0] == pytest.approx(model.rhs(x, u)[6], abs=1e-4)
@@ -42,15 +53,43 @@ def test_readme_c_example(tmp_path):
 
 
 def test_readme_python_example(tmp_path, monkeypatch, capsys):
-    """The README's Python example runs as printed, on a parameter file with two keys."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Using the model from Python", 1)[1]
+    """The manual's Python example (the model's functions) runs as printed, on a parameter file
+    with two keys."""
+    section = MANUAL.read_text().split("## Using the model from Python", 1)[1]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     (tmp_path / "my_robot.toml").write_text("m = 3.0\nL = 0.35\n")
     monkeypatch.chdir(tmp_path)
-    exec(compile(code, "README.md", "exec"), {})
+    exec(compile(code, str(MANUAL), "exec"), {})
     out = capsys.readouterr().out
     assert "alpha_dot" in out and "nan" not in out
+
+
+def test_front_page_python_example(tmp_path, monkeypatch, capsys):
+    """README.md's example of the top-level API runs as printed, as a script (its study under
+    ``__main__``), on a parameter file with two keys; it prints the state labels, 7.3a's end,
+    the robot's verdict and the study's rate with its interval."""
+    section = (ROOT / "README.md").read_text().split("## From Python", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 20
+    (tmp_path / "my_robot.toml").write_text("m = 3.0\nL = 0.35\n")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {"__name__": "__main__"})
+    out = capsys.readouterr().out.splitlines()
+    assert "alpha_dot" in out[0] and "upright" in out[1]
+    assert out[2] in ("True", "False")
+    rate, _, interval = out[3].partition(" ")
+    assert 0.0 <= float(rate) <= 1.0 and interval.startswith("[")
+
+
+def test_every_relative_link_of_the_readme_and_the_manual_exists():
+    """A link to a file of the repository (README.md, docs/*.md) names one that exists."""
+    missing = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+            path = target.split("#", 1)[0]
+            if path and not re.match(r"[a-z]+:", path) and not (page.parent / path).exists():
+                missing.append(f"{page.relative_to(ROOT)}: {target}")
+    assert not missing, missing
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler")

@@ -1,4 +1,4 @@
-"""``python -m twddr_gen.measured``: the README's measured tables, made from runs.
+"""``python -m twddr_gen.measured``: the manual's measured tables (docs/simulation.md), made from runs.
 
 The README quotes closed-loop results; a number typed by hand goes stale the moment the
 code changes. This command makes the README's two measured tables from runs and writes
@@ -14,7 +14,7 @@ README cannot quote a number no run gave.
 
 Usage::
 
-    python -m twddr_gen.measured [--readme README.md] [--check]
+    python -m twddr_gen.measured [--readme docs/simulation.md] [--check]
 
 ``--check`` writes nothing and exits 1 when a table of the README is stale.
 """
@@ -128,8 +128,9 @@ def replace_block(text: str, name: str, block: list[str]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (0 done or current, 1 stale with --check, 2 bad input)."""
-    p = Parser(prog=PROG, description="Write the README's measured tables from fresh runs.")
-    p.add_argument("--readme", default="README.md", metavar="FILE", help="the README to update (default README.md)")
+    p = Parser(prog=PROG, description="Write the manual's measured tables from fresh runs.")
+    p.add_argument("--readme", default="docs/simulation.md", metavar="FILE",
+                   help="the page holding the tables (default docs/simulation.md)")
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if the table is stale")
     try:
         args = p.parse_args(argv)

@@ -5,7 +5,7 @@ as ``twddr_gen.generated``), which ``make derive`` writes. Every generated file 
 checked against ``MANIFEST.sha256`` before use; a file that differs (edited by hand, or
 half-regenerated) is refused with a message naming it and ``make derive``.
 
-Public contract (the README's "Using the model from Python"): :func:`nonlinear_system` and :func:`linear_system`
+Public contract (docs/python-and-c.md): :func:`nonlinear_system` and :func:`linear_system`
 with state labels ``x, y, theta, alpha, v, theta_dot, alpha_dot`` and input labels
 ``tau_L, tau_R, F_d, tau_d``; the motor-driven robot (CONVENTIONS.md, "Motors"):
 :func:`motor_system` and :func:`motor_linear_system`, same states, inputs ``V_L, V_R, F_d, tau_d``.

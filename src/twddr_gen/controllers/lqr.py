@@ -36,7 +36,7 @@ set point, :func:`twddr_gen.linear.lqr.steady_state_inputs`; at upright rest the
 wrong. Without the feedforward the integrators must build up the friction's torque
 themselves, and the linear speed step of the recommended design overshoots by 72 % (139 % at
 :math:`c = 1.5`) instead of 20 % (65 %); over 50 sampled robots 7.3a stayed upright in 82 %
-instead of 94 % (README, "LQR"). Defaults: the speed
+instead of 94 % (docs/lqr.md). Defaults: the speed
 as an error (:math:`b_v = 1`: the slew-limited speed set point is followed promptly; with
 0 the recommended profile's 7.3a ends 0.16 m from its target, outside rho_x), the yaw rate
 through the integrator only (:math:`b_{\dot\theta} = 0`: the planner's yaw-rate set point

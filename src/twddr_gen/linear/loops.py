@@ -1,6 +1,6 @@
 r"""The three loop plants of paper Fig. 9, built from the linear model, and their PIDs.
 
-Notation (README, NOTATION): the controller outputs are :math:`u = \tau_L + \tau_R`
+Notation (docs/model.md, NOTATION): the controller outputs are :math:`u = \tau_L + \tau_R`
 (balance and forward motion) and :math:`\varphi = \tau_R - \tau_L` (yaw), so
 :math:`\tau_L = (u - \varphi)/2`, :math:`\tau_R = (u + \varphi)/2` and the plant input
 columns are

@@ -6,7 +6,7 @@ parameters through a LocalCluster of one worker per core: the study's own wall t
 start-up), the cost of one run in a worker, and the scheduling overhead (the wall time
 beyond the runs' own time divided over the workers); then, unless ``--no-python``, the same
 study once with every run in the Python loop (the reference), and whether its rows give the
-compiled loop's outcomes. The README's table quotes it.
+compiled loop's outcomes. docs/benchmarks.md quotes it.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ r"""Disturbances as functions of time: the random impulse trains of paper Sectio
 A disturbance is any callable ``f(t) -> value`` that accepts a NumPy array of times [s]
 (the engine samples it once per control interval, vectorized, before the run). The
 force ``F_d`` acts along the heading at the body's centre of mass, the torque ``tau_d``
-about the vertical axis on the body (the README's NOTATION).
+about the vertical axis on the body (docs/model.md, NOTATION).
 
 Random draws come from a ``numpy.random.Generator`` seeded with
 ``(seed, stream)``: the force train uses stream :data:`FORCE_STREAM`, the yaw-torque

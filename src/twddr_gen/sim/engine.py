@@ -558,8 +558,8 @@ def simulate(
 
     if lib is not None:
         # A fresh function object (model's prototype is untouched), called with ctypes
-        # arrays and no argtypes, so no argument is converted on the way in (the README's
-        # "Measured figures" give the speed).
+        # arrays and no argtypes, so no argument is converted on the way in (docs/benchmarks.md
+        # gives the speed).
         rk4: Any = lib["twddr_rk4_step_k" if motor is None else "twddr_motor_rk4_step_k"]
         rk4.argtypes = None
         rk4.restype = None
