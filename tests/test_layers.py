@@ -25,7 +25,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "twddr_gen"
 #: Layers from the bottom up: (name, module prefixes). A module's layer is that of its
 #: longest matching prefix.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("twddr_gen", "twddr_gen.schema", "twddr_gen._cli", "twddr_gen._output")),
+    ("foundation", ("twddr_gen", "twddr_gen.errors", "twddr_gen.schema", "twddr_gen._cli", "twddr_gen._output")),
     ("model", ("twddr_gen.generated", "twddr_gen.params", "twddr_gen.model", "twddr_gen.mjcf")),
     ("controllers", ("twddr_gen.controllers",)),
     ("config", ("twddr_gen.config",)),

@@ -8,7 +8,8 @@ are here, loaded on first use (PEP 562), so ``import twddr_gen`` imports nothing
 - the model as python-control systems: :func:`nonlinear_system`, :func:`linear_system`,
   :func:`motor_system`; the IMU it carries: :func:`imu_readings`;
 - the toolkit's jobs (:mod:`twddr_gen.api`): :func:`run` (one Section 7 scenario),
-  :func:`study` (a robustness study), :func:`design` (a gain design).
+  :func:`study` (a robustness study), :func:`design` (a gain design);
+- :class:`TwddrError`, the base of every error a user's input can cause (one line, the fix).
 
 Example
 -------
@@ -37,6 +38,7 @@ _EXPORTS: dict[str, str] = {
     "run": "twddr_gen.api",
     "study": "twddr_gen.api",
     "design": "twddr_gen.api",
+    "TwddrError": "twddr_gen.errors",
 }
 
 __all__ = ["__version__", *_EXPORTS]

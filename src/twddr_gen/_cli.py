@@ -11,10 +11,12 @@ import argparse
 import sys
 from typing import NoReturn
 
+from .errors import TwddrError
+
 EXIT_BAD_INPUT = 2
 
 
-class UsageError(Exception):
+class UsageError(TwddrError):
     """A command-line usage error (unknown option, missing value)."""
 
 

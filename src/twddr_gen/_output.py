@@ -27,6 +27,8 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
+from .errors import TwddrError
+
 __all__ = ["OutputError", "check_output_folder", "output_folder"]
 
 #: Prefixes of the temporary folders (hidden, beside the destination).
@@ -34,7 +36,7 @@ TMP_TAG = ".tmp-"
 OLD_TAG = ".old-"
 
 
-class OutputError(OSError, ValueError):
+class OutputError(TwddrError, OSError, ValueError):
     """The destination cannot be written as a folder; the message is one line with the fix.
 
     An :class:`OSError` (a file-system problem) and a :class:`ValueError` (bad input), as

@@ -49,10 +49,11 @@ import timeit
 from pathlib import Path
 from typing import Any, Sequence
 
+from .errors import TwddrError
 from . import model
 from ._hoststat import StealMeter
-from .config.gains import GainsError, load_gains
-from .config.profiles import ProfileError, load_profile
+from .config.gains import load_gains
+from .config.profiles import load_profile
 from .config.settings import SimSettings
 from .controllers.cascade import Cascade
 from .controllers.planner import Planner
@@ -203,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         profile = load_profile(args.profile)
         gains = load_gains(args.gains) if args.gains else profile.settings.gains
-    except (GainsError, ProfileError) as exc:
+    except TwddrError as exc:
         print(f"python -m twddr_gen.bench: error: {exc}", file=sys.stderr)
         return 2
     settings = profile.settings.replace(gains=gains)

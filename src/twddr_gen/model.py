@@ -24,6 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .errors import TwddrError
 from .params import MOTOR_NAMES, DEFAULT, Params, example_motor, motor_from_mapping, params_from_mapping
 
 __all__ = [
@@ -53,7 +54,7 @@ IMU_READINGS: tuple[str, ...] = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel
 _PACKAGE = "twddr_gen.generated"
 
 
-class ModelIntegrityError(RuntimeError):
+class ModelIntegrityError(TwddrError, RuntimeError):
     """A generated file does not match its manifest hash."""
 
 

@@ -36,7 +36,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._cli import Parser, UsageError, fail
+from .errors import TwddrError
+from ._cli import Parser, fail
 from .schema import SettingError, check, read, setting, settings_of
 
 __all__ = [
@@ -57,7 +58,7 @@ __all__ = [
 ]
 
 
-class ParamsError(ValueError):
+class ParamsError(TwddrError, ValueError):
     """A user's parameter set is invalid; the message is one line naming the key and fix."""
 
 
@@ -316,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = ap.parse_args(argv)
         p, motor, defaulted = load_robot(args.file) if args.file else (DEFAULT, None, list(PARAM_NAMES))
-    except (UsageError, ParamsError) as exc:
+    except TwddrError as exc:
         return fail(prog, str(exc))
     for name in PARAM_NAMES:
         mark = "  (Table 1 default)" if name in defaulted and args.file else ""

@@ -40,10 +40,11 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+from .errors import TwddrError
 from ._cli import Parser, UsageError, fail
 from ._output import OutputError, check_output_folder, output_folder
-from .params import DEFAULT, Motor, ParamsError, Params, load_robot
-from .config.profiles import Profile, ProfileError, load_profile, profile_robot
+from .params import DEFAULT, Motor, Params, load_robot
+from .config.profiles import Profile, load_profile, profile_robot
 from .sim.scenarios import SCENARIO_IDS
 from .simulate.runner import run_experiments
 
@@ -430,7 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_output_folder(out)
         except OutputError as exc:
             raise UsageError(f"--out {exc}") from None
-    except (UsageError, ParamsError, ProfileError) as exc:
+    except TwddrError as exc:
         return fail(PROG, str(exc))
     with output_folder(out, keep_others=True) as tmp:
         results = run_profiles(out, params, reuse=args.reuse, quiet=args.quiet, write_dir=tmp, motor=motor)

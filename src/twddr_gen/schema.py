@@ -39,6 +39,8 @@ import math
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, Iterator, Mapping
 
+from .errors import TwddrError
+
 __all__ = [
     "Spec",
     "SettingError",
@@ -56,7 +58,7 @@ __all__ = [
 _KINDS = ("float", "int", "bool", "str", "matrix")
 
 
-class SettingError(ValueError):
+class SettingError(TwddrError, ValueError):
     """An invalid setting: ``key`` is its dotted name, the message is one line.
 
     ``str(error)`` reads ``"<key> = <value> <unit> must ...; <fix>"``.

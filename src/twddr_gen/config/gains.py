@@ -44,6 +44,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..errors import TwddrError
 from ..controllers.cascade import LOOP_NAMES, LoopGains
 from ..controllers.lqr import LQR_INPUTS, LQR_STATES, LQRGains
 from ..controllers.pid import PIDGains
@@ -81,7 +82,7 @@ LQR_TABLE = "lqr"
 TABLE1_RESOURCE: tuple[str, str] = ("twddr_gen", "data/gains_table1.toml")
 
 
-class GainsError(ValueError):
+class GainsError(TwddrError, ValueError):
     """A gain file is invalid; the one-line message names ``table.key``, the value and the fix."""
 
 

@@ -38,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..errors import TwddrError
 from ..schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
 from ..controllers.lqr import LQRGains
 from .gains import gains_toml_lines, lqr_toml_lines
@@ -75,7 +76,7 @@ TUNE_KEYS: tuple[str, ...] = tuple(f.name for f, spec in settings_of(Targets) if
 META_TABLE, TUNE_TABLE, UNCERTAINTY_TABLE = "profile", "tune", "uncertainty"
 
 
-class ProfileError(ValueError):
+class ProfileError(TwddrError, ValueError):
     """A profile is invalid; the one-line message names the file, ``table.key`` and the fix."""
 
 

@@ -42,6 +42,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..errors import TwddrError
 from ..params import PARAM_NAMES, Params, ParamsError, params_from_mapping
 from ..schema import SettingError, check, read, setting, toml_value
 
@@ -65,7 +66,7 @@ _INERTIAS = ("I_x", "I_y", "I_z")
 MAX_REDRAWS = 100
 
 
-class UncertaintyError(ValueError):
+class UncertaintyError(TwddrError, ValueError):
     """An uncertainty entry is invalid; one line naming the entry and the fix."""
 
 

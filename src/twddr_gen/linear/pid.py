@@ -53,6 +53,7 @@ from typing import NamedTuple
 import control
 import numpy as np
 
+from ..errors import TwddrError
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S, PIDGains
 
 __all__ = [
@@ -72,7 +73,7 @@ __all__ = [
 DERIVATIVE_ON: tuple[str, ...] = ("measurement", "error")
 
 
-class LoopPlantError(ValueError):
+class LoopPlantError(TwddrError, ValueError):
     """A loop or its PID has no usable linear model (uncontrollable plant, improper PID).
 
     Defined here, at the bottom of the layer, so that :mod:`.pid` and :mod:`.loops` raise

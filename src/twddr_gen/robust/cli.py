@@ -29,13 +29,14 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from ..errors import TwddrError
 from .._cli import Parser, UsageError, fail
-from .._output import OutputError, check_output_folder
-from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profile_robot
+from .._output import check_output_folder
+from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..config.settings import CONTROLLERS
 from ..schema import SettingError
-from ..config.uncertainty import UncertaintyError, choose_uncertainty
-from ..params import DEFAULT, ParamsError, load_robot
+from ..config.uncertainty import choose_uncertainty
+from ..params import DEFAULT, load_robot
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
 from ..linear.estimation import kalman_for
 from ..sim.scenarios import SCENARIO_IDS
@@ -122,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         kalman = kalman_for(settings, nominal, motor)  # the firmware's filter, on the nominal robot
         runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
         plan_s = time.perf_counter() - t_plan
-    except (UsageError, OutputError, ProfileError, ParamsError, UncertaintyError) as exc:
+    except TwddrError as exc:  # the toolkit's every user-facing error (twddr_gen.errors)
         return fail(PROG, str(exc))
 
     last = [0.0]

@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 
 from distributed import Client, LocalCluster, as_completed
 
+from ..errors import TwddrError
 from .. import model
 from ..config.settings import SimSettings
 from ..sim import cloop
@@ -35,7 +36,7 @@ __all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "exe
 CONNECT_TIMEOUT_S = 5.0
 
 
-class SchedulerError(OSError):
+class SchedulerError(TwddrError, OSError):
     """The scheduler at ``--scheduler`` did not answer; the message says what to do."""
 
 

@@ -37,10 +37,11 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from ..errors import TwddrError
 from .._cli import Parser, UsageError, fail
 from .._output import OutputError, check_output_folder, output_folder
-from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profile_robot
-from ..params import DEFAULT, ParamsError, load_robot
+from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
+from ..params import DEFAULT, load_robot
 from ..sim.roa import DEFAULT_GRID, RegionOfAttraction, check_grid, initial_pitch_command, region_of_attraction
 
 __all__ = ["PROG", "JSON_NAME", "PNG_NAME", "DEFAULT_OUT", "plot_roa", "write_roa", "roa_main"]
@@ -202,7 +203,7 @@ def roa_main(argv: Sequence[str] | None = None) -> int:
         profile = load_profile(args.profile)
         robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
         params, motor, defaulted = load_robot(robot) if robot else (DEFAULT, None, [])
-    except (ParamsError, ProfileError) as exc:
+    except TwddrError as exc:
         return fail(PROG, str(exc))
     if motor is not None:
         return fail(PROG, f"{robot} has a [motor] table, and the region of attraction is computed for torque-driven "

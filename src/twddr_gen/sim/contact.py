@@ -83,6 +83,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import TwddrError
 from .. import mjcf, model
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
@@ -128,7 +129,7 @@ _IX, _IY, _ITH, _IAL, _IV, _IW, _IAD = (model.STATES.index(k) for k in
                                         ("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot"))
 
 
-class MujocoMissingError(RuntimeError):
+class MujocoMissingError(TwddrError, RuntimeError):
     """The MuJoCo plant was asked for and the ``mujoco`` package is not installed."""
 
 

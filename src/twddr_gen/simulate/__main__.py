@@ -32,15 +32,16 @@ import math
 import sys
 from typing import Sequence
 
+from ..errors import TwddrError
 from .. import model
 from .._cli import Parser, UsageError, fail
 from .._output import OutputError, check_output_folder
-from ..config.gains import TABLE1, GainsError, load_gain_file
+from ..config.gains import TABLE1, load_gain_file
 from ..config.settings import CONTROLLERS
-from ..config.profiles import DEFAULT_PROFILE, ProfileError, load_profile, profile_robot
+from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..schema import SettingError
 from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
-from ..params import DEFAULT, ParamsError, load_robot
+from ..params import DEFAULT, load_robot
 from .runner import expand_scenarios, run_experiments
 
 PROG = "python -m twddr_gen.simulate"
@@ -107,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         gains, lqr = (load_gain_file(args.gains) if args.gains else (None, None))
         gains = gains or profile.settings.gains
         lqr = lqr or profile.settings.lqr
-    except (ProfileError, ParamsError, GainsError) as exc:
+    except TwddrError as exc:
         return fail(PROG, str(exc))
     base = profile.settings
     try:

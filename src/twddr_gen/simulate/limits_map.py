@@ -34,15 +34,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, NullLocator
 
+from ..errors import TwddrError
 from .._cli import Parser, UsageError, fail
 from .._output import OutputError, check_output_folder, output_folder
-from ..config.gains import GainsError, load_gains
-from ..config.profiles import ProfileError, load_profile
+from ..config.gains import load_gains
+from ..config.profiles import load_profile
 from ..config.settings import SimSettings
 from ..schema import SettingError
 from ..config.targets import Targets
 from ..linear.design import design_gains
-from ..params import DEFAULT, ParamsError, load_params
+from ..params import DEFAULT, load_params
 from ..sim.bisection import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, Bisection, bisect_threshold
 from ..sim.impulse import (
     CRITERIA,
@@ -318,7 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         params, defaulted = load_params(args.params) if args.params else (DEFAULT, [])
         profile = load_profile(args.profile) if args.profile else None
         gains = load_gains(args.gains) if args.gains else (profile.settings.gains if profile else None)
-    except (ParamsError, GainsError, ProfileError) as exc:
+    except TwddrError as exc:
         return fail(PROG, str(exc))
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     if defaulted:

@@ -68,14 +68,15 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..errors import TwddrError
 from .._cli import Parser, UsageError, fail
-from ..config.gains import TABLE1, GainsError, load_gains
+from ..config.gains import TABLE1, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
 from ..config.uncertainty import UncertaintyError, choose_uncertainty
 from ..linear.design import check_models
 from ..linear.loops import LoopPlantError
-from ..params import DEFAULT, Motor, Params, ParamsError, load_robot
+from ..params import DEFAULT, Motor, Params, load_robot
 from . import robust_models, run_tune, write_outputs
 from .lqr_tune import run_lqr_tune, write_lqr_outputs
 from .input_loop_report import input_loop_section
@@ -87,7 +88,7 @@ EXIT_TARGETS_NOT_MET = 3
 PROG = "python -m twddr_gen.tune"
 
 
-class _BadInput(Exception):
+class _BadInput(TwddrError):
     pass
 
 
@@ -221,7 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     if g.kd != 0.0 and g.derivative_filter_s <= 0.0:
                         raise _BadInput(f"{args.gains}: {name}.derivative_filter_s = 0 with kd = {g.kd:g}: "
                                         "the tuner needs a filtered derivative; give derivative_filter_s > 0")
-        except (ParamsError, GainsError, ProfileError) as exc:
+        except TwddrError as exc:
             raise _BadInput(str(exc)) from None
         out = Path(args.out)
         if out.exists() and not out.is_dir():
