@@ -1,7 +1,7 @@
 """Generalized forces, paper eq. (34)-(39), from the virtual power of each force.
 
 ``Q_i = d P / d q_i'`` where ``P`` is the power of the non-conservative forces and
-inputs (CONVENTIONS.md, "Forces"):
+inputs (docs/conventions.md, "Forces"):
 
 - motor torque ``tau`` on each wheel about y_C, reaction ``-tau`` on the body: power
   ``tau (omega_wheel - omega_body) . y_C = tau (gamma' - alpha')``;

@@ -1,4 +1,4 @@
-"""The IMU on the body axis, derived from the kinematics (CONVENTIONS.md, "Sensors").
+"""The IMU on the body axis, derived from the kinematics (docs/conventions.md, "Sensors").
 
 An IMU at height ``h`` above the axle on the body's z axis, its axes those of the body
 frame B (x_B forward, y_B along the axle to the left, z_B along the body from the axle

@@ -1,6 +1,6 @@
 """Kinematics from the paper's geometry: eq. (1)-(16) and (22)-(27).
 
-Frames (CONVENTIONS.md): G global, z up; C chassis, origin at the axle midpoint, x_C along
+Frames (docs/conventions.md): G global, z up; C chassis, origin at the axle midpoint, x_C along
 the heading, y_C to the left; B body, C rotated by ``alpha`` about y_C; W_L, W_R the
 wheels, C rotated by ``gamma_L``, ``gamma_R`` about y_C. Heights are measured from the
 axle.

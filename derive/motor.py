@@ -1,4 +1,4 @@
-"""A geared DC motor per wheel, driven by a voltage: the motor-driven model (CONVENTIONS.md, "Motors").
+"""A geared DC motor per wheel, driven by a voltage: the motor-driven model (docs/conventions.md, "Motors").
 
 What it models, per wheel: a permanent-magnet brushed DC motor whose stator is fixed to
 the body and whose rotor drives the wheel through a gearbox of ratio ``n_g`` (rotor turns
@@ -17,7 +17,7 @@ at ``-R_a / L_a`` for nothing the controller can see.
 
 Into the Lagrangian of :mod:`derive.energy`, per wheel:
 
-- the rotor's kinetic energy about its own axis, exactly (CONVENTIONS.md): its absolute
+- the rotor's kinetic energy about its own axis, exactly (docs/conventions.md): its absolute
   spin rate is the body's rate about the axle plus ``n_g`` times the wheel's rate relative
   to the body, ``alpha' + n_g (gamma' - alpha')`` in the planar model, so
   ``T_m = J_m (alpha' + n_g (gamma' - alpha'))^2 / 2``. The rotor's mass and transverse
@@ -75,7 +75,7 @@ def rotor_spin_rates(R_body, R_wheels, axle, simp):
 
 
 def rotor_energy_of(R_body, R_wheels, axle, simp):
-    """``sum J_m spin^2 / 2`` over both rotors (CONVENTIONS.md), for any geometry."""
+    """``sum J_m spin^2 / 2`` over both rotors (docs/conventions.md), for any geometry."""
     w_body, rel = relative_rates(R_body, R_wheels, axle, simp)
     return _rotor_energy(w_body, rel, axle)
 

@@ -6,7 +6,7 @@ NOTATION (see the README):
   the paper's eq. (32) (which prints the wheel *rates* by mistake), functions of time
   ``t``. So ``Q``, the Euler-Lagrange equations and the columns of ``a_{j,i}`` are
   numbered as the paper numbers them: (36)/(46) pitch, (37)/(47) yaw. The runtime state
-  vector :data:`STATE` keeps its own order, yaw before pitch (CONVENTIONS.md).
+  vector :data:`STATE` keeps its own order, yaw before pitch (docs/conventions.md).
 - ``qd``: their time derivatives; ``qdd``: second derivatives.
 - ``s = (v, theta_dot, alpha_dot)``: the independent speeds (forward speed along the
   heading, yaw rate, pitch rate). SymPy's mechanics calls them ``u``; here ``u`` is

@@ -104,3 +104,12 @@ def test_design_designs_on_the_profiles_robot_targets_and_uncertainty(monkeypatc
     assert seen["kw"]["motor"] is None
     twddr_gen.design("realistic")
     assert seen["kw"]["motor"] is not None and seen["kw"]["models"] == [] and not seen["args"][1].robust
+
+
+def test_load_params_takes_a_mapping_as_a_file():
+    """load_params of a mapping checks it as a file's keys: the rest defaulted, a bad value one line."""
+    p, defaulted = twddr_gen.load_params({"m": 3.0, "L": 0.35})
+    assert (p.m, p.L) == (3.0, 0.35) and "m" not in defaulted and "r" in defaulted
+    with pytest.raises(twddr_gen.TwddrError) as err:
+        twddr_gen.load_params({"m": -1.0})
+    assert "m" in str(err.value) and "\n" not in str(err.value)

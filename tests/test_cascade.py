@@ -2,7 +2,7 @@
 
 Layers: the PID against closed forms from known states (not a re-implementation of
 its update) and ``PID.track`` reproducing PID's own saturation exactly; the loop signs
-and the mixing of CONVENTIONS.md on single samples; loops switched off; the torque limit
+and the mixing of docs/conventions.md on single samples; loops switched off; the torque limit
 (balance before yaw) against its definition on sampled demands; the closed loop's
 steady state against the physics of viscous friction; argument validation.
 """
@@ -198,7 +198,7 @@ def test_torque_limit_keeps_balance_before_yaw():
 def test_closed_loop_steady_state_is_the_friction_torque():
     """Recommended gains on the nonlinear model, v_ref = 0.5 m/s and theta_dot_ref = 0.2
     rad/s held for 30 s: the integrators remove the speed and yaw-rate errors, and the
-    torques settle at what viscous friction alone takes at that motion (CONVENTIONS.md:
+    torques settle at what viscous friction alone takes at that motion (docs/conventions.md:
     -c (gamma' - alpha') per wheel, rolling r gamma' = v -+ (d/2) theta'):
     u = 2 c v / r = 20 N m, phi = c d theta' / r = 0.6 N m, upright (alpha = 0: the motor
     torque and its friction cancel on the body). 1e-6 relative: the loop's slowest pole

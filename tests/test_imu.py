@@ -3,7 +3,7 @@
 Each check is independent of the symbolic derivation: gravity at rest, the centripetal
 acceleration of a steady turn, and a finite-difference check along an integrated run
 (scipy's solve_ivp on the generated right-hand side; the IMU point's position and the body
-rotation written here from CONVENTIONS.md, differentiated numerically).
+rotation written here from docs/conventions.md, differentiated numerically).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def test_batch_equals_rows_and_bad_shapes_are_refused():
 
 
 def _rotation(theta, alpha):
-    """R = Rz(theta) Ry(alpha) (CONVENTIONS.md), one 3x3 matrix per sample."""
+    """R = Rz(theta) Ry(alpha) (docs/conventions.md), one 3x3 matrix per sample."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     Rz = np.array([[ct, -st, 0 * ct], [st, ct, 0 * ct], [0 * ct, 0 * ct, 1 + 0 * ct]]).transpose(2, 0, 1)
     Ry = np.array([[ca, 0 * ca, sa], [0 * ca, 1 + 0 * ca, 0 * ca], [-sa, 0 * ca, ca]]).transpose(2, 0, 1)

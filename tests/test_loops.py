@@ -1,4 +1,4 @@
-"""Loop plants of paper Fig. 9 (twddr_gen.loops): signs from the model, structure, PID blocks."""
+"""Loop plants of paper Fig. 9 (twddr_gen.linear.loops): signs from the model, structure, PID blocks."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def _cl_poles(loop: loops.Loop, gains: PIDGains, sign: float) -> np.ndarray:
 
 
 def test_command_columns_are_half_sum_and_half_difference():
-    # exact: u = tau_L + tau_R, phi = tau_R - tau_L (CONVENTIONS.md)
+    # exact: u = tau_L + tau_R, phi = tau_R - tau_L (docs/conventions.md)
     A, B = model.linear_matrices()
     A2, Bc = loops.command_matrices()
     assert np.array_equal(A, A2)

@@ -1,4 +1,4 @@
-"""The motor-driven model (derive/motor.py, CONVENTIONS.md "Motors"): physics and cross-checks.
+"""The motor-driven model (derive/motor.py, docs/conventions.md "Motors"): physics and cross-checks.
 
 Every test uses the motor law as the conventions state it, written here once
 (:func:`motor_law_torque`), and checks the generated model against the torque model, energy,
@@ -22,7 +22,7 @@ MOTOR = example_motor()
 
 
 def motor_law_torque(state, volts, params, motor):
-    """``n_g K_t (V - K_b n_g (gamma' - alpha')) / R_a`` per wheel (CONVENTIONS.md), the wheel
+    """``n_g K_t (V - K_b n_g (gamma' - alpha')) / R_a`` per wheel (docs/conventions.md), the wheel
     rates from the model's inverse kinematics."""
     rates = model.wheel_rates(state[..., 4], state[..., 5], params)
     rel = rates - state[..., 6:7]
@@ -184,7 +184,7 @@ def test_linearization_is_the_jacobian_of_the_motor_rhs():
 
 
 def test_motor_system_labels_outputs_and_linear_system():
-    """The public functions: labels as CONVENTIONS.md fixes them; currents and wheel torques logged
+    """The public functions: labels as docs/conventions.md fixes them; currents and wheel torques logged
     as outputs; the linear system's outputs equal the nonlinear ones to first order (exactly: the
     outputs are linear in state and voltages; rtol 1e-12)."""
     sys_ = model.motor_system()

@@ -26,7 +26,7 @@ def driver_of(motor):
 
 
 def law(motor, volts, w):
-    """The motor law of CONVENTIONS.md: wheel torque n_g K_t (V - K_b n_g w) / R_a."""
+    """The motor law of docs/conventions.md: wheel torque n_g K_t (V - K_b n_g w) / R_a."""
     return motor.n_g * motor.K_t * (volts - motor.K_b * motor.n_g * w) / motor.R_a
 
 

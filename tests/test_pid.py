@@ -1,4 +1,4 @@
-"""Tests of the discrete PID of paper eq. (68), src/twddr_gen/pid.py.
+"""Tests of the discrete PID of paper eq. (68), src/twddr_gen/controllers/pid.py.
 
 Layers: the continuous transfer functions against their formulas (exact at
 rtol=1e-12); the discrete controller's closed loop against the continuous 2-DOF loop

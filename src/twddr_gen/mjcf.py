@@ -1,6 +1,6 @@
 r"""The robot as a MuJoCo model: MJCF text written from a parameter set (no MuJoCo needed).
 
-:func:`mjcf_xml` writes the same robot the derived model describes (CONVENTIONS.md:
+:func:`mjcf_xml` writes the same robot the derived model describes (docs/conventions.md:
 frames, inertias, forces) as an MJCF document for MuJoCo, where the wheels touch the
 ground through contacts with friction instead of the rolling constraints, and the body
 is free in all six degrees of freedom (it can roll, lift a wheel, skid and fall over).
@@ -23,7 +23,7 @@ The model
   the body, exactly the viscous friction of ``derive/forces.py`` (eq. 36-39).
 - actuators ``tau_L``, ``tau_R``: ``motor`` on each hinge, gear 1, control range
   unlimited (the controller applies its own torque limit). A hinge force acts on the
-  wheel and, reversed, on the body: the motor of CONVENTIONS.md.
+  wheel and, reversed, on the body: the motor of docs/conventions.md.
 - the disturbances ``F_d`` and ``tau_d`` are not part of the model: the plant applies
   them each control period through ``xfrc_applied`` on ``body`` (world frame, at the
   body's centre of mass), as the derived model does.
@@ -36,7 +36,7 @@ With DC motors (``motor=``, a robot file's ``[motor]`` table)
 - actuators ``V_L``, ``V_R``: ``general`` on each hinge, control the armature voltage
   (``ctrlrange`` ``+-V_max``), gain ``n_g K_t / R_a`` and an affine bias
   ``-n_g^2 K_t K_b / R_a`` times the hinge velocity, so the hinge torque is the motor law
-  ``n_g K_t (V - K_b n_g (gamma' - alpha')) / R_a`` of CONVENTIONS.md "Motors" at the
+  ``n_g K_t (V - K_b n_g (gamma' - alpha')) / R_a`` of docs/conventions.md "Motors" at the
   current relative wheel rate in every MuJoCo step (``implicitfast`` takes the back-EMF's
   velocity derivative implicitly, as it does the damping). The plant holds ``V`` over the
   control period; the back-EMF acts within it, as in the derived model.
@@ -61,7 +61,7 @@ hinge, hinge (each wheel)     J + n_g^2 J_m        0                 -
 
 The coupling is what matters: accelerating a rotor relative to the body pushes the body
 back by ``n_g J_m w'`` more than MuJoCo says. Measured on 7.1 with the example robot's 16:1
-design (README "DC motors", velocity loop closed), all on the rolling model: the exact rotor
+design (docs/motors.md, velocity loop closed), all on the rolling model: the exact rotor
 against the armature approximation (the derived model of the robot whose kinetic energy is
 the armature's: rotor ``n_g J_m / (n_g - 1)``, wheel ``J - n_g^2 J_m / (n_g - 1)``, body
 ``I_y + n_g J_m``; ``tests/test_mujoco.py``) differ by at most 0.47 % of the pitch's range
@@ -192,7 +192,7 @@ def mjcf_xml(params: Params | None = None, *, mu: float = 1.0, comment_lines: Se
         voltage and whose force is the motor law. None (the default): torque actuators
         ``tau_L``, ``tau_R``, and the text does not depend on this argument at all.
     imu_height_m : float, optional
-        Add the sensors (CONVENTIONS.md, "Sensors"): a site ``imu`` on the body axis at
+        Add the sensors (docs/conventions.md, "Sensors"): a site ``imu`` on the body axis at
         this height above the axle, its axes the body's, with a ``gyro`` and an
         ``accelerometer`` (MuJoCo's: the site's angular velocity and its linear
         acceleration minus gravity, in the site frame), and ``jointpos`` sensors of the two

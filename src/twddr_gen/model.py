@@ -7,7 +7,7 @@ half-regenerated) is refused with a message naming it and ``make derive``.
 
 Public contract (docs/python-and-c.md): :func:`nonlinear_system` and :func:`linear_system`
 with state labels ``x, y, theta, alpha, v, theta_dot, alpha_dot`` and input labels
-``tau_L, tau_R, F_d, tau_d``; the motor-driven robot (CONVENTIONS.md, "Motors"):
+``tau_L, tau_R, F_d, tau_d``; the motor-driven robot (docs/conventions.md, "Motors"):
 :func:`motor_system` and :func:`motor_linear_system`, same states, inputs ``V_L, V_R, F_d, tau_d``.
 """
 
@@ -170,7 +170,7 @@ def imu_readings(state: Any, state_dot: Any, params: Params | None = None,
     """Noiseless readings of an IMU on the body axis at ``imu_height_m`` above the axle.
 
     ``(gyro_x, gyro_y, gyro_z, accel_x, accel_y, accel_z)`` [rad/s, m/s^2]
-    (:data:`IMU_READINGS`), its axes those of the body frame B (CONVENTIONS.md,
+    (:data:`IMU_READINGS`), its axes those of the body frame B (docs/conventions.md,
     "Sensors"): the gyro reads the body's angular velocity in B,
     ``(-theta' sin(alpha), alpha', theta' cos(alpha))`` (paper eq. 25); the accelerometer
     the specific force ``R^T (a_IMU + (0, 0, g))``, ``R = Rz(theta) Ry(alpha)``, which at
@@ -330,7 +330,7 @@ def motor_linear_matrices(params: Params | None = None, motor: MotorLike | None 
 
 
 def motor_system(params: Params | None = None, motor: MotorLike | None = None):
-    """The motor-driven robot as a ``control.NonlinearIOSystem`` (CONVENTIONS.md, "Motors").
+    """The motor-driven robot as a ``control.NonlinearIOSystem`` (docs/conventions.md, "Motors").
 
     States :data:`STATES`, inputs :data:`MOTOR_INPUTS` (``V_L, V_R, F_d, tau_d``); outputs
     the states, then :data:`MOTOR_OUTPUTS`: the armature currents ``i_L, i_R`` [A] and the

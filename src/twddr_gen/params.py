@@ -124,7 +124,7 @@ DEFAULT = Params()
 
 @dataclass(frozen=True)
 class Motor:
-    """A geared DC motor per wheel, driven by a voltage (CONVENTIONS.md, "Motors"); SI units.
+    """A geared DC motor per wheel, driven by a voltage (docs/conventions.md, "Motors"); SI units.
 
     The motor vector of the generated code (``motor`` argument)::
 
@@ -220,8 +220,9 @@ def params_from_mapping(data: Mapping[str, Any], source: str = "parameters") -> 
     return p, [k for k in PARAM_NAMES if k not in data]
 
 
-def load_params(path: str | Path) -> tuple[Params, list[str]]:
-    """Load a TOML parameter file: top-level keys named as in :data:`PARAM_NAMES`.
+def load_params(path: str | Path | Mapping[str, Any]) -> tuple[Params, list[str]]:
+    """Load a TOML parameter file: top-level keys named as in :data:`PARAM_NAMES`; or take a
+    mapping of the same keys (``{"m": 3.0}``), checked the same way.
 
     A ``[params]`` table is accepted too, so that a profile-style file works. A ``[motor]``
     table (a motor-driven robot) is validated here and returned by :func:`load_robot`.
@@ -237,6 +238,9 @@ def load_params(path: str | Path) -> tuple[Params, list[str]]:
     ParamsError
         The file is missing or unreadable, is not TOML, or holds an invalid value.
     """
+    if isinstance(path, Mapping):
+        params, _motor, defaulted = _robot_from_data(dict(path), "the given parameters")
+        return params, defaulted
     path = Path(path)
     data = _read_toml(path)
     params, _motor, defaulted = _robot_from_data(data, str(path))

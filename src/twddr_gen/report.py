@@ -103,7 +103,7 @@ def run_profiles(out_dir: str | Path, params: Params | None = None, reuse: bool 
     for name in PROFILES:
         prof = load_profile(name)
         results[name] = (prof, run_or_read(name, prof, f"profile {name}", f"profile {name}", name))
-    # the recommended profile once more, with its LQR in place of the cascade (issue 13)
+    # the recommended profile once more, with its LQR in place of the cascade
     prof = load_profile("recommended").replace_settings(controller="lqr")
     results[LQR_RUN] = (prof, run_or_read(LQR_RUN, prof, "profile recommended with its LQR",
                                           "profile recommended's [lqr] (the LQR)", "recommended (LQR)"))
@@ -392,7 +392,7 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
 
 def _lqr_section(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]], studies: dict[str, dict[str, Any]],
                  order: list[str]) -> list[str]:
-    """The ``recommended`` profile with its PID cascade and with its LQR, side by side (issue 13)."""
+    """The ``recommended`` profile with its PID cascade and with its LQR, side by side."""
     if LQR_RUN not in results:
         return []
     pid, lqr = results["recommended"][1], results[LQR_RUN][1]

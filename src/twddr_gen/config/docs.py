@@ -30,7 +30,7 @@ def configuration_markdown() -> str:
         "",
         *markdown_table(Params),
         "",
-        "A motor-driven robot adds a `[motor]` table (all six keys, no defaults; CONVENTIONS.md,",
+        "A motor-driven robot adds a `[motor]` table (all six keys, no defaults; docs/conventions.md,",
         "\"Motors\"; the package ships an example, `twddr_gen/data/robots/motor_example.toml`):",
         "",
         *markdown_table(Motor, "motor"),

@@ -31,7 +31,7 @@ sample time, and a finite high-frequency gain :math:`K_D/T_f`.
 :func:`load_gains` is what ``python -m twddr_gen.simulate --gains F`` reads and what
 ``python -m twddr_gen.tune`` writes (:func:`write_gains`).
 
-The LQR (issue 13) has a table of its own, ``[lqr]`` (:class:`twddr_gen.controllers.lqr.LQRGains`:
+The LQR has a table of its own, ``[lqr]`` (:class:`twddr_gen.controllers.lqr.LQRGains`:
 ``inputs``, ``sample_time_s``, the set-point weights, ``K`` row by row, and ``[lqr.limits]``, the
 Bryson limits it was designed from), which ``python -m twddr_gen.tune --method lqr`` writes
 (:func:`write_lqr_gains`) and :func:`load_gain_file` reads beside or instead of the PID tables.

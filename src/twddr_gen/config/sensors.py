@@ -46,7 +46,7 @@ G0 = 9.80665
 
 @dataclass(frozen=True)
 class ImuSettings:
-    """One IMU: gyro and accelerometer on the body axis (CONVENTIONS.md, "Sensors")."""
+    """One IMU: gyro and accelerometer on the body axis (docs/conventions.md, "Sensors")."""
 
     height_m: float = setting(0.1, "m", "height of the IMU on the body axis above the axle", ge=0)
     rate_hz: float = setting(1000.0, "Hz", "output rate of both sensors", gt=0)

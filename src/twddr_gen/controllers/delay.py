@@ -1,4 +1,4 @@
-"""The computation delay of a sampled controller (issue 12): outputs act ``n`` samples late.
+"""The computation delay of a sampled controller: outputs act ``n`` samples late.
 
 A controller samples its inputs at ``t_k`` and needs time to compute; firmware that writes
 its outputs at the next timer tick makes them act at ``t_k + n T_s``. :class:`CommandDelay`

@@ -1,10 +1,10 @@
-r"""State estimators a robot's firmware runs (issue 12): plain floats per sample, no allocation.
+r"""State estimators a robot's firmware runs: plain floats per sample, no allocation.
 
 Complementary filter for pitch
 ------------------------------
 The gyro's pitch rate integrates to an angle that drifts with the gyro bias; the
 accelerometer's tilt ``atan2(-a_x, a_z)`` (at rest ``a = (-g sin(alpha), 0, g cos(alpha))``,
-CONVENTIONS.md) has no drift but carries the robot's own acceleration and the sensor's
+docs/conventions.md) has no drift but carries the robot's own acceleration and the sensor's
 noise. With time constant :math:`\tau` and sample time :math:`T_s`,
 
 .. math::

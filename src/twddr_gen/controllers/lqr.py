@@ -1,4 +1,4 @@
-r"""Discrete LQR state feedback with integral action: what a firmware runs beside the cascade (issue 13).
+r"""Discrete LQR state feedback with integral action: what a firmware runs beside the cascade.
 
 The gain :math:`K` is designed elsewhere (:mod:`twddr_gen.linear.lqr`, ``python -m twddr_gen.tune
 --method lqr``: ``control.dlqr`` on the zero-order-hold discretization of the derived linear

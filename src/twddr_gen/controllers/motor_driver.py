@@ -2,8 +2,8 @@ r"""Torque demands to armature voltages: the DC-motor law inverted with the meas
 
 What a firmware runs between the cascade and a motor driver (H-bridge, PWM duty
 :math:`V / V_{max}`). Per wheel, with :math:`\omega = \dot\gamma - \dot\alpha` the wheel's
-rate relative to the body (what a wheel encoder measures, CONVENTIONS.md "Sensors") and the
-motor law of CONVENTIONS.md, "Motors" (armature inductance neglected),
+rate relative to the body (what a wheel encoder measures, docs/conventions.md "Sensors") and the
+motor law of docs/conventions.md, "Motors" (armature inductance neglected),
 
 .. math::
 

@@ -590,23 +590,23 @@ class Planner:
 
         .. math::
 
-            e_	heta = 	heta_{des} - 	heta - 2\pi\,\operatorname{round}\!\left(
-                rac{	heta_{des} - 	heta}{2\pi}
-ight) \in [-\pi, \pi],
+            e_\theta = \theta_{des} - \theta - 2\pi\,\operatorname{round}\!\left(
+                \frac{\theta_{des} - \theta}{2\pi}
+            \right) \in [-\pi, \pi],
 
         the misalignment between the heading and the direction of the field. The two
-        angles themselves stay continuous: :math:`	heta` is the integrated yaw, and
-        :math:`	heta_{des}` is wound up by eq. (65)-(67) (:func:`wind_up`), so the logged
+        angles themselves stay continuous: :math:`\theta` is the integrated yaw, and
+        :math:`\theta_{des}` is wound up by eq. (65)-(67) (:func:`wind_up`), so the logged
         set point never jumps at :math:`\pm\pi`. What a user expects from a pursuit is
         that the robot turns towards the target by the smaller angle: when the target
         has circled the robot once more than the robot has turned,
-        :math:`	heta_{des} - 	heta = 2\pi + 0.01`, the heading is 0.01 rad off, so the
+        :math:`\theta_{des} - \theta = 2\pi + 0.01`, the heading is 0.01 rad off, so the
         robot should drive on at nearly full speed with a small correction, not stop
         and turn a whole circle back. Feeding the unwrapped difference to the angular
         field (as a literal reading of the paper's wind-up would) asks for that extra
         turn, and feeding it to one limit but not the other made the slowdown say "full
         speed" while the yaw-rate set point said "spin". Exactly at
-        :math:`|e_	heta| = \pi` the direction of the turn is a tie; ``math.remainder``
+        :math:`|e_\theta| = \pi` the direction of the turn is a tie; ``math.remainder``
         breaks it (to :math:`+\pi` or :math:`-\pi`), and once the robot turns either way the
         error moves away from the tie, so the choice does not chatter.
         """

@@ -165,7 +165,7 @@ def analyse_loop(loop: Loop, gains: PIDGains, label: str = "", sample_time_s: fl
     Parameters
     ----------
     loop : Loop
-        From :mod:`twddr_gen.loops`.
+        From :mod:`twddr_gen.linear.loops`.
     gains : PIDGains
         Positive gains; the loop's sign is applied by ``loop``.
     label : str

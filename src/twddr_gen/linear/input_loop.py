@@ -1,4 +1,4 @@
-r"""The sampled loop at the plant input, with the computation delay and the estimator (issue 12 item 5).
+r"""The sampled loop at the plant input, with the computation delay and the estimator.
 
 The tuner's own margins are those of each PID loop on the continuous plant, with the
 zero-order hold as a half-sample delay (:mod:`.analysis`). What a robot flashes is more: the

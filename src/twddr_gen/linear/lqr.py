@@ -1,4 +1,4 @@
-r"""Discrete LQR with integral action on the derived linear model, and its loop analysis (issue 13).
+r"""Discrete LQR with integral action on the derived linear model, and its loop analysis.
 
 Design model
 ------------

@@ -52,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     overhead = best - busy[i] / res.workers
     print(f"{args.runs} runs of 7.1 (recommended profile, nominal robot) on {res.workers} workers "
           f"({res.chunks} chunks): study wall {best:.2f} s best, {statistics.median(walls):.2f} s median of "
-          f"{len(walls)} (targets: 10 s, issue 9; 2 s, issue 14)")
+          f"{len(walls)} (targets: 10 s, and the stricter 2 s)")
     print(f"one run in a worker: {1e3 * busy[i] / len(res.rows):.1f} ms (in this process alone: "
           f"{1e3 * per_run:.1f} ms); planning {1e3 * plan_s:.0f} ms; wall beyond the runs' own time per "
           f"worker: {overhead:.2f} s ({1e3 * overhead / res.chunks:.1f} ms per chunk)")

@@ -93,7 +93,7 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
         Robot parameters; Table 1 by default.
     targets : Targets, optional
     baseline : LoopGains, optional
-        Gains to analyse first and to start the design from; :data:`twddr_gen.gains.TABLE1`.
+        Gains to analyse first and to start the design from; :data:`twddr_gen.config.gains.TABLE1`.
     baseline_label : str
         Their name in the report.
     params_source, defaulted
@@ -119,7 +119,7 @@ def run_tune(params: Params | None = None, targets: Targets | None = None, basel
 
     Raises
     ------
-    twddr_gen.loops.LoopPlantError
+    twddr_gen.linear.pid.LoopPlantError
         A loop plant is uncontrollable (or a PID improper).
     """
 

@@ -441,10 +441,10 @@ def render_report(result: TuneResult, figures: dict[str, dict[str, str]],
     for sec in extra_sections:
         lines += [f"## {sec.title}", "", sec.body.rstrip(), ""]
     lines += ["## Conventions and method", "",
-              f"- Loop signs (`twddr_gen.loops`): u = {PITCH_SIGN:+g} PID_alpha(alpha_ref - alpha), "
+              f"- Loop signs (`twddr_gen.controllers.cascade`): u = {PITCH_SIGN:+g} PID_alpha(alpha_ref - alpha), "
               f"alpha_ref = {VELOCITY_SIGN:+g} PID_v(v_ref - v), phi = {YAW_RATE_SIGN:+g} "
               "PID_yaw(theta_dot_ref - theta_dot); tau_L = (u - phi)/2, tau_R = (u + phi)/2. Gains are positive.",
-              "- PID (paper eq. 68 with a filter): C(s) = Kp + Ki/s + Kd s/(T_f s + 1); as `twddr_gen.pid.PID` "
+              "- PID (paper eq. 68 with a filter): C(s) = Kp + Ki/s + Kd s/(T_f s + 1); as `twddr_gen.controllers.pid.PID` "
               "runs it, the derivative acts on the measurement, so the set point sees b Kp + Ki/s.",
               "- Velocity plant v/alpha_ref includes the pitch loop closed by the same gain set's pitch gains.",
               "- The pitch plant alpha/u has a zero at s = 0 that cancels the PID integrator; the cancelled "
