@@ -66,12 +66,15 @@ def test_run_takes_a_controller_a_seed_and_a_robot(tmp_path):
     assert lqr.metrics != twddr_gen.run("7.1", "recommended").metrics
     from twddr_gen.params import DEFAULT
     assert not twddr_gen.run("7.1", "recommended", params=DEFAULT.replace(m=DEFAULT.m * 1.2)).fell
-    for bad, exc, text in ((dict(scenario_id="7.9"), KeyError, "unknown scenario"),
-                           (dict(scenario_id="7.1", seed=-1), ValueError, "seed"),
+    for bad, exc, text in ((dict(scenario_id="7.9"), api.ApiError, "unknown scenario"),
+                           (dict(scenario_id="7.1", seed=-1), api.ApiError, "seed"),
+                           (dict(scenario_id="7.1", plant="lego"), api.ApiError, "unknown plant"),
+                           (dict(scenario_id="7.1", controller="mpc"), twddr_gen.TwddrError, "controller"),
                            (dict(scenario_id="7.1", profile="no-such-profile"), ProfileError, "no-such-profile")):
         with pytest.raises(exc) as err:
             twddr_gen.run(**bad)
         assert text in str(err.value) and "\n" not in str(err.value)
+        assert isinstance(err.value, twddr_gen.TwddrError)  # one except catches every bad argument
 
 
 def test_study_gives_the_robust_commands_summary(tmp_path):

@@ -29,20 +29,37 @@ from .config.uncertainty import Uncertainty, choose_uncertainty
 from .linear.design import Design, design_gains
 from .linear.estimation import kalman_for
 from .config.gains import TABLE1
+from .errors import TwddrError
 from .params import DEFAULT, Motor, Params, load_robot
 from .robust.execute import execute
+from .sim.contact import PLANTS
 from .sim.engine import Trajectory
 from .sim.metrics import compute_metrics
 from .sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from .sim.study import plan_runs, run_chunk
 from .tune import robust_models
 
-__all__ = ["RunResult", "run", "study", "design"]
+__all__ = ["ApiError", "RunResult", "run", "study", "design"]
 
 #: What ``profile`` may be: a built-in profile's name, a profile file, or a loaded Profile.
 ProfileLike = str | Path | Profile
 #: What ``params`` may be: a robot file (its ``[motor]`` table drives the wheels) or parameters.
 RobotLike = str | Path | Params | None
+
+
+class ApiError(TwddrError, ValueError):
+    """A bad argument of :func:`run`, :func:`study` or :func:`design` (one line: which, and the fix)."""
+
+
+def _check_scenarios(ids: Sequence[str]) -> None:
+    for sc in ids:
+        if sc not in SCENARIO_IDS:
+            raise ApiError(f"unknown scenario {sc!r}; valid: {', '.join(SCENARIO_IDS)}")
+
+
+def _check_plant(plant: str) -> None:
+    if plant not in PLANTS:
+        raise ApiError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
 
 
 def _profile(profile: ProfileLike) -> Profile:
@@ -64,13 +81,13 @@ def _settings(profile: Profile, motor: Motor | None, seed: int | None, controlle
     changes: dict[str, Any] = {}
     if seed is not None:
         if int(seed) != seed or seed < 0:
-            raise ValueError(f"seed = {seed!r} must be an integer >= 0")
+            raise ApiError(f"seed = {seed!r} must be an integer >= 0")
         changes["seed"] = int(seed)
     if controller is not None:
         changes["controller"] = controller
     s = profile.settings.replace(**changes)
     if s.controller == "lqr" and (s.lqr.inputs == "voltage") != (motor is not None):
-        raise ValueError(f"lqr.inputs = {s.lqr.inputs!r} does not fit the robot "
+        raise ApiError(f"lqr.inputs = {s.lqr.inputs!r} does not fit the robot "
                          f"({'a motor' if motor is not None else 'no [motor]'}); design the LQR for it: "
                          "python -m twddr_gen.tune --method lqr")
     return s
@@ -131,13 +148,13 @@ def run(scenario_id: str, profile: ProfileLike = "recommended", *, params: Robot
 
     Raises
     ------
-    KeyError
-        An unknown scenario id.
-    ValueError, twddr_gen.config.profiles.ProfileError, twddr_gen.params.ParamsError
-        A bad profile, robot file, seed or controller (one line).
+    twddr_gen.TwddrError
+        A bad scenario id, profile, robot file, seed, controller or plant (one line:
+        :class:`ApiError`, :class:`~twddr_gen.config.profiles.ProfileError`,
+        :class:`~twddr_gen.params.ParamsError`, ...).
     """
-    if scenario_id not in SCENARIO_IDS:
-        raise KeyError(f"unknown scenario {scenario_id!r}; valid: {', '.join(SCENARIO_IDS)}")
+    _check_scenarios([scenario_id])
+    _check_plant(plant)
     prof = _profile(profile)
     p, motor = _robot(prof, params)
     s = _settings(prof, motor, seed, controller)
@@ -178,10 +195,9 @@ def study(scenarios: Sequence[str] = ("7.1",), runs: int = 20, profile: ProfileL
         Wilson intervals and the metrics' statistics, and ``"study"`` (runs, workers, seed, ...).
     """
     if runs < 1:
-        raise ValueError(f"runs = {runs} must be at least 1")
-    for sc in scenarios:
-        if sc not in SCENARIO_IDS:
-            raise KeyError(f"unknown scenario {sc!r}; valid: {', '.join(SCENARIO_IDS)}")
+        raise ApiError(f"runs = {runs} must be at least 1")
+    _check_scenarios(scenarios)
+    _check_plant(plant)
     prof = _profile(profile)
     nominal, motor = _robot(prof, params)
     s = _settings(prof, motor, None, controller)
