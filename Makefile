@@ -8,8 +8,8 @@
 #   make test-no-avx512   the fast tier with NumPy's and OpenBLAS's AVX-512 kernels off (CI runs it)
 #   make derive           regenerate generated/ from derive/ (SymPy), rebuild the C library
 #   make check-generated  fail with a diff if generated/ differs from what derive writes
-#   make lint             pyflakes over derive/, src/ and tests/ (generated/ is excluded)
-#   make typecheck        mypy over src/twddr_gen (py.typed promises types)
+#   make lint             pyflakes over derive/, src/, tools/ and tests/ (generated/ is excluded)
+#   make typecheck        mypy over src/twddr_gen (py.typed promises types) and tools/
 #   make contract         the outside contract check (../shared/tools/check_contract.py)
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
 #   make bench            benchmarks: simulation speed
@@ -34,7 +34,7 @@ venv: $(STAMP)
 
 $(STAMP): pyproject.toml setup.py constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mujoco]'
+	$(PY) -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev,mujoco,docs]'
 	@touch $(STAMP)
 
 # Regenerate generated/ and rebuild the compiled C model in place (editable install).
@@ -83,7 +83,7 @@ test-no-avx512: $(STAMP)
 NO_AVX512 := X86_V4 AVX512_ICL AVX512_SPR
 
 lint: $(STAMP)
-	$(PY) -m pyflakes derive src tests
+	$(PY) -m pyflakes derive src tools tests
 
 typecheck: $(STAMP)
 	$(PY) -m mypy
@@ -92,13 +92,13 @@ contract: $(STAMP)
 	$(PY) ../shared/tools/check_contract.py
 
 bench: $(STAMP)
-	$(PY) -m twddr_gen.bench
+	$(PY) -m tools.bench
 
 bench-derive: $(STAMP)
 	$(PY) -m derive.bench
 
 bench-robust: $(STAMP)
-	$(PY) -m twddr_gen.robust.bench
+	$(PY) -m tools.bench_robust
 
 # A short study of each profile (20 runs per scenario, default uncertainty; for the recommended
 # profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and
@@ -146,7 +146,7 @@ figures: demo
 	@mkdir -p docs/figures
 	@for f in $(FIGURES); do cp out/$$f docs/figures/$$(echo $$f | tr / _); done
 	@echo "copied $(words $(FIGURES)) figures to docs/figures/"
-	$(PY) -m twddr_gen.measured --readme docs/simulation.md
+	$(PY) -m tools.measured --readme docs/simulation.md
 
 docs: $(STAMP)
 	$(PY) -m twddr_gen.config > docs/.CONFIGURATION.md.tmp && mv docs/.CONFIGURATION.md.tmp docs/CONFIGURATION.md

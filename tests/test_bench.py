@@ -14,8 +14,8 @@ import sys
 
 import pytest
 
-from twddr_gen import bench
-from twddr_gen.robust import bench as robust_bench
+from tools import bench
+from tools import bench_robust as robust_bench
 
 NUMBER = r"([0-9]+(?:\.[0-9]+)?)"
 

@@ -1,4 +1,4 @@
-"""The whole closed loop in C (src/twddr_gen/csrc/, sim/cloop.py) against the Python loop, the reference.
+"""The whole closed loop in C (src/twddr_gen/csrc/, closedloop/cloop.py) against the Python loop, the reference.
 
 Layers: cross-method agreement (every Section 7 run of the three shipped profiles, the
 realistic one on its motor-driven robot with its sensors, the delay and the complementary
@@ -41,12 +41,12 @@ from twddr_gen.controllers.motor_driver import MotorDriver
 from twddr_gen.controllers.pid import PID, PIDGains
 from twddr_gen.controllers.planner import Planner, PlannerSettings
 from twddr_gen.params import DEFAULT, load_robot
-from twddr_gen.sim import cloop
-from twddr_gen.sim.engine import simulate, state_vector
-from twddr_gen.sim.sensors import SensedLoop
-from twddr_gen.sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
-from twddr_gen.sim import study as study_module
-from twddr_gen.sim.study import plan_runs, run_chunk, run_one
+from twddr_gen.closedloop import cloop
+from twddr_gen.closedloop.engine import simulate, state_vector
+from twddr_gen.closedloop.sensors import SensedLoop
+from twddr_gen.closedloop.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from twddr_gen.closedloop import study as study_module
+from twddr_gen.closedloop.study import plan_runs, run_chunk, run_one
 from twddr_gen.config.uncertainty import DEFAULT_UNCERTAINTY
 
 pytestmark = pytest.mark.skipif(cloop.library() is None or model.c_library() is None,

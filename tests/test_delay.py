@@ -9,10 +9,10 @@ import pytest
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.controllers.cascade import Cascade
 from twddr_gen.controllers.delay import CommandDelay
-from twddr_gen.schema import SettingError
-from twddr_gen.sim.disturbances import ImpulseTrain
-from twddr_gen.sim.engine import simulate, state_vector
-from twddr_gen.sim.scenarios import build_scenario, run_scenario
+from twddr_gen.core.schema import SettingError
+from twddr_gen.closedloop.disturbances import ImpulseTrain
+from twddr_gen.closedloop.engine import simulate, state_vector
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 S = load_profile("recommended").settings
 

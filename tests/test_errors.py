@@ -1,4 +1,4 @@
-"""One error family (twddr_gen.errors): every user-facing error is a TwddrError and keeps its
+"""One error family (twddr_gen.core.errors): every user-facing error is a TwddrError and keeps its
 built-in base, so one ``except`` catches them all and older ``except ValueError`` still does."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 
 import twddr_gen
-from twddr_gen import errors
-from twddr_gen._cli import UsageError
-from twddr_gen._output import OutputError
+from twddr_gen.core import errors
+from twddr_gen.core.cli import UsageError
+from twddr_gen.core.output import OutputError
 from twddr_gen.config.gains import GainsError
 from twddr_gen.config.profiles import ProfileError, load_profile
 from twddr_gen.config.uncertainty import UncertaintyError
@@ -16,8 +16,8 @@ from twddr_gen.linear.pid import LoopPlantError
 from twddr_gen.model import ModelIntegrityError
 from twddr_gen.params import ParamsError, load_params
 from twddr_gen.robust.execute import SchedulerError
-from twddr_gen.schema import SettingError
-from twddr_gen.sim.contact import MujocoMissingError
+from twddr_gen.core.schema import SettingError
+from twddr_gen.closedloop.contact import MujocoMissingError
 
 FAMILY = [(UsageError, Exception), (OutputError, OSError), (OutputError, ValueError), (GainsError, ValueError),
           (ProfileError, ValueError), (UncertaintyError, ValueError), (LoopPlantError, ValueError),

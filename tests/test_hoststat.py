@@ -1,11 +1,11 @@
-"""The benchmarks' steal-time meter (twddr_gen._hoststat) on a /proc/stat it is handed."""
+"""The benchmarks' steal-time meter (tools.hoststat) on a /proc/stat it is handed."""
 
 from __future__ import annotations
 
 import pytest
 
-from twddr_gen import _hoststat
-from twddr_gen._hoststat import StealMeter
+from tools import hoststat as _hoststat
+from tools.hoststat import StealMeter
 
 HEADER = "cpu  {} 0 {} {} 0 0 0 {} 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\nintr 1\n"
 

@@ -18,7 +18,7 @@ from twddr_gen.linear.loops import velocity_loop, yaw_rate_loop
 from twddr_gen.linear.lqr import analyse_controller, lqr_controller, plant_model
 from twddr_gen.linear.sampled import sampled_closed_loop, sampled_setup
 from twddr_gen.params import DEFAULT, load_robot
-from twddr_gen.sim.scenarios import build_scenario, run_scenario
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 REC = load_profile("recommended").settings
 REAL = load_profile("realistic")

@@ -16,8 +16,8 @@ from twddr_gen.config.profiles import load_profile, profile_robot
 from twddr_gen.config.sensors import MPU6050, EncoderSettings, EstimatorSettings, SensorSettings
 from twddr_gen.linear.estimation import KALMAN_STATES, imu_linearization, kalman_design, kalman_for
 from twddr_gen.params import DEFAULT, example_motor, load_robot
-from twddr_gen.sim.metrics import compute_metrics
-from twddr_gen.sim.scenarios import build_scenario, run_scenario
+from twddr_gen.closedloop.metrics import compute_metrics
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 S = load_profile("recommended").settings
 KALMAN = EstimatorSettings("kalman")

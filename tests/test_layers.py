@@ -5,10 +5,10 @@ of lower layers and of its own package, never of a higher layer or of a peer lay
 the project's import graph has no cycle. Every ``import`` statement counts, at module level
 or inside a function (a function-level import of a project module is itself an error: it
 hides a dependency). Third-party libraries are confined too: python-control only in
-``model`` and ``linear``, matplotlib only in the commands, ctypes only in ``model``, ``sim``
-and the commands, MuJoCo only in ``sim`` (the optional plant with contacts, imported on first
+``model`` and ``linear``, matplotlib only in the commands, ctypes only in ``model``, ``closedloop``
+and the commands, MuJoCo only in ``closedloop`` (the optional plant with contacts, imported on first
 use); the controllers import nothing but the standard library, NumPy and the
-declaration vocabulary ``twddr_gen.schema``.
+declaration vocabulary ``twddr_gen.core.schema``.
 """
 
 from __future__ import annotations
@@ -25,21 +25,21 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "twddr_gen"
 #: Layers from the bottom up: (name, module prefixes). A module's layer is that of its
 #: longest matching prefix.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("twddr_gen", "twddr_gen.errors", "twddr_gen.schema", "twddr_gen._cli", "twddr_gen._output")),
-    ("model", ("twddr_gen.generated", "twddr_gen.params", "twddr_gen.model", "twddr_gen.mjcf")),
+    ("foundation", ("twddr_gen", "twddr_gen.core")),
+    ("model", ("twddr_gen.generated", "twddr_gen.params", "twddr_gen.model")),
     ("controllers", ("twddr_gen.controllers",)),
     ("config", ("twddr_gen.config",)),
-    ("sim", ("twddr_gen.sim",)),
+    ("closedloop", ("twddr_gen.closedloop",)),
     ("linear", ("twddr_gen.linear",)),
-    ("commands", ("twddr_gen.simulate", "twddr_gen.tune", "twddr_gen.report", "twddr_gen.bench",
-                  "twddr_gen.measured", "twddr_gen.robust", "twddr_gen.firmware")),
+    ("commands", ("twddr_gen.simulate", "twddr_gen.tune", "twddr_gen.robust", "twddr_gen.firmware",
+                  "twddr_gen.report")),
     # the top-level API (twddr_gen.run / study / design): the commands' jobs as functions; the
     # package's __init__ exports its names lazily (importlib, tests/test_api.py)
     ("api", ("twddr_gen.api",)),
 )
 RANK = {name: i for i, (name, _) in enumerate(LAYERS)}
 #: Layers of equal standing: neither may import the other.
-PEERS = {frozenset(("sim", "linear"))}
+PEERS = {frozenset(("closedloop", "linear"))}
 
 #: Third-party top-level packages each layer may import (the standard library is free,
 #: except where FORBIDDEN_STDLIB says otherwise).
@@ -48,7 +48,7 @@ THIRD_PARTY = {
     "model": {"numpy", "control"},
     "controllers": {"numpy"},
     "config": {"numpy"},
-    "sim": {"numpy", "scipy", "mujoco"},
+    "closedloop": {"numpy", "scipy", "mujoco"},
     "linear": {"numpy", "scipy", "control"},
     "commands": {"numpy", "scipy", "control", "matplotlib", "distributed", "dask"},
     "api": set(),
@@ -60,7 +60,7 @@ FORBIDDEN_STDLIB = {
     "linear": {"ctypes"},
 }
 #: The controllers are what firmware runs: of the project, only the declaration vocabulary.
-CONTROLLER_PROJECT_IMPORTS = {"twddr_gen.schema"}
+CONTROLLER_PROJECT_IMPORTS = {"twddr_gen.core.schema"}
 
 
 def module_name(path: Path) -> str:
@@ -159,7 +159,7 @@ def _violations() -> list[str]:
                 bad.append(f"{where}: imports the command module {target}")
             tl = layer_of(target)
             if layer == "controllers" and tl != "controllers" and target not in CONTROLLER_PROJECT_IMPORTS:
-                bad.append(f"{where}: the controllers import {target} (only numpy, math and twddr_gen.schema)")
+                bad.append(f"{where}: the controllers import {target} (only numpy, math and twddr_gen.core.schema)")
             elif frozenset((layer, tl)) in PEERS:
                 bad.append(f"{where}: {layer} imports its peer layer {tl} ({target})")
             elif RANK[tl] > RANK[layer]:
@@ -216,17 +216,17 @@ def test_the_rule_can_fail(tmp_path, monkeypatch):
     """The checker catches an upward import, a function-level import and a cycle."""
     fake = tmp_path / "twddr_gen"
     (fake / "controllers").mkdir(parents=True)
-    (fake / "sim").mkdir()
+    (fake / "closedloop").mkdir()
     (fake / "__init__.py").write_text("")
     (fake / "controllers" / "__init__.py").write_text("")
-    (fake / "sim" / "__init__.py").write_text("")
-    (fake / "controllers" / "pid.py").write_text("import matplotlib\nfrom ..sim import engine\n")
-    (fake / "sim" / "engine.py").write_text("def f():\n    from ..controllers import pid\n")
+    (fake / "closedloop" / "__init__.py").write_text("")
+    (fake / "controllers" / "pid.py").write_text("import matplotlib\nfrom ..closedloop import engine\n")
+    (fake / "closedloop" / "engine.py").write_text("def f():\n    from ..controllers import pid\n")
     monkeypatch.setattr(sys.modules[__name__], "SRC", fake)
     monkeypatch.setattr(sys.modules[__name__], "MODULES", _modules())
     text = "\n".join(_violations())
     assert "layer controllers imports matplotlib" in text
-    assert "the controllers import twddr_gen.sim.engine" in text
+    assert "the controllers import twddr_gen.closedloop.engine" in text
     assert "function-level import of twddr_gen.controllers.pid" in text
     with pytest.raises(AssertionError, match="import cycle"):
         test_no_import_cycle()
@@ -236,10 +236,49 @@ def test_the_rule_can_fail(tmp_path, monkeypatch):
 @pytest.mark.parametrize("module, absent", [
     ("twddr_gen.config.profiles", ("matplotlib", "control", "scipy")),
     ("twddr_gen.controllers.cascade", ("matplotlib", "control", "scipy", "tomllib")),
-    ("twddr_gen.sim.scenarios", ("matplotlib", "control", "mujoco")),
+    ("twddr_gen.closedloop.scenarios", ("matplotlib", "control", "mujoco")),
 ])
 def test_importing_a_low_layer_loads_no_heavy_library(module, absent):
     code = (f"import sys, {module}; bad = [m for m in {absent!r} if m in sys.modules]; "
             "print(','.join(bad)); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, f"importing {module} loads {res.stdout.strip() or res.stderr}"
+
+
+#: What the top of ``src/twddr_gen`` may hold besides the layers' and commands' folders: the
+#: package's ``__init__``, the contract's ``model`` and ``params``, and data (not code).
+TOP_LEVEL_FILES = {"__init__.py", "model.py", "params.py", "py.typed"}
+DATA_FOLDERS = {"data", "csrc"}
+
+
+def test_the_tree_shows_the_layers():
+    """One folder per layer and per command; at the top only the contract's modules."""
+    folders = {prefix.split(".")[1] for _, prefixes in LAYERS for prefix in prefixes if prefix.count(".") == 1}
+    folders -= {"params", "model", "generated"}
+    for entry in sorted(SRC.iterdir()):
+        if entry.name in ("__pycache__",) or entry.name.endswith(".so") or entry.name.endswith(".egg-info"):
+            continue
+        if entry.is_dir():
+            assert entry.name in folders | DATA_FOLDERS, (
+                f"src/twddr_gen/{entry.name}/ is neither a layer, a command nor data: add it to LAYERS")
+            if entry.name in folders:
+                assert (entry / "__init__.py").is_file(), f"src/twddr_gen/{entry.name}/ has no __init__.py"
+        else:
+            assert entry.name in TOP_LEVEL_FILES, (
+                f"src/twddr_gen/{entry.name} lies loose at the top: move it into its layer's folder")
+    for name in folders:
+        assert (SRC / name).is_dir(), f"LAYERS names twddr_gen.{name}, which is not a folder"
+
+
+def test_commands_are_entry_points():
+    """Each command folder runs as ``python -m twddr_gen.NAME`` (it has a ``__main__``)."""
+    for prefix in dict(LAYERS)["commands"]:
+        name = prefix.split(".")[1]
+        assert (SRC / name / "__main__.py").is_file(), f"python -m {prefix} would not run: no __main__.py"
+
+
+def test_the_package_never_imports_the_developer_tools():
+    """``tools/`` (benchmarks, the tables' writer) and ``derive/`` stay outside the wheel."""
+    bad = [f"{MODULES[m].relative_to(SRC.parent)}:{line}: imports {name}"
+           for m in MODULES for name, line, _ in imports_of(m) if name.split(".")[0] in ("tools", "derive")]
+    assert not bad, "\n".join(bad)

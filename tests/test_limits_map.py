@@ -1,4 +1,4 @@
-"""Tests of the limits map: src/twddr_gen/sim/{bisection,impulse,limits}.py (the computation)
+"""Tests of the limits map: src/twddr_gen/closedloop/{bisection,impulse,limits}.py (the computation)
 and src/twddr_gen/simulate/limits_map.py (figure, files, command).
 
 Layers: the bisection on a synthetic monotone predicate (exact threshold known); the
@@ -27,9 +27,9 @@ import pytest
 from twddr_gen.config.gains import write_gains
 from example_gains import EXAMPLE_GAINS
 from twddr_gen.config.settings import SimSettings
-from twddr_gen.sim.bisection import bisect_threshold
-from twddr_gen.sim.impulse import impulse_run, judge
-from twddr_gen.sim.limits import LimitsMap, find_survivable_impulse, limits_map, survivable_impulse
+from twddr_gen.closedloop.bisection import bisect_threshold
+from twddr_gen.closedloop.impulse import impulse_run, judge
+from twddr_gen.closedloop.limits import LimitsMap, find_survivable_impulse, limits_map, survivable_impulse
 from twddr_gen.simulate import limits_map as limits_map_command
 from twddr_gen.simulate.limits_map import main, parse_limits, plot_limits_map, write_limits_map
 
@@ -219,7 +219,7 @@ def test_write_is_all_or_nothing(small_map: LimitsMap, tmp_path: Path, monkeypat
 
 def test_the_old_names_are_still_importable() -> None:
     """Scripts that import the computation from the command module keep working."""
-    from twddr_gen.sim import limits
+    from twddr_gen.closedloop import limits
 
     for name in ("limits_map", "find_survivable_impulse", "survivable_impulse", "LimitsMap", "ImpulseSearch",
                  "DEFAULT_TORQUE_LIMITS_NM"):

@@ -24,9 +24,9 @@ from twddr_gen.config.profiles import ProfileError, load_profile
 from twddr_gen.controllers.lqr import LQR, LQR_STATES, PLANT_STATES, LQRGains
 from twddr_gen.linear.lqr import analyse_controller, design_lqr, lqr_controller, plant_model
 from twddr_gen.params import load_robot
-from twddr_gen.schema import SettingError
-from twddr_gen.sim.contact import mujoco_available
-from twddr_gen.sim.engine import simulate
+from twddr_gen.core.schema import SettingError
+from twddr_gen.closedloop.contact import mujoco_available
+from twddr_gen.closedloop.engine import simulate
 from twddr_gen.simulate import build_scenario, compute_metrics, run_scenario
 from twddr_gen.tune.__main__ import main as tune_main
 

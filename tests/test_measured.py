@@ -1,4 +1,4 @@
-"""The manual's measured tables (docs/simulation.md) are what fresh runs give (python -m twddr_gen.measured)."""
+"""The manual's measured tables (docs/simulation.md) are what fresh runs give (python -m tools.measured)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from twddr_gen.measured import main, markers, measured_blocks, replace_block
+from tools.measured import main, markers, measured_blocks, replace_block
 
 README = Path(__file__).resolve().parents[1] / "docs" / "simulation.md"  # the page with the tables
 
@@ -19,7 +19,7 @@ def test_readme_tables_come_from_the_runs():
     for name, fresh in measured_blocks().items():
         begin, end = markers(name)
         block = text.split(begin, 1)[1].split(end, 1)[0].strip().splitlines()
-        assert block == fresh, f"docs/simulation.md's {name} table is stale: run python -m twddr_gen.measured"
+        assert block == fresh, f"docs/simulation.md's {name} table is stale: run python -m tools.measured"
 
 
 def test_replace_block_needs_the_markers(tmp_path, capsys):
@@ -35,7 +35,7 @@ def test_replace_block_needs_the_markers(tmp_path, capsys):
 
 @pytest.mark.parametrize("stale", [True, False])
 def test_check_mode_writes_nothing(tmp_path, stale, monkeypatch):
-    import twddr_gen.measured as measured
+    import tools.measured as measured
 
     blocks = {"closed-loop": ["| a |"], "limits-map": ["| b |"]}
     monkeypatch.setattr(measured, "measured_blocks", lambda: blocks)  # the runs are tested above

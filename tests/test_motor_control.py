@@ -15,8 +15,8 @@ from twddr_gen.config.profiles import load_profile
 from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
 from twddr_gen.controllers.motor_driver import MotorDriver
 from twddr_gen.params import DEFAULT, EXAMPLE_ROBOT, Motor, example_motor
-from twddr_gen.sim.disturbances import ImpulseTrain
-from twddr_gen.sim.engine import simulate
+from twddr_gen.closedloop.disturbances import ImpulseTrain
+from twddr_gen.closedloop.engine import simulate
 
 MOTOR = example_motor()
 

@@ -5,7 +5,7 @@ state of the MuJoCo run stays within AGREE (1 %) of that state's range over the 
 (states whose range is below 1e-6 are compared against 1e-6 instead: y and theta on a
 straight drive). Where the rolling model flags slip (the paper's 20 N m yaw impulses),
 the two disagree by far more. The MuJoCo plant's own first-order integration error at
-0.1 ms is about 0.3 % of a range (``twddr_gen.mjcf``), so 1 % can fail.
+0.1 ms is about 0.3 % of a range (``twddr_gen.closedloop.mjcf``), so 1 % can fail.
 
 The example motor robot (its 16:1 design, README "DC motors"): MuJoCo's joint armature
 n_g^2 J_m drops the rotor's J_m alpha'^2/2 + J_m n_g alpha' (gamma' - alpha'); against the
@@ -30,16 +30,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twddr_gen import mjcf
+from twddr_gen.closedloop import mjcf
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.controllers.cascade import Cascade, LoopGains
 from twddr_gen.controllers.pid import PIDGains
 from twddr_gen.params import DEFAULT, EXAMPLE_ROBOT, load_robot
 from twddr_gen.robust.outputs import _params_toml
-from twddr_gen.sim import contact
-from twddr_gen.sim.engine import simulate
-from twddr_gen.sim.metrics import compute_metrics
-from twddr_gen.sim.scenarios import build_scenario, run_scenario
+from twddr_gen.closedloop import contact
+from twddr_gen.closedloop.engine import simulate
+from twddr_gen.closedloop.metrics import compute_metrics
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 AGREE = 0.01  #: agreement: largest difference over the signal's range

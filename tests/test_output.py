@@ -1,4 +1,4 @@
-"""Atomic output folders, src/twddr_gen/_output.py, and the commands that use it.
+"""Atomic output folders, src/twddr_gen/core/output.py, and the commands that use it.
 
 A failure half-way leaves the old folder exactly as it was and no temporary folder; a
 success replaces it (keeping the old folder's other entries only when asked); bad
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from twddr_gen._output import OutputError, check_output_folder, output_folder
+from twddr_gen.core.output import OutputError, check_output_folder, output_folder
 
 
 def _tree(root: Path) -> dict[str, str]:

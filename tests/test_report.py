@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from twddr_gen import report
-from twddr_gen.sim.scenarios import SCENARIO_IDS
+from twddr_gen.closedloop.scenarios import SCENARIO_IDS
 
 
 def _entry(fell: bool) -> dict:

@@ -1,4 +1,4 @@
-"""Region of attraction (twddr_gen.sim.roa) and its files and command (twddr_gen.robust.roa_output).
+"""Region of attraction (twddr_gen.closedloop.roa) and its files and command (twddr_gen.robust.roa_output).
 
 Small grids throughout (a default grid is 2 x 21 x 21 points, a few seconds): each test
 states what the physics or the layout must be, and each can fail.
@@ -17,7 +17,7 @@ from twddr_gen.config.profiles import load_profile
 from twddr_gen.config.settings import SimSettings
 from twddr_gen.controllers.cascade import Cascade
 from twddr_gen.robust.roa_output import JSON_NAME, PNG_NAME, roa_main, write_roa
-from twddr_gen.sim.roa import (
+from twddr_gen.closedloop.roa import (
     RecoveryCriteria,
     RegionOfAttraction,
     check_grid,

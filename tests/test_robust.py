@@ -20,8 +20,8 @@ from twddr_gen.config.uncertainty import (DEFAULT_UNCERTAINTY, NO_UNCERTAINTY, U
 from twddr_gen.params import DEFAULT, load_params
 from twddr_gen.robust.cli import main
 from twddr_gen.robust.execute import execute
-from twddr_gen.sim import cloop
-from twddr_gen.sim.study import plan_runs, run_chunk, run_chunk_python_loop, run_one, summarize, wilson_interval
+from twddr_gen.closedloop import cloop
+from twddr_gen.closedloop.study import plan_runs, run_chunk, run_chunk_python_loop, run_one, summarize, wilson_interval
 from twddr_gen.simulate.__main__ import main as simulate_main
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers run this module's task
@@ -118,7 +118,7 @@ def test_a_replayed_run_equals_its_row(tmp_path, capsys):
     run = plan_runs(["7.1"], 3, 5, DEFAULT_UNCERTAINTY, DEFAULT)[2]
     row = run_one(run, RECOMMENDED)
     pfile = tmp_path / "robot.toml"
-    from twddr_gen.schema import toml_lines
+    from twddr_gen.core.schema import toml_lines
     pfile.write_text("\n".join(toml_lines(run.params)) + "\n")
     assert load_params(pfile)[0] == run.params  # the file holds the sampled robot exactly
     out = tmp_path / "replay"

@@ -1,4 +1,4 @@
-"""One declaration per setting (twddr_gen.schema): reading, validation, writing and docs from it."""
+"""One declaration per setting (twddr_gen.core.schema): reading, validation, writing and docs from it."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 
 from twddr_gen.config.docs import configuration_markdown
 from twddr_gen.config.profiles import format_profile, load_profile, profile_from_mapping
-from twddr_gen.schema import SettingError, check, markdown_table, read, section, setting, toml_lines
+from twddr_gen.core.schema import SettingError, check, markdown_table, read, section, setting, toml_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,8 +12,8 @@ import pytest
 import twddr_gen.model as model
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.config.sensors import MPU6050, EncoderSettings, EstimatorSettings, SensorSettings
-from twddr_gen.sim.metrics import compute_metrics
-from twddr_gen.sim.scenarios import build_scenario, run_scenario
+from twddr_gen.closedloop.metrics import compute_metrics
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 S = load_profile("recommended").settings
 ON = EstimatorSettings("complementary")

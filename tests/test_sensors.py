@@ -1,4 +1,4 @@
-"""Sensor models (twddr_gen.sim.sensors, twddr_gen.config.sensors): statistics, quantization, encoders, seeds.
+"""Sensor models (twddr_gen.closedloop.sensors, twddr_gen.config.sensors): statistics, quantization, encoders, seeds.
 
 Statistical tolerances are stated with the spread of the estimate they bound (n samples:
 the standard deviation of a sample standard deviation is about sigma / sqrt(2 n), of a
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from twddr_gen.config.sensors import DEG, ENCODER_16_1, G0, MPU6050, EncoderSettings, ImuSettings
-from twddr_gen.schema import SettingError
-from twddr_gen.sim.sensors import encoder_angles, encoder_counts, imu_errors, measure_imu, quantize
+from twddr_gen.core.schema import SettingError
+from twddr_gen.closedloop.sensors import encoder_angles, encoder_counts, imu_errors, measure_imu, quantize
 
 N = 200_000
 QUIET = dataclasses.replace(MPU6050, gyro_turn_on_bias=0.0, gyro_bias_random_walk=0.0, accel_turn_on_bias=0.0,

@@ -36,7 +36,7 @@ from twddr_gen.simulate import (
     wheel_slip_ratio,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.sim.engine import INPUT_INDEX, STATE_INDEX, state_vector, substeps
+from twddr_gen.closedloop.engine import INPUT_INDEX, STATE_INDEX, state_vector, substeps
 
 needs_c = pytest.mark.skipif(model.c_library() is None, reason="compiled C model not built")
 

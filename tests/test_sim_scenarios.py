@@ -28,7 +28,7 @@ from twddr_gen.simulate import (
     run_scenario,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.sim.metrics import settling_times
+from twddr_gen.closedloop.metrics import settling_times
 
 STABLE = SimSettings(gains=EXAMPLE_GAINS)
 

@@ -13,7 +13,7 @@ import pytest
 
 from twddr_gen.config.gains import TABLE1, load_gains
 from twddr_gen.tune import Section, TuneResult, write_outputs
-from twddr_gen._cli import EXIT_BAD_INPUT
+from twddr_gen.core.cli import EXIT_BAD_INPUT
 from twddr_gen.tune.__main__ import EXIT_OK, EXIT_TARGETS_NOT_MET, main
 from twddr_gen.linear.design import Design, LoopDesign, Targets, analyse_gains
 from twddr_gen.tune.report import render_report

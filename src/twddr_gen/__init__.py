@@ -38,7 +38,7 @@ _EXPORTS: dict[str, str] = {
     "run": "twddr_gen.api",
     "study": "twddr_gen.api",
     "design": "twddr_gen.api",
-    "TwddrError": "twddr_gen.errors",
+    "TwddrError": "twddr_gen.core.errors",
 }
 
 __all__ = ["__version__", *_EXPORTS]

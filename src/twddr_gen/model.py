@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import TwddrError
+from .core.errors import TwddrError
 from .params import MOTOR_NAMES, DEFAULT, Params, example_motor, motor_from_mapping, params_from_mapping
 
 __all__ = [

@@ -36,9 +36,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import TwddrError
-from ._cli import Parser, fail
-from .schema import SettingError, check, read, setting, settings_of
+from .core.errors import TwddrError
+from .core.cli import Parser, fail
+from .core.schema import SettingError, check, read, setting, settings_of
 
 __all__ = [
     "PARAM_NAMES",

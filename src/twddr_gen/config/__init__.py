@@ -6,6 +6,6 @@
 - :mod:`.profiles`  profiles: one TOML file per :class:`.settings.SimSettings` (plus tuner
                     targets)
 
-Imports the ``controllers`` and ``params`` layers below it; never ``sim``, ``linear`` or a
+Imports the ``controllers`` and ``params`` layers below it; never ``closedloop``, ``linear`` or a
 command.
 """

@@ -2,7 +2,7 @@
 
 A gain file has exactly three tables, one per loop, each with the four keys of
 :class:`twddr_gen.controllers.pid.PIDGains` (the declaration, read through
-:mod:`twddr_gen.schema`), and optionally ``setpoint_weight`` (the weight :math:`b` of the
+:mod:`twddr_gen.core.schema`), and optionally ``setpoint_weight`` (the weight :math:`b` of the
 set point in the proportional term; 1, eq. 68, when left out)::
 
     # twddr-gen gains: pitch, velocity, yaw_rate PIDs (paper eq. 68, Fig. 9)
@@ -44,11 +44,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import TwddrError
+from ..core.errors import TwddrError
 from ..controllers.cascade import LOOP_NAMES, LoopGains
 from ..controllers.lqr import LQR_INPUTS, LQR_STATES, LQRGains
 from ..controllers.pid import PIDGains
-from ..schema import SettingError, read, toml_lines, toml_value
+from ..core.schema import SettingError, read, toml_lines, toml_value
 
 __all__ = [
     "LOOP_UNITS",

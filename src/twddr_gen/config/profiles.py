@@ -38,8 +38,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..errors import TwddrError
-from ..schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
+from ..core.errors import TwddrError
+from ..core.schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
 from ..controllers.lqr import LQRGains
 from .gains import gains_toml_lines, lqr_toml_lines
 from .sensors import EstimatorSettings, SensorSettings

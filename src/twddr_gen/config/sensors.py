@@ -1,6 +1,6 @@
 """Sensor settings: the IMU (gyro, accelerometer) and the wheel encoders, as a profile will hold them.
 
-Declared with :mod:`twddr_gen.schema` (one-line messages, files, docs). The numbers of
+Declared with :mod:`twddr_gen.core.schema` (one-line messages, files, docs). The numbers of
 :data:`MPU6050` come from the InvenSense MPU-6000/MPU-6050 Product Specification,
 PS-MPU-6000A-00 rev. 3.4 (2013), sections 6.1 and 6.2, at the most sensitive ranges
 (FS_SEL = 0, AFS_SEL = 0):
@@ -26,7 +26,7 @@ example robot's 16:1 gear: 32768 counts per wheel turn.
 Noise convention: a density ``N`` (units/sqrt(Hz)) of continuous white noise, sampled at
 the output rate ``f`` by averaging over the sample, has the standard deviation
 ``N sqrt(f)`` per sample (the convention of the IMU noise models used with Allan
-variance). :mod:`twddr_gen.sim.sensors` draws the streams.
+variance). :mod:`twddr_gen.closedloop.sensors` draws the streams.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..schema import check, section, setting
+from ..core.schema import check, section, setting
 
 __all__ = ["ImuSettings", "EncoderSettings", "SensorSettings", "EstimatorSettings", "ESTIMATORS", "MPU6050",
            "ENCODER_16_1", "DEG", "G0"]
@@ -108,7 +108,7 @@ class EstimatorSettings:
     ``complementary``: pitch from a complementary filter of the gyro's pitch rate and the
     accelerometer's tilt (:class:`twddr_gen.controllers.estimators.ComplementaryFilter`);
     forward speed and yaw rate from the wheel encoders (the counts' change over a sample,
-    the gyro's pitch rate added back for the speed, :mod:`twddr_gen.sim.sensors`).
+    the gyro's pitch rate added back for the speed, :mod:`twddr_gen.closedloop.sensors`).
 
     A balancing robot that accelerates leans by about ``v' / g``, and its accelerometer,
     which reads the specific force, then sees nearly no tilt at all: uncompensated, the

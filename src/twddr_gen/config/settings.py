@@ -33,7 +33,7 @@ from ..controllers.cascade import ActuatorLimits, LoopGains
 from ..controllers.lqr import LQRGains
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
 from ..controllers.planner import PlannerSettings
-from ..schema import SettingError, check, section, setting
+from ..core.schema import SettingError, check, section, setting
 from .gains import TABLE1
 from .sensors import EstimatorSettings, SensorSettings
 

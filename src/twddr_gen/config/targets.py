@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, replace
 
 from ..controllers.pid import DEFAULT_DERIVATIVE_FILTER_S, DEFAULT_SAMPLE_TIME_S
-from ..schema import check, setting
+from ..core.schema import check, setting
 
 __all__ = ["Targets"]
 

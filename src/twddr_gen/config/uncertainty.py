@@ -42,9 +42,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import TwddrError
+from ..core.errors import TwddrError
 from ..params import PARAM_NAMES, Params, ParamsError, params_from_mapping
-from ..schema import SettingError, check, read, setting, toml_value
+from ..core.schema import SettingError, check, read, setting, toml_value
 
 __all__ = [
     "MOMENT_NAMES",

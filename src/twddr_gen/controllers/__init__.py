@@ -7,6 +7,6 @@
 - :mod:`.planner`  the artificial-potential-field planner of Section 5, eq. (58)-(67)
 
 Rule (tests/test_layers.py): modules here import only the standard library, NumPy and
-:mod:`twddr_gen.schema` (the declaration vocabulary of settings). No python-control, no
+:mod:`twddr_gen.core.schema` (the declaration vocabulary of settings). No python-control, no
 plotting, no file formats: those live in the layers above.
 """

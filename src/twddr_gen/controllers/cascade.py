@@ -129,7 +129,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Iterator
 
-from ..schema import check, section, setting
+from ..core.schema import check, section, setting
 from .pid import ANTI_WINDUP_MODES, DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
 
 __all__ = [

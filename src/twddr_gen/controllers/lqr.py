@@ -75,7 +75,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..schema import SettingError, check, section, setting
+from ..core.schema import SettingError, check, section, setting
 from .cascade import NO_LIMITS, ActuatorLimits, _intersect, _share_within
 from .pid import DEFAULT_SAMPLE_TIME_S
 

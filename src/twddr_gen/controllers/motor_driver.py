@@ -26,7 +26,7 @@ first, then the yaw command; the PIDs told the applied values, the velocity inte
 :class:`~twddr_gen.controllers.cascade.Cascade`), so the voltage limit has the same
 anti-windup as the other limits. :meth:`MotorDriver.voltage` then inverts the law exactly.
 :meth:`MotorDriver.command` is the whole sample (bounds, cascade, voltages), the one every
-plant's loop calls (:mod:`twddr_gen.sim.engine`, :mod:`twddr_gen.sim.contact`).
+plant's loop calls (:mod:`twddr_gen.closedloop.engine`, :mod:`twddr_gen.closedloop.contact`).
 
 This module imports nothing but the standard library (the controllers' rule): the motor's
 constants come in as floats.

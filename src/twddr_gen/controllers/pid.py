@@ -93,7 +93,7 @@ import math
 from dataclasses import MISSING, dataclass
 from typing import Literal, NamedTuple
 
-from ..schema import check, setting
+from ..core.schema import check, setting
 
 __all__ = [
     "DEFAULT_DERIVATIVE_FILTER_S",
@@ -156,7 +156,7 @@ class PIDGains:
 
     Raises
     ------
-    twddr_gen.schema.SettingError
+    twddr_gen.core.schema.SettingError
         A value that is not a finite number >= 0 (a ``ValueError``).
     """
 

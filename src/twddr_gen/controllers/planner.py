@@ -34,7 +34,7 @@ from typing import Literal, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..schema import SettingError, check, setting
+from ..core.schema import SettingError, check, setting
 
 __all__ = [
     "attractive_potential",
@@ -435,7 +435,7 @@ class PlannerSettings:
 
     Raises
     ------
-    twddr_gen.schema.SettingError
+    twddr_gen.core.schema.SettingError
         (a ``ValueError``) Non-positive thresholds, negative speeds,
         :math:`k_b \ne \rho_\theta k_a`, non-positive limits, or unknown ``speed_field``.
     """

@@ -2,14 +2,14 @@
  *
  * Hand-written (not generated), the same arithmetic as the Python reference in
  * src/twddr_gen/controllers/ (pid.py, cascade.py, planner.py, delay.py, motor_driver.py, lqr.py,
- * estimators.py; the sensor path of sim/sensors.py), operation for operation, so that the double build gives the Python
+ * estimators.py; the sensor path of closedloop/sensors.py), operation for operation, so that the double build gives the Python
  * controller's numbers (tests/test_cloop.py). The paper: J. Moritz, M. Musa, U. Wejinya,
  * "Design and Modeling of a Two-wheeled Differential Drive Robot": the PID of eq. (68),
  * the cascade of Fig. 9, the planner of eq. (58)-(67).
  *
  * Rules: no allocation, no globals, no I/O; every state lives in a struct the caller owns
  * (on the stack, static, or in an array). The structs are filled from the Python side
- * (twddr_gen.sim.cloop fills them from the same Cascade, LQR, Planner, MotorDriver and
+ * (twddr_gen.closedloop.cloop fills them from the same Cascade, LQR, Planner, MotorDriver and
  * KalmanGain objects the Python loop runs), or by hand in firmware (the README's main-loop example): the
  * "configuration" fields are constants derived once from the gains (each documented with
  * the formula), the "state" fields are what a run changes; the *_reset functions set them.
@@ -189,7 +189,7 @@ void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_re
 
 /* ------------------------------------------------------- complementary estimator
  * What the firmware estimates from the IMU and the encoders (controllers/estimators.py,
- * sim/sensors.py SensedLoop.estimate): pitch from the complementary filter
+ * closedloop/sensors.py SensedLoop.estimate): pitch from the complementary filter
  *   alpha_k = a (alpha_{k-1} + T_s gyro_y) + (1 - a) atan2(-a_x, a_z),  a = tau / (tau + T_s),
  * the forward acceleration from the encoders taken off the accelerometer first when
  * tau_a > 0; v = r ((w_L + w_R)/2 + gyro_y), theta_dot = r (w_R - w_L) / d from the change
@@ -273,7 +273,7 @@ void twddr_motor_command_lqr(const twddr_motor_driver *m, twddr_lqr *c, twddr_re
                              twddr_real w_l, twddr_real w_r, twddr_real out[4]);
 
 /* ------------------------------------------------------ steady-state Kalman filter
- * The fixed-gain filter of controllers/estimators.py (SteadyKalman) as sim/sensors.py
+ * The fixed-gain filter of controllers/estimators.py (SteadyKalman) as closedloop/sensors.py
  * (SensedLoop._kalman) runs it; states (alpha [rad], alpha_dot [rad/s], v [m/s], theta_dot [rad/s],
  * gyro_bias_y [rad/s]), measurements y = (gyro_y [rad/s], accel_x [m/s^2], w_L, w_R [rad/s, the
  * encoders' wheel rates relative to the body]), inputs the two wheel commands held over the sample

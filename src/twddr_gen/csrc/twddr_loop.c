@@ -1,4 +1,4 @@
-/* twddr_loop.c: see twddr_loop.h. The loop body of twddr_gen.sim.engine.simulate, step by step. */
+/* twddr_loop.c: see twddr_loop.h. The loop body of twddr_gen.closedloop.engine.simulate, step by step. */
 #include "twddr_loop.h"
 
 #include <math.h>

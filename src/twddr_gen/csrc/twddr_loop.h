@@ -1,4 +1,4 @@
-/* twddr_loop.h: the whole closed loop of twddr_gen.sim.engine.simulate in C, one call per run.
+/* twddr_loop.h: the whole closed loop of twddr_gen.closedloop.engine.simulate in C, one call per run.
  *
  * The simulation side (not firmware): the controller of twddr_control.h (cascade or LQR, planner,
  * command delay, motor driver, complementary or Kalman estimator) closed around the generated plant

@@ -12,5 +12,5 @@
 - :mod:`.design`    gain design meeting stated targets
 
 The only layer besides :mod:`twddr_gen.model` that imports python-control. Imports
-``config``, ``controllers``, ``model`` and ``params``; never ``sim`` or a command.
+``config``, ``controllers``, ``model`` and ``params``; never ``closedloop`` or a command.
 """

@@ -53,7 +53,7 @@ from typing import NamedTuple
 import control
 import numpy as np
 
-from ..errors import TwddrError
+from ..core.errors import TwddrError
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S, PIDGains
 
 __all__ = [

@@ -4,8 +4,7 @@
 - :mod:`.outputs`   runs.csv, summary.json, report.md and the PNGs, written all at once
 - :mod:`.roa_output` the region of attraction: roa.json, the heat map, ``robust roa``
 - :mod:`.cli`       the command line (``__main__`` calls it)
-- :mod:`.bench`     ``make bench-robust``
 
-The planning, the runs and the statistics are :mod:`twddr_gen.sim.study`; the robot's
+The planning, the runs and the statistics are :mod:`twddr_gen.closedloop.study`; the robot's
 distributions :mod:`twddr_gen.config.uncertainty`.
 """

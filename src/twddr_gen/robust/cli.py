@@ -14,7 +14,7 @@ into ``--out`` (default ``out/robust``) at once. The robot's uncertainty: ``--un
 FILE``, else the profile's ``[uncertainty]``, else
 :data:`twddr_gen.config.uncertainty.DEFAULT_UNCERTAINTY`; ``--uncertainty none`` studies
 the disturbance seeds alone. ``--plant mujoco`` runs every run on the robot with contacts
-(:mod:`twddr_gen.sim.contact`) instead of the rolling model.
+(:mod:`twddr_gen.closedloop.contact`) instead of the rolling model.
 
 Exit codes: 0 done; 2 bad input (one line on stderr, nothing written); 130 interrupted
 (nothing written).
@@ -29,18 +29,18 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from ..errors import TwddrError
-from .._cli import Parser, UsageError, fail
-from .._output import check_output_folder
+from ..core.errors import TwddrError
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import check_output_folder
 from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..config.settings import CONTROLLERS
-from ..schema import SettingError
+from ..core.schema import SettingError
 from ..config.uncertainty import choose_uncertainty
 from ..params import DEFAULT, load_robot
-from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
+from ..closedloop.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
 from ..linear.estimation import kalman_for
-from ..sim.scenarios import SCENARIO_IDS
-from ..sim.study import plan_runs, run_chunk
+from ..closedloop.scenarios import SCENARIO_IDS
+from ..closedloop.study import plan_runs, run_chunk
 from .execute import SchedulerError, execute
 from .outputs import write_study
 from .roa_output import roa_main
@@ -123,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         kalman = kalman_for(settings, nominal, motor)  # the firmware's filter, on the nominal robot
         runs = plan_runs(scenarios, args.runs, args.seed, uncertainty, nominal)
         plan_s = time.perf_counter() - t_plan
-    except TwddrError as exc:  # the toolkit's every user-facing error (twddr_gen.errors)
+    except TwddrError as exc:  # the toolkit's every user-facing error (twddr_gen.core.errors)
         return fail(PROG, str(exc))
 
     last = [0.0]

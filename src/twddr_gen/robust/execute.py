@@ -24,11 +24,11 @@ from typing import Any, Callable, Sequence
 
 from distributed import Client, LocalCluster, as_completed
 
-from ..errors import TwddrError
+from ..core.errors import TwddrError
 from .. import model
 from ..config.settings import SimSettings
-from ..sim import cloop
-from ..sim.study import Run, chunks, run_chunk, summarize
+from ..closedloop import cloop
+from ..closedloop.study import Run, chunks, run_chunk, summarize
 
 __all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "execute"]
 
@@ -51,7 +51,7 @@ class StudyRun:
     chunks: int
 
     def summary(self, plan_s: float, **study: Any) -> dict[str, Any]:
-        """What ``summary.json`` holds (its sensitivity aside): :func:`~twddr_gen.sim.study.summarize`
+        """What ``summary.json`` holds (its sensitivity aside): :func:`~twddr_gen.closedloop.study.summarize`
         of the rows per scenario, and ``"study"``: the wall time with the planning's ``plan_s``
         [s], the runs, workers, scheduler and chunks, then ``study``'s entries in their order."""
         out = summarize(self.rows)
@@ -87,7 +87,7 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
     Parameters
     ----------
     runs : sequence of Run
-        From :func:`twddr_gen.sim.study.plan_runs`.
+        From :func:`twddr_gen.closedloop.study.plan_runs`.
     settings : SimSettings
         The profile's settings (each run replaces the seed).
     workers : int

@@ -1,13 +1,13 @@
 """What a study writes: runs.csv, summary.json, report.md, parameter files and PNGs.
 
-Everything goes into ``--out DIR`` at once (:func:`twddr_gen._output.output_folder`): an
+Everything goes into ``--out DIR`` at once (:func:`twddr_gen.core.output.output_folder`): an
 interrupted or failed study leaves the old folder as it was.
 
-- ``runs.csv``: one row per run (:func:`twddr_gen.sim.study.run_one`), columns in a fixed
+- ``runs.csv``: one row per run (:func:`twddr_gen.closedloop.study.run_one`), columns in a fixed
   order: ``scenario, run, seed``, the sampled values, ``fell, held, wheel_lifted,
   wheel_slipped``, the metrics, ``wall_s, realtime_factor``. Empty cell: not defined for
   that run (``held`` outside 7.3, a settling time that never came).
-- ``summary.json``: :func:`twddr_gen.sim.study.summarize` per scenario, and ``"study"``.
+- ``summary.json``: :func:`twddr_gen.closedloop.study.summarize` per scenario, and ``"study"``.
 - ``report.md``: a table per scenario, the worst runs with the command that replays each
   (``params/<scenario>_<run>.toml`` holds a sampled robot), and the figures.
 - ``rates.png`` (rates with their 95 % intervals), ``hist_<metric>.png`` (the metric's
@@ -27,11 +27,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .._output import output_folder
+from ..core.output import output_folder
 from ..params import Motor, Params
-from ..schema import toml_lines
-from ..sim.scenarios import SCENARIO_IDS
-from ..sim.study import Run
+from ..core.schema import toml_lines
+from ..closedloop.scenarios import SCENARIO_IDS
+from ..closedloop.study import Run
 
 __all__ = ["FIXED_COLUMNS", "HIST_METRICS", "columns", "write_study"]
 

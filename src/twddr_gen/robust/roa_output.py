@@ -1,7 +1,7 @@
 r"""``python -m twddr_gen.robust roa``: the region of attraction's files, heat map and command.
 
-The runs and what "recovered" means are :mod:`twddr_gen.sim.roa`
-(:func:`~twddr_gen.sim.roa.region_of_attraction`). This module draws the two grids
+The runs and what "recovered" means are :mod:`twddr_gen.closedloop.roa`
+(:func:`~twddr_gen.closedloop.roa.region_of_attraction`). This module draws the two grids
 (:func:`plot_roa`), writes ``roa.json`` and ``roa.png`` (:func:`write_roa`) and is the
 ``roa`` sub-command (:func:`roa_main`, called by ``python -m twddr_gen.robust`` with the
 arguments after ``roa``)::
@@ -14,7 +14,7 @@ on stderr and exit code 2, before any run and with nothing written.
 
 The linear estimate
 -------------------
-The heat map draws the saturation estimate of :mod:`twddr_gen.sim.roa`: the line where
+The heat map draws the saturation estimate of :mod:`twddr_gen.closedloop.roa`: the line where
 the initial pitch command reaches :math:`2\tau_{max}` (inside it the loop starts linear;
 it is not a bound on the region). The linearized closed loop gives no boundary of its
 own: without saturation a stable linear loop attracts every state, so its region of
@@ -37,12 +37,12 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from ..errors import TwddrError
-from .._cli import Parser, UsageError, fail
-from .._output import OutputError, check_output_folder, output_folder
+from ..core.errors import TwddrError
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import OutputError, check_output_folder, output_folder
 from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..params import DEFAULT, load_robot
-from ..sim.roa import DEFAULT_GRID, RegionOfAttraction, check_grid, initial_pitch_command, region_of_attraction
+from ..closedloop.roa import DEFAULT_GRID, RegionOfAttraction, check_grid, initial_pitch_command, region_of_attraction
 
 __all__ = ["PROG", "JSON_NAME", "PNG_NAME", "DEFAULT_OUT", "plot_roa", "write_roa", "roa_main"]
 
@@ -68,7 +68,7 @@ def plot_roa(result: RegionOfAttraction, path: str | Path) -> Path:
     Each cell is coloured recovered / upright but not back within the band / fell; the
     boundary of the recovered set is a black contour; a dot marks a recovered run in
     which a wheel lifted (the rolling model's verdict is void there). Where the profile
-    has a torque limit, the saturation estimate (:func:`~twddr_gen.sim.roa.initial_pitch_command`
+    has a torque limit, the saturation estimate (:func:`~twddr_gen.closedloop.roa.initial_pitch_command`
     :math:`= \pm 2\tau_{max}`) is a dashed line.
     """
     path = Path(path)
@@ -128,7 +128,7 @@ def plot_roa(result: RegionOfAttraction, path: str | Path) -> Path:
 def write_roa(result: RegionOfAttraction, out_dir: str | Path) -> list[Path]:
     """Write ``roa.json`` and ``roa.png`` into ``out_dir``, all at once.
 
-    Through :func:`twddr_gen._output.output_folder` with ``keep_others=True``: the two
+    Through :func:`twddr_gen.core.output.output_folder` with ``keep_others=True``: the two
     files are made in a temporary folder beside ``out_dir``, which replaces ``out_dir``
     when both exist; the other files of ``out_dir`` (a study's) are kept. On any error
     ``out_dir`` is left as it was.
@@ -140,7 +140,7 @@ def write_roa(result: RegionOfAttraction, out_dir: str | Path) -> list[Path]:
 
     Raises
     ------
-    twddr_gen._output.OutputError
+    twddr_gen.core.output.OutputError
         ``out_dir`` cannot be a folder (raised before anything is written).
     """
     out = Path(out_dir)

@@ -1,13 +1,13 @@
 """``python -m twddr_gen.simulate``: the command, its output folder and its plots.
 
 Layer ``commands`` (tests/test_layers.py): nothing below imports this package. The
-closed loop itself is :mod:`twddr_gen.sim`; the settings are :mod:`twddr_gen.config`.
+closed loop itself is :mod:`twddr_gen.closedloop`; the settings are :mod:`twddr_gen.config`.
 
 - :mod:`.__main__`     the CLI
 - :mod:`.runner`       :func:`run_experiments`: runs, plots, metrics.json/.md, atomically
 - :mod:`.plots`        figures in the manner of the paper's Fig. 10-14
 - :mod:`.diagnostics`  loop checks: why a gain set falls (linear analysis beside short runs)
-- :mod:`.limits_map`   the limits map's figure, files and CLI (the map: :mod:`twddr_gen.sim.limits`)
+- :mod:`.limits_map`   the limits map's figure, files and CLI (the map: :mod:`twddr_gen.closedloop.limits`)
 
 The names most users want are re-exported here.
 
@@ -19,11 +19,11 @@ Example
 'upright for the whole 10 s'
 """
 
-from ..sim.disturbances import ImpulseTrain, rng_for
-from ..sim.engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
+from ..closedloop.disturbances import ImpulseTrain, rng_for
+from ..closedloop.engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
                           wheel_slip_ratio)
-from ..sim.metrics import PAPER_CLAIMS, compute_metrics
-from ..sim.scenarios import SCENARIO_IDS, STATIONARY_TARGETS, Scenario, build_scenario, run_scenario
+from ..closedloop.metrics import PAPER_CLAIMS, compute_metrics
+from ..closedloop.scenarios import SCENARIO_IDS, STATIONARY_TARGETS, Scenario, build_scenario, run_scenario
 from .runner import expand_scenarios, run_experiments
 from ..config.settings import (
     ActuatorLimits,

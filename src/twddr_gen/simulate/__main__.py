@@ -15,7 +15,7 @@ seed; ``--gains``, ``--seed``, ``--sample-time``, ``--mu`` and the duration opti
 override its parts, ``--params`` gives the robot (default: the profile's ``[profile] robot``,
 else Table 1). ``--plant mujoco`` runs the same
 controller, planner and disturbances against the robot as a MuJoCo model with contacts
-(:mod:`twddr_gen.sim.contact`; needs ``pip install '.[mujoco]'``) instead of the derived
+(:mod:`twddr_gen.closedloop.contact`; needs ``pip install '.[mujoco]'``) instead of the derived
 rolling model (``rolling``, the default); a robot file with a ``[motor]`` table is driven
 through its motors on either plant. ``--controller lqr`` runs the LQR of the profile's
 ``[lqr]`` (or of a ``--gains`` file's, as ``python -m twddr_gen.tune --method lqr`` writes it)
@@ -32,15 +32,15 @@ import math
 import sys
 from typing import Sequence
 
-from ..errors import TwddrError
+from ..core.errors import TwddrError
 from .. import model
-from .._cli import Parser, UsageError, fail
-from .._output import OutputError, check_output_folder
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import OutputError, check_output_folder
 from ..config.gains import TABLE1, load_gain_file
 from ..config.settings import CONTROLLERS
 from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
-from ..schema import SettingError
-from ..sim.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
+from ..core.schema import SettingError
+from ..closedloop.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
 from ..params import DEFAULT, load_robot
 from .runner import expand_scenarios, run_experiments
 
@@ -164,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         params_source += (f" with DC motors (n_g = {motor.n_g:g}, V_max = {motor.V_max:g} V; "
                           "torque demands become voltages through the inverted motor law)")
         if args.plant == "mujoco":
-            params_source += "; with contacts the rotor is MuJoCo's joint armature n_g^2 J_m (twddr_gen.mjcf)"
+            params_source += "; with contacts the rotor is MuJoCo's joint armature n_g^2 J_m (twddr_gen.closedloop.mjcf)"
 
     def progress(rid: str, t: float, d: float) -> None:
         if not args.quiet:

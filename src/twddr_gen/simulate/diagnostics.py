@@ -6,7 +6,7 @@ Two views of each loop (pitch; velocity around the closed pitch loop; yaw rate):
   (:func:`twddr_gen.linear.loops.closed_loop`); a pole with positive real part means the loop
   is unstable whatever the sample rate.
 * **sampled, nonlinear**: a small step on the nonlinear model with the discrete PIDs at
-  the configured sample time (:func:`twddr_gen.sim.engine.simulate`): 0.01 rad of
+  the configured sample time (:func:`twddr_gen.closedloop.engine.simulate`): 0.01 rad of
   initial pitch for the pitch loop, a 0.01 m/s speed step for the velocity loop, a
   0.01 rad/s yaw-rate step for the yaw-rate loop, each for :data:`CHECK_SECONDS`.
   A loop that is stable in continuous time can still diverge when sampled if its
@@ -26,7 +26,7 @@ import numpy as np
 from ..controllers.cascade import Cascade
 from ..linear import loops
 from ..params import Params
-from ..sim.engine import simulate, state_vector
+from ..closedloop.engine import simulate, state_vector
 
 __all__ = ["CHECK_SECONDS", "loop_checks", "describe_loop_checks"]
 

@@ -1,8 +1,8 @@
 r"""``python -m twddr_gen.simulate.limits_map``: the limits map's figure, report and command.
 
 The map itself, the largest single impulse the closed loop survives per motor torque
-limit, is computed by :func:`twddr_gen.sim.limits.limits_map` (the experiment and the
-survival criteria: :mod:`twddr_gen.sim.impulse`; the bisection: :mod:`twddr_gen.sim.bisection`).
+limit, is computed by :func:`twddr_gen.closedloop.limits.limits_map` (the experiment and the
+survival criteria: :mod:`twddr_gen.closedloop.impulse`; the bisection: :mod:`twddr_gen.closedloop.bisection`).
 This module draws it (:func:`plot_limits_map`), writes it as markdown and JSON
 (:func:`format_limits_map_md`, :func:`write_limits_map`) and is the command. The names of
 the computation are re-exported here for the scripts that import them from this module.
@@ -14,7 +14,7 @@ Command line::
                                             [--tol REL] [--quiet]
 
 writes ``limits_map.png``, ``limits_map.json`` and ``limits_map.md`` into DIR (default
-``out/limits``), all at once (:func:`twddr_gen._output.output_folder`). Without
+``out/limits``), all at once (:func:`twddr_gen.core.output.output_folder`). Without
 ``--gains`` or ``--profile`` the gains are designed for the robot with
 :func:`twddr_gen.linear.design.design_gains` and default targets. Bad input: one line on
 stderr, exit code 2, nothing written.
@@ -34,18 +34,18 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, NullLocator
 
-from ..errors import TwddrError
-from .._cli import Parser, UsageError, fail
-from .._output import OutputError, check_output_folder, output_folder
+from ..core.errors import TwddrError
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import OutputError, check_output_folder, output_folder
 from ..config.gains import load_gains
 from ..config.profiles import load_profile
 from ..config.settings import SimSettings
-from ..schema import SettingError
+from ..core.schema import SettingError
 from ..config.targets import Targets
 from ..linear.design import design_gains
 from ..params import DEFAULT, load_params
-from ..sim.bisection import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, Bisection, bisect_threshold
-from ..sim.impulse import (
+from ..closedloop.bisection import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, Bisection, bisect_threshold
+from ..closedloop.impulse import (
     CRITERIA,
     DEFAULT_RECOVERY_S,
     DEFAULT_UPRIGHT_BAND_RAD,
@@ -58,7 +58,7 @@ from ..sim.impulse import (
     judge,
     with_torque_limit,
 )
-from ..sim.limits import (
+from ..closedloop.limits import (
     DEFAULT_HI,
     DEFAULT_PROBES,
     DEFAULT_TORQUE_LIMITS_NM,
@@ -71,7 +71,7 @@ from ..sim.limits import (
 )
 
 __all__ = [
-    # the computation (twddr_gen.sim.impulse, .bisection, .limits), re-exported
+    # the computation (twddr_gen.closedloop.impulse, .bisection, .limits), re-exported
     "KINDS",
     "CRITERIA",
     "DEFAULT_TORQUE_LIMITS_NM",
@@ -229,7 +229,7 @@ def format_limits_map_md(result: LimitsMap) -> str:
 def write_limits_map(result: LimitsMap, out_dir: str | Path) -> list[Path]:
     """Write limits_map.png, limits_map.json and limits_map.md into ``out_dir``, all at once.
 
-    Through :func:`twddr_gen._output.output_folder`: the files are made in a temporary
+    Through :func:`twddr_gen.core.output.output_folder`: the files are made in a temporary
     folder beside ``out_dir``, which replaces ``out_dir`` when all three exist (other
     files in ``out_dir`` are kept); on any error ``out_dir`` is left as it was.
 
@@ -255,7 +255,7 @@ PROG = "python -m twddr_gen.simulate.limits_map"
 def parse_limits(text: str) -> tuple[float | None, ...]:
     """``"2,5,10,none"`` -> ``(2.0, 5.0, 10.0, None)``; ValueError with a one-line message.
 
-    Each number is checked by the settings object (:func:`~twddr_gen.sim.impulse.with_torque_limit`,
+    Each number is checked by the settings object (:func:`~twddr_gen.closedloop.impulse.with_torque_limit`,
     :class:`~twddr_gen.controllers.cascade.ActuatorLimits`), whose message is passed on.
     """
     items = [t.strip() for t in text.split(",")]

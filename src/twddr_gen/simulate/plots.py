@@ -24,8 +24,8 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..sim.engine import Trajectory
-from ..sim.scenarios import Scenario
+from ..closedloop.engine import Trajectory
+from ..closedloop.scenarios import Scenario
 
 __all__ = ["plot_run", "plot_estimates"]
 

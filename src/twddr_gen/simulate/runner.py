@@ -1,7 +1,7 @@
 """Run a set of Section 7 experiments and write their plots and reports into a folder.
 
 :func:`run_experiments` is what ``python -m twddr_gen.simulate`` calls after checking
-its arguments. Everything is written through :func:`twddr_gen._output.output_folder`: into
+its arguments. Everything is written through :func:`twddr_gen.core.output.output_folder`: into
 a temporary folder beside the output folder, renamed into place only when every run, plot
 and report is done, so an interrupted or failed call leaves the output folder as it was.
 """
@@ -14,15 +14,15 @@ from pathlib import Path
 from typing import Any, Callable, Sequence, TextIO
 
 from .. import model
-from .._output import output_folder
+from ..core.output import output_folder
 from ..config.gains import TABLE1
 from ..config.settings import SimSettings
 from ..params import DEFAULT, Motor, Params
 from ..linear.estimation import kalman_for
-from ..mjcf import TIMESTEP_S
-from ..sim.engine import substeps
-from ..sim.metrics import compute_metrics, format_metrics_md, write_metrics_json
-from ..sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from ..closedloop.mjcf import TIMESTEP_S
+from ..closedloop.engine import substeps
+from ..closedloop.metrics import compute_metrics, format_metrics_md, write_metrics_json
+from ..closedloop.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from .diagnostics import describe_loop_checks, loop_checks
 from .plots import plot_estimates, plot_run
 
@@ -78,7 +78,7 @@ def _header(settings: SimSettings, params: Params, gains_source: str, params_sou
 
     ns = substeps(settings.sample_time_s, settings.max_step_s)
     if path == "mujoco":
-        plant = (f"plant: the MuJoCo model with contacts (`twddr_gen.mjcf`, sphere tyres, mu = {settings.mu:g}), "
+        plant = (f"plant: the MuJoCo model with contacts (`twddr_gen.closedloop.mjcf`, sphere tyres, mu = {settings.mu:g}), "
                  f"steps of {TIMESTEP_S * 1e3:g} ms")
     else:
         plant = (f"plant: {ns} RK4 step(s) of {settings.sample_time_s / ns * 1e3:g} ms per sample on the generated "
@@ -121,9 +121,9 @@ def run_experiments(
     Parameters
     ----------
     run_ids : sequence of str
-        Ids of :data:`~twddr_gen.sim.scenarios.SCENARIO_IDS`.
+        Ids of :data:`~twddr_gen.closedloop.scenarios.SCENARIO_IDS`.
     out_dir : path
-        Output folder, written all at once (:func:`twddr_gen._output.output_folder`): on
+        Output folder, written all at once (:func:`twddr_gen.core.output.output_folder`): on
         success its files of the same names are replaced and its other entries kept; on
         any error it is left as it was.
     settings : SimSettings, optional
@@ -131,7 +131,7 @@ def run_experiments(
     gains_source, params_source : str
         Where the gains and parameters came from, for the report header.
     use_c : bool or None
-        See :func:`~twddr_gen.sim.engine.simulate`.
+        See :func:`~twddr_gen.closedloop.engine.simulate`.
     log : text stream, optional
         One line per finished run (default: stdout).
     progress : callable, optional
@@ -142,7 +142,7 @@ def run_experiments(
         Drive the wheels through these DC motors (the robot file's ``[motor]`` table).
     plant : str
         ``"rolling"`` (the derived model, default) or ``"mujoco"`` (contacts,
-        :mod:`twddr_gen.sim.contact`; a ``motor`` drives it too).
+        :mod:`twddr_gen.closedloop.contact`; a ``motor`` drives it too).
 
     Returns
     -------
@@ -194,7 +194,7 @@ def run_experiments(
             notes.append("Plant with contacts (MuJoCo): a wheel slips where its contact point slides over the "
                          "ground faster than 0.01 m/s (max_slip_speed_m_s), lifts where its tyre is more than "
                          "1 cm up; a fall includes rolling over (|roll| > pi/3). Contact settings: "
-                         "`twddr_gen.mjcf`.")
+                         "`twddr_gen.closedloop.mjcf`.")
         elif any(e["metrics"].get("wheel_slipped") for e in entries.values()):
             notes.append("Where a run says it slips, the force a wheel needs exceeds mu times its normal load: "
                          "a real robot's wheel would slide there (the rigid model keeps rolling).")

@@ -28,7 +28,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .._output import output_folder
+from ..core.output import output_folder
 from ..config.gains import TABLE1, write_gains
 from ..config.profiles import Profile, write_profile
 from ..controllers.cascade import LoopGains
@@ -169,14 +169,14 @@ def write_outputs(result: TuneResult, out_dir: str | Path, extra_sections: Seque
     With ``profile`` (a :class:`twddr_gen.config.profiles.Profile`, normally the tuned profile
     with the designed gains) also ``profile.toml``.
 
-    Written with :func:`twddr_gen._output.output_folder`: into a temporary folder beside
+    Written with :func:`twddr_gen.core.output.output_folder`: into a temporary folder beside
     ``out_dir``, renamed into place at the end; an existing ``out_dir`` is replaced (as a
     whole) only then. On any error the temporary folder is removed and ``out_dir`` is left
     as it was.
 
     Raises
     ------
-    twddr_gen._output.OutputError
+    twddr_gen.core.output.OutputError
         ``out_dir`` exists and is not a folder, or is the current directory (an
         :class:`OSError`, raised before anything is written).
 

@@ -68,8 +68,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..errors import TwddrError
-from .._cli import Parser, UsageError, fail
+from ..core.errors import TwddrError
+from ..core.cli import Parser, UsageError, fail
 from ..config.gains import TABLE1, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S

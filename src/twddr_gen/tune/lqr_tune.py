@@ -1,6 +1,6 @@
 """``python -m twddr_gen.tune --method lqr``: the LQR design, its report beside the PID cascade's, its files.
 
-Writes into the output folder (all or nothing, :func:`twddr_gen._output.output_folder`):
+Writes into the output folder (all or nothing, :func:`twddr_gen.core.output.output_folder`):
 
 ``lqr.json``
     :func:`twddr_gen.linear.lqr.lqr_json`: ``states``, ``inputs``, ``sample_time_s``, ``A_d``,
@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._output import output_folder
+from ..core.output import output_folder
 from ..config.gains import write_lqr_gains
 from ..config.profiles import Profile, write_profile
 from ..config.settings import SimSettings
@@ -37,8 +37,8 @@ from ..linear.lqr import (ControllerAnalysis, LQRDesign, analyse_controller, cas
                           lqr_controller, lqr_json, plant_model)
 from ..model import model_id
 from ..params import Motor, Params
-from ..sim.metrics import compute_metrics
-from ..sim.scenarios import build_scenario, run_scenario
+from ..closedloop.metrics import compute_metrics
+from ..closedloop.scenarios import build_scenario, run_scenario
 from .input_loop_report import input_loop_rows, input_loop_section, plot_input_loops
 
 __all__ = ["LQRTuneResult", "run_lqr_tune", "write_lqr_outputs", "NONLINEAR_CHECKS"]
@@ -205,7 +205,7 @@ def lqr_report_section(r: LQRTuneResult) -> str:
         "### On the nonlinear model",
         "",
         f"The profile's settings (limits, seed {r.settings.seed}, run lengths) with each controller "
-        "(`twddr_gen.sim.scenarios.run_scenario`):",
+        "(`twddr_gen.closedloop.scenarios.run_scenario`):",
         "",
         *check_rows,
         "",

@@ -31,8 +31,8 @@ from ..linear.margins import frequency_grid
 from ..linear.transfer import dc_limit
 from ..linear.design import Design, ModelSetCheck, TargetCheck, Targets
 from ..params import DEFAULT, Motor, Params
-from ..sim.metrics import compute_metrics
-from ..sim.scenarios import build_scenario, run_scenario
+from ..closedloop.metrics import compute_metrics
+from ..closedloop.scenarios import build_scenario, run_scenario
 
 __all__ = ["Section", "TuneResult", "loop_figures", "render_report", "fmt_poles", "closed_loop_71_section"]
 

@@ -1,10 +1,10 @@
 r"""The whole closed loop in C: the structs of ``csrc/twddr_control.h`` and ``csrc/twddr_loop.h`` filled from Python.
 
-:func:`twddr_gen.sim.engine.simulate` runs a scenario either in its Python loop (the
+:func:`twddr_gen.closedloop.engine.simulate` runs a scenario either in its Python loop (the
 reference, and the fallback where no compiler exists) or, through this module, in one call
 into the compiled ``twddr_loop_advance`` (controller, planner, command delay, motor driver,
 simulated sensors and complementary estimator, the generated RK4 step, fall detection),
-logging into NumPy arrays that become the same :class:`~twddr_gen.sim.engine.Trajectory`.
+logging into NumPy arrays that become the same :class:`~twddr_gen.closedloop.engine.Trajectory`.
 
 No second parser: every number in the C structs is read from the objects the Python loop
 runs (:class:`~twddr_gen.controllers.cascade.Cascade` and its three
@@ -13,7 +13,7 @@ runs (:class:`~twddr_gen.controllers.cascade.Cascade` and its three
 :class:`~twddr_gen.controllers.motor_driver.MotorDriver`, the sensor and estimator settings),
 the PIDs' per-sample constants themselves (not recomputed), so the double build does the
 Python loop's arithmetic. The random draws (IMU noise and bias) are
-:func:`~twddr_gen.sim.sensors.imu_errors`'s arrays, the same the Python loop adds.
+:func:`~twddr_gen.closedloop.sensors.imu_errors`'s arrays, the same the Python loop adds.
 
 The controller is the cascade (:class:`~twddr_gen.controllers.cascade.Cascade`) or the LQR
 (:class:`~twddr_gen.controllers.lqr.LQR`, torque or voltage commands, through the same motor
@@ -450,7 +450,7 @@ def recycling() -> Iterator[Recycler]:
     """Runs prepared inside reuse the memory of earlier ones once the caller calls ``release()``.
 
     For a caller that drops each batch's trajectories before it simulates the next (a study
-    chunk, :func:`~twddr_gen.sim.study.run_chunk`): a fresh block for every run costs the
+    chunk, :func:`~twddr_gen.closedloop.study.run_chunk`): a fresh block for every run costs the
     kernel's first touch of each of its pages (a 10 s run's 2 MB, about 500 page faults, as
     long as the loop itself here); a released block is already mapped. After ``release()``,
     the arrays of the runs before it are overwritten by the next runs: read what you need

@@ -1,10 +1,10 @@
-"""``python -m twddr_gen.bench``: how fast the closed-loop simulation runs, and why.
+"""``python -m tools.bench``: how fast the closed-loop simulation runs, and why.
 
 The benchmark is the paper's longest run, the 41 s moving-target pursuit (7.4ccw) at
 1 kHz control (41,000 control steps, one RK4 step of 1 ms each). It prints:
 
 1. wall time and real-time factor (simulated seconds per wall second) of the whole loop in
-   C (:mod:`twddr_gen.sim.cloop`, the default; its float-controller build too) beside the
+   C (:mod:`twddr_gen.closedloop.cloop`, the default; its float-controller build too) beside the
    Python loop (the reference: one compiled C RK4 step per control step, via ctypes), best
    and median of a few alternated repetitions;
    and the ``realtime_factor`` that ``python -m twddr_gen.simulate`` writes to ``metrics.json``
@@ -26,7 +26,7 @@ file given with ``--gains`` if one is.
 
 Usage::
 
-    python -m twddr_gen.bench [--profile P] [--gains F] [--repeat N] [--fresh N] [--no-fallback]
+    python -m tools.bench [--profile P] [--gains F] [--repeat N] [--fresh N] [--no-fallback]
                               [--no-mujoco] [--no-profile] [--no-callgrind]
 """
 
@@ -49,18 +49,18 @@ import timeit
 from pathlib import Path
 from typing import Any, Sequence
 
-from .errors import TwddrError
-from . import model
-from ._hoststat import StealMeter
-from .config.gains import load_gains
-from .config.profiles import load_profile
-from .config.settings import SimSettings
-from .controllers.cascade import Cascade
-from .controllers.planner import Planner
-from .sim import cloop
-from .sim.contact import mujoco_available
-from .sim.engine import Trajectory
-from .sim.scenarios import build_scenario, run_scenario
+from twddr_gen.core.errors import TwddrError
+from twddr_gen import model
+from .hoststat import StealMeter
+from twddr_gen.config.gains import load_gains
+from twddr_gen.config.profiles import load_profile
+from twddr_gen.config.settings import SimSettings
+from twddr_gen.controllers.cascade import Cascade
+from twddr_gen.controllers.planner import Planner
+from twddr_gen.closedloop import cloop
+from twddr_gen.closedloop.contact import mujoco_available
+from twddr_gen.closedloop.engine import Trajectory
+from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 RUN_ID = "7.4ccw"
 #: The label of the compiled loop's line.
@@ -125,7 +125,7 @@ def _fresh_line(profile: str, gains: str | None, count: int) -> str:
 #: One run of the benchmark in a child process (argv: profile, gains file or "").
 _ONE_RUN = (
     "import sys\n"
-    "from twddr_gen.bench import _run\n"
+    "from tools.bench import _run\n"
     "from twddr_gen.config.gains import load_gains\n"
     "from twddr_gen.config.profiles import load_profile\n"
     "s = load_profile(sys.argv[1]).settings\n"
@@ -188,7 +188,7 @@ def _parts(gains: Any) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
-    ap = argparse.ArgumentParser(prog="python -m twddr_gen.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--profile", metavar="P", default="recommended",
                     help="profile to time (default: recommended)")
     ap.add_argument("--gains", metavar="F", help="gain file (default: the profile's gains)")
@@ -205,7 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         profile = load_profile(args.profile)
         gains = load_gains(args.gains) if args.gains else profile.settings.gains
     except TwddrError as exc:
-        print(f"python -m twddr_gen.bench: error: {exc}", file=sys.stderr)
+        print(f"python -m tools.bench: error: {exc}", file=sys.stderr)
         return 2
     settings = profile.settings.replace(gains=gains)
     sc = build_scenario(RUN_ID, settings)

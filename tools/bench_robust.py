@@ -1,4 +1,4 @@
-"""``python -m twddr_gen.robust.bench`` (``make bench-robust``): the study's speed.
+"""``python -m tools.bench_robust`` (``make bench-robust``): the study's speed.
 
 1000 runs of 7.1 (10 s simulated each) with the ``recommended`` profile at nominal
 parameters through a LocalCluster of one worker per core: the study's own wall time
@@ -17,19 +17,19 @@ import statistics
 import time
 from typing import Sequence
 
-from .._hoststat import StealMeter
-from ..config.profiles import load_profile
-from ..config.uncertainty import NO_UNCERTAINTY
-from ..params import DEFAULT
-from ..sim.study import plan_runs, run_chunk, run_chunk_python_loop
-from .execute import execute
+from .hoststat import StealMeter
+from twddr_gen.config.profiles import load_profile
+from twddr_gen.config.uncertainty import NO_UNCERTAINTY
+from twddr_gen.params import DEFAULT
+from twddr_gen.closedloop.study import plan_runs, run_chunk, run_chunk_python_loop
+from twddr_gen.robust.execute import execute
 
 __all__ = ["main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; prints the figures; returns 0."""
-    ap = argparse.ArgumentParser(prog="python -m twddr_gen.robust.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m tools.bench_robust", description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000, help="runs of 7.1 (default 1000)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="LocalCluster workers")
     ap.add_argument("--repeat", type=int, default=3, help="studies timed (default 3)")

@@ -77,7 +77,7 @@ def plan_runs(scenarios: Sequence[str], n_runs: int, study_seed: int, uncertaint
     Parameters
     ----------
     scenarios : sequence of str
-        Ids of :data:`~twddr_gen.sim.scenarios.SCENARIO_IDS`.
+        Ids of :data:`~twddr_gen.closedloop.scenarios.SCENARIO_IDS`.
     n_runs : int
         Runs per scenario (>= 1).
     study_seed : int
@@ -103,7 +103,7 @@ def run_one(run: Run, settings: SimSettings, plant: str = "rolling", motor: Moto
             kalman: KalmanGain | None = None, c_loop: bool | None = None) -> dict[str, Any]:
     """Simulate one run; its row: identity, sampled values, outcome, metrics, timing.
 
-    The metrics are those of ``metrics.json`` (:func:`~twddr_gen.sim.metrics.compute_metrics`),
+    The metrics are those of ``metrics.json`` (:func:`~twddr_gen.closedloop.metrics.compute_metrics`),
     under the same names and rounded the same way. ``plant``: ``"rolling"`` (the derived
     model) or ``"mujoco"`` (contacts, :mod:`.contact`); ``motor``: the wheels driven through
     these DC motors (the robot file's ``[motor]`` table; the uncertainty samples the body only);

@@ -24,20 +24,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .config.profiles import Profile, load_profile, profile_robot
-from .config.uncertainty import Uncertainty, choose_uncertainty
-from .linear.design import Design, design_gains
-from .linear.estimation import kalman_for
-from .config.gains import TABLE1
-from .errors import TwddrError
-from .params import DEFAULT, Motor, Params, load_robot
-from .robust.execute import execute
-from .sim.contact import PLANTS
-from .sim.engine import Trajectory
-from .sim.metrics import compute_metrics
-from .sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
-from .sim.study import plan_runs, run_chunk
-from .tune import robust_models
+from ..config.profiles import Profile, load_profile, profile_robot
+from ..config.uncertainty import Uncertainty, choose_uncertainty
+from ..linear.design import Design, design_gains
+from ..linear.estimation import kalman_for
+from ..config.gains import TABLE1
+from ..core.errors import TwddrError
+from ..params import DEFAULT, Motor, Params, load_robot
+from ..robust.execute import execute
+from ..closedloop.contact import PLANTS
+from ..closedloop.engine import Trajectory
+from ..closedloop.metrics import compute_metrics
+from ..closedloop.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from ..closedloop.study import plan_runs, run_chunk
+from ..tune import robust_models
 
 __all__ = ["ApiError", "RunResult", "run", "study", "design"]
 
@@ -100,7 +100,7 @@ class RunResult:
     Attributes
     ----------
     scenario : str
-        The run id (:data:`twddr_gen.sim.scenarios.SCENARIO_IDS`).
+        The run id (:data:`twddr_gen.closedloop.scenarios.SCENARIO_IDS`).
     fell : bool
         Whether the robot fell (``|alpha| > pi/2``) or the state diverged.
     message : str

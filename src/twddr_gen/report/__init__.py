@@ -13,7 +13,7 @@ writes ``DIR/metrics.md``: per run, the paper's claim, the ``paper`` profile's r
 , the ``recommended`` and the ``realistic`` profile's results side by side, and a short summary in plain
 words of which claims hold on the correctly derived model and why. ``--reuse`` reads
 existing ``DIR/<profile>/metrics.json`` files instead of running again (a missing one
-is still run). ``DIR`` is written all at once (:func:`twddr_gen._output.output_folder`):
+is still run). ``DIR`` is written all at once (:func:`twddr_gen.core.output.output_folder`):
 on success the profiles' folders and ``metrics.md`` are replaced together and the
 folder's other entries (``tune/``, ``limits/`` of ``make demo``) are kept; on any error
 ``DIR`` is left as it was. Bad input: one line on stderr, exit code 2, nothing written.
@@ -40,13 +40,13 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from .errors import TwddrError
-from ._cli import Parser, UsageError, fail
-from ._output import OutputError, check_output_folder, output_folder
-from .params import DEFAULT, Motor, Params, load_robot
-from .config.profiles import Profile, load_profile, profile_robot
-from .sim.scenarios import SCENARIO_IDS
-from .simulate.runner import run_experiments
+from ..core.errors import TwddrError
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import OutputError, check_output_folder, output_folder
+from ..params import DEFAULT, Motor, Params, load_robot
+from ..config.profiles import Profile, load_profile, profile_robot
+from ..closedloop.scenarios import SCENARIO_IDS
+from ..simulate.runner import run_experiments
 
 __all__ = ["PROFILES", "run_profiles", "format_side_by_side", "main"]
 
@@ -379,11 +379,11 @@ def format_side_by_side(results: dict[str, tuple[Profile, dict[str, dict[str, An
                      f"{_cell(real.get(rid), f'realistic/{rid}_estimates.png')} | "
                      f"{real[rid]['verdict'] if rid in real else '-'} | "
                      f"{_contact_cell(c_real.get(rid), real.get(rid)) if rid in real else '-'} |")
-    lines += ["", "Definitions as in `twddr_gen.sim.metrics`: settling and recovery use a 2 % band of each "
+    lines += ["", "Definitions as in `twddr_gen.closedloop.metrics`: settling and recovery use a 2 % band of each "
               "pulse's peak held until the next pulse; a stationary target is held when the run ends within "
               "0.1 m of it at <= 0.05 m/s; a wheel slips where the horizontal force it needs exceeds mu times "
               "its derived normal load, and lifts where that load is below zero. With contacts (MuJoCo, "
-              "`twddr_gen.sim.contact`): a wheel skids where its contact point slides faster than 0.01 m/s, "
+              "`twddr_gen.closedloop.contact`): a wheel skids where its contact point slides faster than 0.01 m/s, "
               "lifts where its tyre is more than 1 cm up, and a fall includes rolling over.", ""]
     lines += _rates_section(studies or {}, order)
     lines += _lqr_section(results, studies or {}, order)
@@ -439,7 +439,3 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                             read_contact_runs(out)), encoding="utf-8")
     print(f"wrote {out / 'metrics.md'} and " + ", ".join(f"{out / n}/" for n in PROFILES + (LQR_RUN,)))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,7 +7,7 @@ The controller a robot runs is the C library in ``src/twddr_gen/csrc/twddr_contr
     The structs of a profile's controller, filled by the Python side from the same
     :class:`~twddr_gen.controllers.cascade.Cascade` and
     :class:`~twddr_gen.controllers.planner.Planner` objects the simulator runs
-    (:mod:`twddr_gen.sim.cloop`), as C99 designated initializers:
+    (:mod:`twddr_gen.closedloop.cloop`), as C99 designated initializers:
     ``TWDDR_CASCADE`` (the whole cascade of Fig. 9, the velocity and yaw-rate loops on),
     ``TWDDR_PLANNER`` (eq. 58-67), ``TWDDR_SAMPLE_TIME_S``; ``TWDDR_LQR`` (the profile's
     ``[lqr]``, :class:`~twddr_gen.controllers.lqr.LQR`, where it is designed: ``TWDDR_HAS_LQR``
@@ -51,20 +51,20 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import model
-from ._cli import Parser, UsageError, fail
-from ._output import OutputError, check_output_folder, output_folder
-from .config.profiles import ProfileError, load_profile, profile_robot
-from .config.sensors import G0
-from .controllers.cascade import Cascade
-from .controllers.estimators import KalmanGain
-from .controllers.lqr import LQR
-from .controllers.planner import Planner
-from .linear.estimation import kalman_design
-from .params import DEFAULT, load_robot
-from .sim import cloop
-from .sim.engine import simulate, substeps
-from .sim.scenarios import build_scenario
+from .. import model
+from ..core.cli import Parser, UsageError, fail
+from ..core.output import OutputError, check_output_folder, output_folder
+from ..config.profiles import ProfileError, load_profile, profile_robot
+from ..config.sensors import G0
+from ..controllers.cascade import Cascade
+from ..controllers.estimators import KalmanGain
+from ..controllers.lqr import LQR
+from ..controllers.planner import Planner
+from ..linear.estimation import kalman_design
+from ..params import DEFAULT, load_robot
+from ..closedloop import cloop
+from ..closedloop.engine import simulate, substeps
+from ..closedloop.scenarios import build_scenario
 
 __all__ = ["VECTOR_COLUMNS", "LQR_VECTOR_COLUMNS", "KALMAN_VECTOR_COLUMNS", "VECTOR_RUN", "c_initializer",
            "config_header", "kalman_gain", "vectors", "lqr_vectors", "kalman_vectors", "main"]
@@ -94,7 +94,7 @@ def _literal(value: float) -> str:
 
 
 def c_initializer(struct: Any, indent: int = 4) -> str:
-    """A ctypes struct of :mod:`twddr_gen.sim.cloop` as a C99 designated initializer (nested)."""
+    """A ctypes struct of :mod:`twddr_gen.closedloop.cloop` as a C99 designated initializer (nested)."""
     pad = " " * indent
     lines = []
     for name, ftype in struct._fields_:
@@ -163,7 +163,7 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
     return "\n".join([
         f"/* twddr_config.h: the controller of profile {profile_name!r}, written by `{PROG}`.",
         " * Do not edit: rerun the command (or `make firmware`). Every number is the Python controller's",
-        " * (twddr_gen.sim.cloop fills the structs from the Cascade and Planner the simulator runs). */",
+        " * (twddr_gen.closedloop.cloop fills the structs from the Cascade and Planner the simulator runs). */",
         "#ifndef TWDDR_CONFIG_H",
         "#define TWDDR_CONFIG_H",
         "",
@@ -284,7 +284,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         ["vectors_kalman.txt"] if kalman_rows is not None else [])
     print(f"wrote twddr_config.h and {', '.join(files)} ({len(rows)} steps of {VECTOR_RUN}) to {args.out}/")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

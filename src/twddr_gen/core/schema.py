@@ -30,7 +30,7 @@ Example
 >>> Motor(V_max=-1)
 Traceback (most recent call last):
 ...
-twddr_gen.schema.SettingError: V_max = -1 V must be positive
+twddr_gen.core.schema.SettingError: V_max = -1 V must be positive
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 r"""Bisection for the largest magnitude that passes a test monotone in the magnitude.
 
-The search of the limits map (:mod:`twddr_gen.sim.limits`), on its own so that it can be
+The search of the limits map (:mod:`twddr_gen.closedloop.limits`), on its own so that it can be
 checked on a predicate whose threshold is known (``tests/test_limits_map.py``).
 """
 

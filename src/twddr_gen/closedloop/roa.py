@@ -7,7 +7,7 @@ The closed loop is the cascade of paper Fig. 9 with a profile's gains and actuat
 (:class:`~twddr_gen.config.settings.SimSettings`: torque limit, anti-windup, lean set-point
 limit, slew limit), all three loops on, the velocity loop holding :math:`v_{ref} = 0` and
 the yaw-rate loop :math:`\dot\theta_{ref} = 0`, no disturbance, no planner. Each grid
-point is one run of :func:`~twddr_gen.sim.engine.simulate` (the compiled C fast path
+point is one run of :func:`~twddr_gen.closedloop.engine.simulate` (the compiled C fast path
 when it is built) from an initial state that is at rest except for the two grid
 coordinates:
 
@@ -36,7 +36,7 @@ result records both (:attr:`RegionOfAttraction.lifted`, ``slipped``) beside
 Symmetry
 --------
 The robot is symmetric front-to-back about the axle and every PID is odd in its error
-with symmetric limits (:mod:`twddr_gen.sim.impulse`, "Sign of the impulse"), so the run
+with symmetric limits (:mod:`twddr_gen.closedloop.impulse`, "Sign of the impulse"), so the run
 from :math:`(-\alpha_0, -\dot\alpha_0, -v_0)` is the mirror image of the run from
 :math:`(\alpha_0, \dot\alpha_0, v_0)`. The axes are symmetric about 0, so with
 ``symmetric=True`` (the default) each mirror pair is run once, which halves the cost;
@@ -239,12 +239,12 @@ def run_point(settings: SimSettings, params: Params | None, alpha0_rad: float, a
     criteria : RecoveryCriteria, optional
         The run lasts ``criteria.duration_s`` and is judged by :func:`recovered`.
     use_c : bool or None
-        As :func:`~twddr_gen.sim.engine.simulate`.
+        As :func:`~twddr_gen.closedloop.engine.simulate`.
 
     Returns
     -------
     (RunPoint, str)
-        The outcome and the path the run took (``"c-loop"``, ``"c"`` or ``"python"``: :attr:`~twddr_gen.sim.engine.Trajectory.path`).
+        The outcome and the path the run took (``"c-loop"``, ``"c"`` or ``"python"``: :attr:`~twddr_gen.closedloop.engine.Trajectory.path`).
     """
     crit = RecoveryCriteria() if criteria is None else criteria
     s = settings
@@ -516,7 +516,7 @@ def region_of_attraction(
         Run each mirror pair :math:`\pm(\alpha_0, \dot\alpha_0, v_0)` once (module
         docstring); False runs every point.
     use_c : bool or None
-        As :func:`~twddr_gen.sim.engine.simulate`: ``None`` takes the compiled C step when
+        As :func:`~twddr_gen.closedloop.engine.simulate`: ``None`` takes the compiled C step when
         it is built.
     profile : str
         Label kept in the result.

@@ -1,4 +1,4 @@
-"""Layer ``sim``: the closed loop of paper Section 7 on the generated nonlinear model.
+"""Layer ``closedloop``: the closed loop of paper Section 7 on the generated nonlinear model.
 
 - :mod:`.disturbances`  the random impulse trains of 7.1/7.2, seeded per stream
 - :mod:`.engine`        :func:`.engine.simulate`: sampled cascade, zero-order hold, RK4

@@ -1,4 +1,4 @@
-"""``python -m twddr_gen.measured``: the manual's measured tables (docs/simulation.md), made from runs.
+"""``python -m tools.measured``: the manual's measured tables (docs/simulation.md), made from runs.
 
 The README quotes closed-loop results; a number typed by hand goes stale the moment the
 code changes. This command makes the README's two measured tables from runs and writes
@@ -14,7 +14,7 @@ README cannot quote a number no run gave.
 
 Usage::
 
-    python -m twddr_gen.measured [--readme docs/simulation.md] [--check]
+    python -m tools.measured [--readme docs/simulation.md] [--check]
 
 ``--check`` writes nothing and exits 1 when a table of the README is stale.
 """
@@ -25,12 +25,12 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from ._cli import Parser, UsageError, fail
-from .config.profiles import load_profile
-from .sim.impulse import CRITERIA, KINDS
-from .sim.limits import LimitsMap, limits_map
-from .sim.metrics import compute_metrics
-from .sim.scenarios import SCENARIO_IDS, build_scenario, run_scenario
+from twddr_gen.core.cli import Parser, UsageError, fail
+from twddr_gen.config.profiles import load_profile
+from twddr_gen.closedloop.impulse import CRITERIA, KINDS
+from twddr_gen.closedloop.limits import LimitsMap, limits_map
+from twddr_gen.closedloop.metrics import compute_metrics
+from twddr_gen.closedloop.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 
 #: The profiles of the README's closed-loop table: those on Table 1's robot (the `realistic`
 #: profile drives its own motor robot; the README gives its currents in a table of its own).
@@ -39,7 +39,7 @@ TABLE1_PROFILES: tuple[str, ...] = ("paper", "recommended")
 __all__ = ["README_TORQUE_LIMITS_NM", "markers", "closed_loop_rows", "closed_loop_table", "limits_table",
            "measured_blocks", "replace_block", "main"]
 
-PROG = "python -m twddr_gen.measured"
+PROG = "python -m tools.measured"
 #: The torque limits of the README's limits map [N m per wheel] (None: no limit), as ``make demo``.
 README_TORQUE_LIMITS_NM: tuple[float | None, ...] = (2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, None)
 _CRITERION_TEXT = {"upright": "upright", "grounded": "upright, no wheel lifts", "grip": "no lift and no slip"}
@@ -47,7 +47,7 @@ _CRITERION_TEXT = {"upright": "upright", "grounded": "upright, no wheel lifts", 
 
 def markers(name: str) -> tuple[str, str]:
     """The begin and end marker lines of the README block ``name``."""
-    return (f"<!-- measured:{name}:begin (python -m twddr_gen.measured; do not edit) -->",
+    return (f"<!-- measured:{name}:begin (python -m tools.measured; do not edit) -->",
             f"<!-- measured:{name}:end -->")
 
 

@@ -4,7 +4,7 @@ r"""The robot as a MuJoCo model: MJCF text written from a parameter set (no MuJo
 frames, inertias, forces) as an MJCF document for MuJoCo, where the wheels touch the
 ground through contacts with friction instead of the rolling constraints, and the body
 is free in all six degrees of freedom (it can roll, lift a wheel, skid and fall over).
-It only writes text; :mod:`twddr_gen.sim.contact` compiles and runs it. For Table 1
+It only writes text; :mod:`twddr_gen.closedloop.contact` compiles and runs it. For Table 1
 ``make derive`` commits its output as ``generated/twddr_mujoco.xml`` (same banner and
 manifest as the other generated files; a test checks the two agree).
 
@@ -87,7 +87,7 @@ geometry: a **sphere** of radius ``r`` per wheel (``condim = 3``: sliding fricti
 friction: ``mu`` (1 by default, the profiles' ``mu``) on both the tyres and the ground
     (MuJoCo takes the larger of the two, so this is ``mu``).
 cone: **elliptic**: the tangential force is bounded by ``mu N`` in any direction, the
-    Coulomb circle that :func:`twddr_gen.sim.engine.wheel_slip_ratio` checks (a pyramid
+    Coulomb circle that :func:`twddr_gen.closedloop.engine.wheel_slip_ratio` checks (a pyramid
     would allow ``sqrt(2) mu N`` diagonally).
 solver: **Newton** (MuJoCo's default, exact for this small problem) with tolerance
     1e-10, and **no no-slip pass** (``noslip_iterations = 0``). MuJoCo's contacts are soft
@@ -121,7 +121,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .params import DEFAULT, Motor, Params
+from ..params import DEFAULT, Motor, Params
 
 __all__ = [
     "TIMESTEP_S",

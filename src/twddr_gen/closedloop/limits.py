@@ -4,7 +4,7 @@ For each per-wheel motor torque limit :math:`\tau_{max}` (``None``: no limit) an
 disturbance of paper Section 7 (a force :math:`F_d` of 7.1's shape, a yaw torque
 :math:`\tau_d` of 7.2's), :func:`limits_map` finds by bisection on the nonlinear model
 the largest magnitude of **one** impulse that the closed loop survives. The experiment
-and what "survives" means are :mod:`twddr_gen.sim.impulse`; the figure, the report and
+and what "survives" means are :mod:`twddr_gen.closedloop.impulse`; the figure, the report and
 the command are :mod:`twddr_gen.simulate.limits_map`. Nothing here plots or writes files.
 
 The search (:func:`find_survivable_impulse`)
@@ -25,7 +25,7 @@ sends the 3 kg robot off at over 30 m/s; 200 N m is 10 N m s on a yaw inertia of
 0.018 kg m^2). About 12 runs per threshold, plus the probes below. The criteria of one
 kind and limit share their runs (a run is the same whatever it is judged by).
 
-Survival is symmetric in the sign of the impulse (:mod:`twddr_gen.sim.impulse`), so the
+Survival is symmetric in the sign of the impulse (:mod:`twddr_gen.closedloop.impulse`), so the
 search uses positive magnitudes only (``signs=(1.0,)``). Pass ``signs=(1.0, -1.0)`` to
 search both and take the worse anyway (a profile that breaks the symmetry would need it).
 

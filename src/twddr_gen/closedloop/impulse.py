@@ -1,6 +1,6 @@
 r"""One impulse on the closed loop, and whether the robot survives it (for the limits map).
 
-The experiment of :mod:`twddr_gen.sim.limits` (the largest single impulse the closed loop
+The experiment of :mod:`twddr_gen.closedloop.limits` (the largest single impulse the closed loop
 survives, per motor torque limit): one pulse of
 
 * ``kind="force"``: :math:`F_d` [N] of 7.1's shape, a horizontal force along the heading
@@ -10,9 +10,9 @@ survives, per motor torque limit): one pulse of
   the vertical axis on the body, with the loops of run 7.2 (pitch and yaw rate, by
   default).
 
-Which loops run is taken from :func:`~twddr_gen.sim.scenarios.build_scenario` for "7.1"
+Which loops run is taken from :func:`~twddr_gen.closedloop.scenarios.build_scenario` for "7.1"
 and "7.2" under the same :class:`~twddr_gen.config.settings.SimSettings`, and the run
-itself goes through :func:`~twddr_gen.sim.scenarios.run_scenario`, so a profile that
+itself goes through :func:`~twddr_gen.closedloop.scenarios.run_scenario`, so a profile that
 changes the cascade (anti-windup, loops) changes the map the same way.
 
 One run (:func:`impulse_run`)
@@ -151,7 +151,7 @@ def with_torque_limit(settings: SimSettings, torque_limit_Nm: float | None) -> S
 
     The limit is validated by the settings object itself
     (:class:`~twddr_gen.controllers.cascade.ActuatorLimits`): a bad one raises
-    :class:`~twddr_gen.schema.SettingError` (a ValueError, one line).
+    :class:`~twddr_gen.core.schema.SettingError` (a ValueError, one line).
     """
     return settings.replace(actuator=dataclasses.replace(settings.actuator, torque_limit_Nm=torque_limit_Nm))
 
@@ -186,7 +186,7 @@ def impulse_run(
         Simulated time after the end of the pulse [s].
     loops : {"scenario", "all"}
         ``"scenario"``: the loops of run 7.1 (force) or 7.2 (torque) as
-        :func:`~twddr_gen.sim.scenarios.build_scenario` sets them; ``"all"``: the
+        :func:`~twddr_gen.closedloop.scenarios.build_scenario` sets them; ``"all"``: the
         whole cascade, velocity and yaw-rate loops with set points 0.
 
     Returns

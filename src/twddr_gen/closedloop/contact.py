@@ -2,7 +2,7 @@ r"""The closed loop on a plant with real contacts: the robot as a MuJoCo model.
 
 The rolling plant (:mod:`.engine`) assumes the wheels roll without slipping and the body
 cannot roll; it flags where the forces it needs break those assumptions but keeps
-rolling. This plant drops them: the robot of :func:`twddr_gen.mjcf.mjcf_xml` (a free
+rolling. This plant drops them: the robot of :func:`twddr_gen.closedloop.mjcf.mjcf_xml` (a free
 body, two wheels on hinges, sphere tyres touching the ground through friction ``mu``)
 runs in MuJoCo, driven by the same controller, planner and disturbances, so a run can
 skid, lift a wheel and roll over.
@@ -11,7 +11,7 @@ One control interval :math:`[t_k, t_{k+1})` is that of :mod:`.engine`: read the 
 (mapped to the rolling model's seven, :func:`rolling_state`), planner and cascade, hold
 the wheel torques (``ctrl``) and the disturbances over the interval (zero-order hold;
 the disturbances sampled at the interval's midpoint), then ``T_s / dt`` MuJoCo steps of
-``dt`` = :data:`twddr_gen.mjcf.TIMESTEP_S`. The disturbances act as in the derived model
+``dt`` = :data:`twddr_gen.closedloop.mjcf.TIMESTEP_S`. The disturbances act as in the derived model
 (``derive/forces.py``): ``F_d`` horizontal along the heading at the body's centre of
 mass, ``tau_d`` about the vertical on the body, both through ``xfrc_applied`` (world
 frame, at the body's centre of mass), the heading read at :math:`t_k`.
@@ -55,8 +55,8 @@ nothing a two-wheeler's motors do brings it back from six times that angle (the 
 rates of the state map would also grow without bound towards :math:`\pi/2`).
 
 A motor-driven robot (``motor=``, a robot file's ``[motor]`` table) runs the MJCF of
-:func:`twddr_gen.mjcf.mjcf_xml` with that motor: the rotor as joint armature
-:math:`n_g^2 J_m` (what that drops: :mod:`twddr_gen.mjcf`) and per wheel an actuator whose
+:func:`twddr_gen.closedloop.mjcf.mjcf_xml` with that motor: the rotor as joint armature
+:math:`n_g^2 J_m` (what that drops: :mod:`twddr_gen.closedloop.mjcf`) and per wheel an actuator whose
 control is the armature voltage and whose force, in every MuJoCo step, is the motor law
 :math:`n_g K_t (V - K_b n_g (\dot\gamma - \dot\alpha)) / R_a` at that step's relative
 wheel rate (MuJoCo's hinge velocity), so the back-EMF acts within the control period as in
@@ -83,8 +83,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import TwddrError
-from .. import mjcf, model
+from ..core.errors import TwddrError
+from .. import model
+from . import mjcf
 from ..config.sensors import EstimatorSettings, SensorSettings
 from ..controllers.cascade import Cascade
 from ..controllers.delay import CommandDelay
@@ -240,12 +241,12 @@ class ContactModel:
     mu : float
         Tyre-ground friction coefficient.
     timestep_s : float, optional
-        MuJoCo's step [s]; :data:`twddr_gen.mjcf.TIMESTEP_S` by default.
+        MuJoCo's step [s]; :data:`twddr_gen.closedloop.mjcf.TIMESTEP_S` by default.
     motor : Motor, optional
-        The wheels driven through these DC motors (:func:`twddr_gen.mjcf.mjcf_xml`): the
+        The wheels driven through these DC motors (:func:`twddr_gen.closedloop.mjcf.mjcf_xml`): the
         controls are then the voltages ``V_L, V_R``.
     imu_height_m : float, optional
-        Add MuJoCo's own IMU and hinge-angle sensors (:func:`twddr_gen.mjcf.mjcf_xml`).
+        Add MuJoCo's own IMU and hinge-angle sensors (:func:`twddr_gen.closedloop.mjcf.mjcf_xml`).
 
     Raises
     ------
@@ -372,7 +373,7 @@ def simulate_contact(
     r"""Run the closed loop on the MuJoCo model; the same arguments as :func:`.engine.simulate`.
 
     ``max_step_s``, ``use_c`` and ``wheel_loads`` have no meaning here; ``timestep_s``
-    replaces the physics step (:data:`twddr_gen.mjcf.TIMESTEP_S` by default, rounded so
+    replaces the physics step (:data:`twddr_gen.closedloop.mjcf.TIMESTEP_S` by default, rounded so
     that a whole number of steps fills a control period).
 
     Returns

@@ -33,7 +33,7 @@ Definitions (every key carries its unit):
     stayed below :math:`\pi/2` (a jump of the unwound atan2 would be about :math:`2\pi`).
 ``max_traction_over_load``, ``wheel_slipped``, ``first_slip_s``
     Largest horizontal ground force a wheel needs over :math:`\mu N` (traction and its
-    share of the lateral force, :func:`~twddr_gen.sim.engine.wheel_slip_ratio`),
+    share of the lateral force, :func:`~twddr_gen.closedloop.engine.wheel_slip_ratio`),
     whether it exceeded 1, and when first. :math:`N` is the derived normal load
     (``normal_load`` = ``"derived"``).
 ``min_normal_load_N``, ``wheel_lifted``, ``first_lift_s``
@@ -55,7 +55,7 @@ Definitions (every key carries its unit):
 ``max_slip_speed_m_s``, ``max_abs_roll_rad``, ``max_tyre_lift_m`` (the MuJoCo plant only)
     Largest measured slip of either wheel (its contact point's speed over the ground),
     largest :math:`|\varphi|` (the axle's tilt out of the horizontal) and the largest
-    height of a tyre above the ground (:mod:`twddr_gen.sim.contact`). On that plant
+    height of a tyre above the ground (:mod:`twddr_gen.closedloop.contact`). On that plant
     ``wheel_slipped`` means a measured slip above 0.01 m/s, ``wheel_lifted`` a tyre more
     than 1 cm up, ``max_traction_over_load`` the contact's tangential force over
     :math:`\mu N` (at most 1) and ``min_normal_load_N`` the smallest contact normal force.
@@ -413,7 +413,7 @@ def format_metrics_md(
               "rho_x of the target; force/(mu load) compares the horizontal force each wheel needs "
               "(traction and its share of the lateral force) with mu times its derived normal load; "
               "a wheel lifts where its load is below zero. Full definitions: "
-              "`twddr_gen.sim.metrics`.", ""]
+              "`twddr_gen.closedloop.metrics`.", ""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     return "\n".join(lines)

@@ -190,7 +190,7 @@ def run_scenario(
 ) -> Trajectory:
     """Simulate one scenario: controller (:func:`build_controller`: the cascade or the LQR) and
     planner from ``settings``, robot from ``params``
-    (driven through ``motor`` when given: :func:`~twddr_gen.sim.engine.simulate`).
+    (driven through ``motor`` when given: :func:`~twddr_gen.closedloop.engine.simulate`).
 
     ``plant`` is one of :data:`~.contact.PLANTS`: ``"rolling"`` (the derived model,
     :func:`.engine.simulate`, the default) or ``"mujoco"`` (the robot with contacts,
