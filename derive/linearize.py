@@ -16,11 +16,6 @@ from . import lagrange
 from .symbols import INPUT, STATE
 
 
-def operating_point():
-    """Upright rest: every state and input zero."""
-    return {**{s_: 0 for s_ in STATE}, **{u_: 0 for u_ in INPUT}}
-
-
 def state_space_of(Mm, F, inputs, simplify=sp.factor):
     """``A``, ``B`` of ``z' = (kinematic rates, M^-1 F)`` about upright rest, for any forcing.
 

@@ -63,23 +63,6 @@ def _rotor_energy(w_body, rel, axle):
     return sp.Rational(1, 2) * J_m * sum(sp.expand((base + n_g * rj) ** 2) for rj in rel)
 
 
-def rotor_spin_rates(R_body, R_wheels, axle, simp):
-    """Absolute spin rate of each rotor about its own axis (parallel to the axle).
-
-    ``omega_B . axle + n_g (omega_W - omega_B) . axle``: the stator turns with the body, the
-    rotor ``n_g`` times faster than the wheel relative to it. Planar: ``alpha' + n_g (gamma' - alpha')``.
-    """
-    w_body, rel = relative_rates(R_body, R_wheels, axle, simp)
-    base = simp(w_body.dot(axle))
-    return [base + n_g * rj for rj in rel]
-
-
-def rotor_energy_of(R_body, R_wheels, axle, simp):
-    """``sum J_m spin^2 / 2`` over both rotors (docs/conventions.md), for any geometry."""
-    w_body, rel = relative_rates(R_body, R_wheels, axle, simp)
-    return _rotor_energy(w_body, rel, axle)
-
-
 def currents(rel):
     """Armature currents ``i = (V - K_b n_g rel) / R_a`` of the left and right motor (inductance neglected)."""
     return [(V - K_b * n_g * rj) / R_a for V, rj in zip((V_L, V_R), rel)]
@@ -89,16 +72,6 @@ def _electromagnetic_forces(rel, qd_all, simp):
     P = sum(K_t * i_j * n_g * rj for i_j, rj in zip(_I_FROZEN, rel))
     Q = sp.Matrix([sp.diff(P, qdi) for qdi in qd_all])
     return simp(Q.xreplace(dict(zip(_I_FROZEN, currents(rel)))))
-
-
-def electromagnetic_forces_of(R_body, R_wheels, axle, qd_all, simp):
-    """Generalized forces of ``K_t i`` on each rotor and its reaction on the stator.
-
-    Virtual power at frozen current: ``P = sum K_t i_j n_g rel_j``; ``Q_k = dP/dq_k'``, then
-    the armature law replaces the frozen currents.
-    """
-    _, rel = relative_rates(R_body, R_wheels, axle, simp)
-    return _electromagnetic_forces(rel, qd_all, simp)
 
 
 def _euler_lagrange(T, coords, rates):

@@ -28,10 +28,6 @@ def _eq(lhs, rhs, number):
     return f"$$ {lhs} = {_tex(rhs)} \\tag{{{number}}} $$"
 
 
-def _vec(mat):
-    return _tex(sp.Matrix(mat))
-
-
 def render():
     vb, vL, vR = kinematics.velocities()
     wb, wL, wR = kinematics.angular_velocities()

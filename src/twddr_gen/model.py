@@ -42,7 +42,6 @@ __all__ = [
 STATES: tuple[str, ...] = ("x", "y", "theta", "alpha", "v", "theta_dot", "alpha_dot")
 INPUTS: tuple[str, ...] = ("tau_L", "tau_R", "F_d", "tau_d")
 CONSTRAINT_FORCES: tuple[str, ...] = ("traction_L", "traction_R", "lateral")
-WHEEL_LOADS: tuple[str, ...] = ("normal_L", "normal_R")
 MOTOR_INPUTS: tuple[str, ...] = ("V_L", "V_R", "F_d", "tau_d")
 #: Outputs of :func:`motor_system` besides the states: armature currents [A] and the
 #: electromagnetic torque referred to each wheel, ``n_g K_t i`` [N m].
