@@ -22,7 +22,7 @@ from twddr_gen import model
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.controllers.pid import PID, PIDGains
 from twddr_gen.params import DEFAULT
-from twddr_gen.simulate import simulate
+from twddr_gen.simulate import RunSpec, simulate
 
 GAINS = PIDGains(3.0, 20.0, 0.4, 0.01)
 MODES = ("back-calculation", "clamping", "none")
@@ -206,7 +206,7 @@ def test_closed_loop_steady_state_is_the_friction_torque():
     p = DEFAULT
     gains = load_profile("recommended").settings.gains
     v_ref, thd_ref = 0.5, 0.2
-    tr = simulate(Cascade(gains, ActuatorLimits(torque_limit_Nm=80.0)), 30.0, v_ref=v_ref, theta_dot_ref=thd_ref)
+    tr = simulate(RunSpec(Cascade(gains, ActuatorLimits(torque_limit_Nm=80.0)), 30.0, v_ref=v_ref, theta_dot_ref=thd_ref))
     assert not tr.fell, tr.message
     final = {name: tr[name][-1] for name in ("v", "theta_dot", "alpha")}
     tau_l, tau_r = tr["tau_L"][-1], tr["tau_R"][-1]

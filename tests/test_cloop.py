@@ -42,7 +42,7 @@ from twddr_gen.controllers.pid import PID, PIDGains
 from twddr_gen.controllers.planner import Planner, PlannerSettings
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.closedloop import cloop
-from twddr_gen.closedloop.engine import simulate, state_vector
+from twddr_gen.closedloop.engine import RunSpec, simulate, state_vector
 from twddr_gen.closedloop.sensors import SensedLoop
 from twddr_gen.closedloop.scenarios import SCENARIO_IDS, build_scenario, run_scenario
 from twddr_gen.closedloop import study as study_module
@@ -435,15 +435,15 @@ def test_unsupported_runs_take_the_python_loop_and_demanding_c_says_why():
         pass
 
     s = load_profile("recommended").settings
-    run = simulate(Other(s.gains, s.actuator), 0.2, x0=state_vector(alpha=0.02))
+    run = simulate(RunSpec(Other(s.gains, s.actuator), 0.2, x0=state_vector(alpha=0.02)))
     assert run.path == "c" and "not the cascade" in run.extras["c_loop_declined"]
     assert cloop.unsupported(Other(s.gains), None, 0, [0.0] * 7) is not None
     assert cloop.unsupported(Cascade(s.gains), None, cloop.DELAY_MAX + 1, [0.0] * 7) is not None
     assert cloop.unsupported(LQR(s.lqr), EstimatorSettings(kind="kalman"), 1, [0.0] * 7) is None
-    lqr = simulate(LQR(s.lqr, s.actuator), 0.2, x0=state_vector(alpha=0.02))
+    lqr = simulate(RunSpec(LQR(s.lqr, s.actuator), 0.2, x0=state_vector(alpha=0.02)))
     assert lqr.path == "c-loop" and "c_loop_declined" not in lqr.extras
     with pytest.raises(RuntimeError, match="C loop cannot run this run: the controller is a Other"):
-        simulate(Other(s.gains), 0.2, c_loop=True)
+        simulate(RunSpec(Other(s.gains), 0.2, c_loop=True))
 
 
 def test_progress_is_reported_at_the_same_times():
@@ -454,12 +454,12 @@ def test_progress_is_reported_at_the_same_times():
     calls: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
     runs = {}
     for c_loop in (True, False):
-        runs[c_loop] = simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
-                                sc.duration_s, force=sc.force, progress=lambda t, T, _c=c_loop: calls[_c].append((t, T)),
-                                progress_every_s=2.5, c_loop=c_loop)
+        runs[c_loop] = simulate(RunSpec(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                                        sc.duration_s, force=sc.force, c_loop=c_loop),
+                                progress=lambda t, T, _c=c_loop: calls[_c].append((t, T)), progress_every_s=2.5)
     assert calls[True] == calls[False] and len(calls[True]) == 3
-    quiet = simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
-                     sc.duration_s, force=sc.force)
+    quiet = simulate(RunSpec(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                             sc.duration_s, force=sc.force))
     np.testing.assert_array_equal(quiet.states, runs[True].states)
 
 
@@ -471,8 +471,8 @@ def test_float_build_stays_close_to_the_double_build_over_7_1():
         pytest.skip("the float build is not built")
     s = load_profile("recommended").settings
     sc = build_scenario("7.1", s)
-    runs = {p: simulate(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
-                        sc.duration_s, force=sc.force, precision=p) for p in cloop.PRECISIONS}
+    runs = {p: simulate(RunSpec(Cascade(s.gains, s.actuator, velocity_loop=sc.velocity_loop, yaw_rate_loop=False),
+                                sc.duration_s, force=sc.force, precision=p)) for p in cloop.PRECISIONS}
     d, f = runs["double"], runs["float"]
     assert f.path == "c-loop-float" and not f.fell and not d.fell
     assert np.abs(f["alpha"] - d["alpha"]).max() < 1e-5

@@ -11,7 +11,7 @@ from twddr_gen.controllers.cascade import Cascade
 from twddr_gen.controllers.delay import CommandDelay
 from twddr_gen.core.schema import SettingError
 from twddr_gen.closedloop.disturbances import ImpulseTrain
-from twddr_gen.closedloop.engine import simulate, state_vector
+from twddr_gen.closedloop.engine import RunSpec, simulate, state_vector
 from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 S = load_profile("recommended").settings
@@ -36,7 +36,7 @@ def test_the_applied_torque_is_the_command_computed_n_samples_before(n):
     def cascade():
         return Cascade(S.gains, S.actuator, S.sample_time_s)
 
-    tr = simulate(cascade(), 2.0, x0=x0, force=push, delay_samples=n)
+    tr = simulate(RunSpec(cascade(), 2.0, x0=x0, force=push, delay_samples=n))
     assert not tr.fell
     c = cascade()
     c.reset(alpha=tr["alpha"][0], v=tr["v"][0], theta_dot=tr["theta_dot"][0])

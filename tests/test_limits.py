@@ -17,7 +17,7 @@ import pytest
 
 from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
 from twddr_gen.config.profiles import load_profile
-from twddr_gen.simulate import build_scenario, run_scenario, simulate
+from twddr_gen.simulate import RunSpec, build_scenario, run_scenario, simulate
 
 GAINS = load_profile("recommended").settings.gains
 
@@ -28,7 +28,7 @@ def _pulse(force_N: float, t0: float = 0.2, width: float = 0.05):
 
 def _push(anti_windup: str):
     c = Cascade(GAINS, ActuatorLimits(torque_limit_Nm=20.0, anti_windup=anti_windup), yaw_rate_loop=False)
-    return simulate(c, 6.0, force=_pulse(40.0))
+    return simulate(RunSpec(c, 6.0, force=_pulse(40.0)))
 
 
 def test_saturation_with_anti_windup_recovers_without_the_wound_up_overshoot():

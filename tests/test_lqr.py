@@ -26,7 +26,7 @@ from twddr_gen.linear.lqr import analyse_controller, design_lqr, lqr_controller,
 from twddr_gen.params import load_robot
 from twddr_gen.core.schema import SettingError
 from twddr_gen.closedloop.contact import mujoco_available
-from twddr_gen.closedloop.engine import simulate
+from twddr_gen.closedloop.engine import RunSpec, simulate
 from twddr_gen.simulate import build_scenario, compute_metrics, run_scenario
 from twddr_gen.tune.__main__ import main as tune_main
 
@@ -163,7 +163,7 @@ def test_set_points_tracked_without_steady_error_on_the_nonlinear_model():
     s = RECOMMENDED.settings
     for params in (None, model.DEFAULT.replace(c=1.5)):
         ctrl = LQR(s.lqr, s.actuator, TS)
-        traj = simulate(ctrl, 60.0, params, v_ref=0.5, theta_dot_ref=0.3)
+        traj = simulate(RunSpec(ctrl, 60.0, params, v_ref=0.5, theta_dot_ref=0.3))
         assert not traj.fell, traj.message
         tail = slice(-1000, None)  # the last second
         assert abs(np.mean(traj["v"][tail]) - 0.5) <= 0.5e-4

@@ -16,7 +16,7 @@ from twddr_gen.controllers.cascade import ActuatorLimits, Cascade
 from twddr_gen.controllers.motor_driver import MotorDriver
 from twddr_gen.params import DEFAULT, EXAMPLE_ROBOT, Motor, example_motor
 from twddr_gen.closedloop.disturbances import ImpulseTrain
-from twddr_gen.closedloop.engine import simulate
+from twddr_gen.closedloop.engine import RunSpec, simulate
 
 MOTOR = example_motor()
 
@@ -86,7 +86,7 @@ def _run(motor, use_c=None, duration=3.0, limits=None):
     cascade = Cascade(settings.gains, limits or settings.actuator, settings.sample_time_s,
                       velocity_loop=False, yaw_rate_loop=False)
     force = ImpulseTrain(period_s=10.0, width_s=0.05, first_pulse_s=0.5, amplitudes=(8.0,))
-    return simulate(cascade, duration, DEFAULT, force=force, motor=motor, use_c=use_c, x0=[0, 0, 0, 0.05, 0, 0, 0])
+    return simulate(RunSpec(cascade, duration, DEFAULT, force=force, motor=motor, use_c=use_c, x0=[0, 0, 0, 0.05, 0, 0, 0]))
 
 
 def test_motor_driven_run_c_and_python_agree_and_respect_the_supply():
@@ -123,7 +123,7 @@ def test_rigid_rotor_unlimited_supply_tracks_the_torque_driven_loop():
     for motor in (rigid, None):
         cascade = Cascade(settings.gains, ActuatorLimits(), settings.sample_time_s, velocity_loop=False,
                           yaw_rate_loop=False)
-        runs.append(simulate(cascade, 3.0, params, motor=motor, x0=[0, 0, 0, 0.05, 0, 0, 0]))
+        runs.append(simulate(RunSpec(cascade, 3.0, params, motor=motor, x0=[0, 0, 0, 0.05, 0, 0, 0])))
     diff = np.abs(runs[0]["alpha"] - runs[1]["alpha"]).max()
     assert diff < 2e-3 and not runs[0].fell
 

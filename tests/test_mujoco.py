@@ -37,7 +37,7 @@ from twddr_gen.controllers.pid import PIDGains
 from twddr_gen.params import DEFAULT, EXAMPLE_ROBOT, load_robot
 from twddr_gen.robust.outputs import _params_toml
 from twddr_gen.closedloop import contact
-from twddr_gen.closedloop.engine import simulate
+from twddr_gen.closedloop.engine import RunSpec, simulate
 from twddr_gen.closedloop.metrics import compute_metrics
 from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
@@ -172,8 +172,8 @@ def _cascade(s, velocity=True, yaw=True):
 ])
 def test_agrees_with_the_rolling_model_driving_without_slip(recommended, name, kw):
     _mujoco()
-    a = simulate(_cascade(recommended), 5.0, **kw)
-    b = contact.simulate_contact(_cascade(recommended), 5.0, **kw)
+    a = simulate(RunSpec(_cascade(recommended), 5.0, **kw))
+    b = simulate(RunSpec(_cascade(recommended), 5.0, plant="mujoco", **kw))
     assert not a.fell and not b.fell
     assert not a.slipped.any() and not b.slipped.any() and not b.lifted.any()
     frac = _agreement(a, b)
@@ -369,9 +369,9 @@ def test_motor_robot_agrees_with_the_derived_motor_model_without_slip(motor_robo
     params, motor = motor_robot
     s = motor_settings
     if run_id == "straight":
-        def run(plant_fn, **kw):
-            return plant_fn(_cascade(s), 5.0, params, v_ref=0.5, motor=motor)
-        a, b = run(simulate), run(contact.simulate_contact)
+        def run(plant):
+            return simulate(RunSpec(_cascade(s), 5.0, params, v_ref=0.5, motor=motor, plant=plant))
+        a, b = run("rolling"), run("mujoco")
     else:
         sc = build_scenario("7.1", s)
         a = run_scenario(sc, s, params, motor=motor)

@@ -36,7 +36,7 @@ from twddr_gen.simulate import (
     wheel_slip_ratio,
 )
 from twddr_gen.simulate.diagnostics import loop_checks
-from twddr_gen.closedloop.engine import INPUT_INDEX, STATE_INDEX, state_vector, substeps
+from twddr_gen.closedloop.engine import RunSpec, INPUT_INDEX, STATE_INDEX, state_vector, substeps
 
 needs_c = pytest.mark.skipif(model.c_library() is None, reason="compiled C model not built")
 
@@ -63,10 +63,10 @@ def test_fast_path_equals_python_fallback_to_1e9():
     fallback; every state, input and set point to 1e-9 (absolute)."""
     s = SimSettings(gains=EXAMPLE_GAINS)
     sc = build_scenario("7.5", s)
-    fast = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
-                    torque=sc.torque, use_c=True)
-    slow = simulate(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
-                    torque=sc.torque, use_c=False)
+    fast = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
+                            torque=sc.torque, use_c=True))
+    slow = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 1.5, planner=Planner(), target=sc.target, force=sc.force,
+                            torque=sc.torque, use_c=False))
     assert fast.path == "c-loop" and slow.path == "python"
     assert not fast.fell and np.abs(fast["F_d"]).max() > 1.0  # a force pulse happened
     np.testing.assert_allclose(fast.states, slow.states, rtol=0, atol=1e-9)
@@ -150,14 +150,14 @@ def test_fixed_step_rk4_against_solve_ivp():
         z = sol.y[:, -1]
         ref.append(z.copy())
     ref = np.array(ref)
-    run = simulate(Cascade(EXAMPLE_GAINS), T, force=force, x0=x0, v_ref=0.5, theta_dot_ref=0.3)
+    run = simulate(RunSpec(Cascade(EXAMPLE_GAINS), T, force=force, x0=x0, v_ref=0.5, theta_dot_ref=0.3))
     err = np.abs(run.states - ref).max(axis=0)
     angles_positions = err[[0, 1, 2, 3]]
     rates = err[[4, 5, 6]]
     assert angles_positions.max() < 5e-6, err
     assert rates.max() < 2e-3, err
-    fine = simulate(Cascade(EXAMPLE_GAINS), T, force=force, x0=x0, v_ref=0.5, theta_dot_ref=0.3,
-                    max_step_s=2.5e-4)
+    fine = simulate(RunSpec(Cascade(EXAMPLE_GAINS), T, force=force, x0=x0, v_ref=0.5, theta_dot_ref=0.3,
+                            max_step_s=2.5e-4))
     assert np.abs(fine.states - ref).max() < 1e-5
 
 
@@ -165,8 +165,8 @@ def test_fixed_step_rk4_against_solve_ivp():
 def test_closed_loop_mirror_symmetry():
     """Target (10, -10) is the mirror image in y of (10, 10): y, theta, theta_dot flip sign,
     x, alpha, v are equal (to 1e-9, the same operations up to signs)."""
-    a = simulate(Cascade(EXAMPLE_GAINS), 3.0, planner=Planner(), target=StationaryTarget(10, 10))
-    c = simulate(Cascade(EXAMPLE_GAINS), 3.0, planner=Planner(), target=StationaryTarget(10, -10))
+    a = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 3.0, planner=Planner(), target=StationaryTarget(10, 10)))
+    c = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 3.0, planner=Planner(), target=StationaryTarget(10, -10)))
     flip = np.array([1, -1, -1, 1, 1, -1, 1.0])
     np.testing.assert_allclose(a.states, c.states * flip, rtol=0, atol=1e-9)
     assert np.abs(a["y"]).max() > 1.0
@@ -178,7 +178,7 @@ def test_wheel_loads_at_rest_and_no_traction():
     loads = static_wheel_loads(np.zeros((3, 7)), np.zeros((3, 4)), DEFAULT)
     np.testing.assert_allclose(loads, (0.5 * 2.575 + 0.2121) * 9.81, rtol=1e-12)
     np.testing.assert_allclose(derived_wheel_loads(np.zeros((3, 7)), np.zeros((3, 4)), DEFAULT), loads, rtol=1e-12)
-    run = simulate(Cascade(EXAMPLE_GAINS), 0.2)
+    run = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 0.2))
     assert run.wheel_loads_kind == "derived"
     assert np.abs(run.ground_forces).max() < 1e-12 and not run.slipped.any() and not run.lifted.any()
     np.testing.assert_allclose(run.wheel_loads, loads[0, 0], rtol=1e-12)
@@ -208,7 +208,7 @@ def test_slip_flag_follows_mu():
 def test_a_fall_is_reported_not_raised():
     """Table 1's gains with a 12 m/s speed set point: the velocity loop throws the robot
     over within milliseconds. The run returns, says when, and stops there."""
-    run = simulate(Cascade(TABLE1), 5.0, planner=Planner(), target=StationaryTarget(10, 10))
+    run = simulate(RunSpec(Cascade(TABLE1), 5.0, planner=Planner(), target=StationaryTarget(10, 10)))
     assert run.fell and run.end_reason == "fell"
     assert 0.0 < run.fall_time_s < 0.1
     assert run.message.startswith("fell at t = ") and run.message.endswith("s (|alpha| > pi/2)")
@@ -222,7 +222,7 @@ def test_a_divergence_is_reported_not_raised():
     def bad(t):
         return np.where(np.asarray(t) > 0.3, np.nan, 0.0)
 
-    run = simulate(Cascade(EXAMPLE_GAINS), 2.0, force=bad)
+    run = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 2.0, force=bad))
     assert run.fell and run.end_reason == "non-finite"
     assert np.isfinite(run.states).all()
     assert run.fall_time_s == pytest.approx(0.3, abs=2e-3)
@@ -286,7 +286,7 @@ def test_argument_checks():
                dict(duration_s=1.0, max_step_s=-1e-3), dict(duration_s=1.0, x0=[0.0] * 6),
                dict(duration_s=1.0, planner=Planner())):
         with pytest.raises(ValueError):
-            simulate(c, **kw)
+            simulate(RunSpec(c, **kw))
 
 
 def test_substeps_for_slow_sample_times():
@@ -302,19 +302,19 @@ def test_substeps_for_slow_sample_times():
 def test_falls_back_to_python_without_the_c_library(monkeypatch):
     """No compiled model (no C compiler at install): the engine runs the Python RK4, and
     demanding C says how to get it."""
-    ref = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02))
+    ref = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02)))
     monkeypatch.setattr(model, "c_library", lambda: None)
-    run = simulate(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02))
+    run = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 0.3, x0=state_vector(alpha=0.02)))
     assert run.path == "python"
     np.testing.assert_allclose(run.states, ref.states, rtol=0, atol=1e-9)
     with pytest.raises(RuntimeError, match="compiled C model is not available"):
-        simulate(Cascade(EXAMPLE_GAINS), 0.3, use_c=True)
+        simulate(RunSpec(Cascade(EXAMPLE_GAINS), 0.3, use_c=True))
 
 
 def test_columns_by_name():
     """States and inputs are read by the names of model.STATES / model.INPUTS."""
     assert tuple(STATE_INDEX) == model.STATES and tuple(INPUT_INDEX) == model.INPUTS
-    run = simulate(Cascade(EXAMPLE_GAINS), 0.2, x0=state_vector(alpha=0.02, v=0.1))
+    run = simulate(RunSpec(Cascade(EXAMPLE_GAINS), 0.2, x0=state_vector(alpha=0.02, v=0.1)))
     assert run["alpha"][0] == 0.02 and run.state("v")[0] == 0.1 and run.alpha is not None
     for i, name in enumerate(model.STATES):
         np.testing.assert_array_equal(run[name], run.states[:, i])

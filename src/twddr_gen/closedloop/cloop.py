@@ -36,11 +36,12 @@ from __future__ import annotations
 import ctypes
 import importlib.util
 import math
+import time
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,17 +56,18 @@ from ..controllers.pid import PID
 from ..controllers.planner import Planner
 from ..params import Motor, Params
 from .sensors import checked_kalman, imu_errors
+from .spec import PRECISIONS, Grid, RunSpec, substeps
+from .trajectory import INPUT_INDEX, Trajectory, derived_wheel_loads, end_message, loads_kind, wheel_slip_ratio
 
 __all__ = ["PRECISIONS", "DELAY_MAX", "RUNNING", "FELL", "NON_FINITE", "library", "unsupported", "LoopRun",
-           "prepare", "execute", "Recycler", "recycling"]
+           "prepare", "execute", "start", "Pending", "assemble", "Recycler", "recycling"]
 
-#: The builds: the simulator's (``double``) and the microcontroller's (``float``).
-PRECISIONS: tuple[str, ...] = ("double", "float")
 #: Largest computation delay the C pipeline holds [samples] (``TWDDR_DELAY_MAX``).
 DELAY_MAX = 16
 #: ``twddr_loop.reason`` values.
 RUNNING, FELL, NON_FINITE = 0, 1, 2
 _NX, _NU, _NP, _NM = len(model.STATES), len(model.INPUTS), 12, 6
+_TAU_L, _TAU_R = INPUT_INDEX["tau_L"], INPUT_INDEX["tau_R"]
 _MODULES = {"double": "twddr_gen._twddr_c", "float": "twddr_gen._twddr_c_float"}
 _AW = {"none": 0, "back-calculation": 1, "clamping": 2}
 #: ``twddr_loop.controller`` and ``twddr_loop.estimator_kind`` values.
@@ -488,3 +490,115 @@ def execute(runs: Sequence[LoopRun], k_stop: int | None = None) -> None:
         for r, done in zip(group, batch):
             r.loop = done
             r.end, r.reason = done.end, done.reason
+
+
+# --------------------------------------------------------------- a whole run
+def start(spec: RunSpec, grid: Grid, *, progress: Callable[[float, float], None] | None = None,
+          progress_every_s: float = 5.0, defer: list["Pending"] | None = None) -> "Trajectory | Pending":
+    """Run ``spec`` (rolling plant) in the C loop; ``grid`` is ``spec.grid()``.
+
+    The ground forces, the derived loads, the slip ratios, the saturation, slip and lift flags
+    and a motor run's currents come from the C side, at each sample as the loop runs (the
+    forces and loads from the RK4 step's first stage, ``twddr_reactions_k``: the Python loop's
+    post-processing quantities by another formula, equal to rounding; with another
+    ``wheel_loads`` function, the loads, ratios and those two flags are NumPy's). With
+    ``defer`` (a list) and no ``progress``, the run is only prepared: a :class:`Pending` is
+    appended to ``defer`` and returned, for :func:`execute` to run with others.
+    """
+    cascade = spec.controller
+    ts = cascade.sample_time_s
+    n = grid.n
+    nsub = substeps(ts, spec.max_step_s)
+    t_wall0 = time.perf_counter()
+    derived = spec.wheel_loads is derived_wheel_loads
+    run = prepare(cascade, n, nsub, ts / nsub, spec.params, spec.initial_state(), planner=spec.planner,
+                  target_xy=grid.target_xy, v_ref=spec.v_ref, theta_dot_ref=spec.theta_dot_ref, f_d=grid.force,
+                  tau_d=grid.torque, motor=spec.motor, delay_samples=spec.delay_samples, sensors=spec.sensors,
+                  estimator=spec.estimator, sensor_seed=spec.sensor_seed, loads=derived, mu=spec.mu,
+                  precision=spec.precision, kalman=spec.kalman)
+    if progress is None:
+        if defer is not None:
+            pending = Pending(run, spec, grid, time.perf_counter() - t_wall0)
+            defer.append(pending)
+            return pending
+        execute([run])
+    else:
+        chunk = max(1, int(round(progress_every_s / ts)))
+        k0 = 0
+        while True:
+            k0 = min(n, k0 + chunk)
+            execute([run], k_stop=k0)
+            if run.reason != RUNNING or k0 >= n:
+                break
+            progress(k0 * ts, n * ts)
+    return assemble(run, spec, grid, t_wall0=t_wall0)
+
+
+@dataclass
+class Pending:
+    """A C-loop run prepared by :func:`start` with ``defer``, not yet run."""
+
+    run: LoopRun
+    spec: RunSpec
+    grid: Grid
+    spent_s: float  #: wall time spent on it so far [s]
+
+    def trajectory(self, share_s: float) -> Trajectory:
+        """Its Trajectory once run; ``share_s``: its share of the batch call's wall time [s]."""
+        return assemble(self.run, self.spec, self.grid, spent_s=self.spent_s + share_s, t_wall0=time.perf_counter())
+
+
+def assemble(run: LoopRun, spec: RunSpec, grid: Grid, *, t_wall0: float, spent_s: float = 0.0) -> Trajectory:
+    """The :class:`~.trajectory.Trajectory` of a finished C-loop run, as the Python loop
+    (:func:`.pyloop.run`) would give it; its wall time is ``spent_s`` plus the time since ``t_wall0``."""
+    params, motor, wheel_loads, mu, precision = spec.params, spec.motor, spec.wheel_loads, spec.mu, spec.precision
+    ts, n, target_xy = spec.sample_time_s, grid.n, grid.target_xy
+    end = run.end
+    reason = {RUNNING: "completed", FELL: "fell", NON_FINITE: "non-finite"}[run.reason]
+    a = run.arrays
+    states = a["states"][: end + 1]
+    inputs = a["inputs"][:end]
+    extras: dict[str, Any] = {}
+    if run.sensed:
+        extras.update(alpha_hat=a["alpha_hat"][:end], v_hat=a["v_hat"][:end],
+                      theta_dot_hat=a["theta_dot_hat"][:end], imu=a["imu"][:end],
+                      encoder_counts=a["counts"][:end], alpha_dot_hat=a["alpha_dot_hat"][:end])
+    if motor is not None:
+        plant_inputs = inputs
+        inputs = inputs.copy()
+        inputs[:, [_TAU_L, _TAU_R]] = a["torques"][:end]
+        extras["voltages"] = plant_inputs[:, [_TAU_L, _TAU_R]].copy()
+        extras["currents"] = a["currents"][:end]
+    if "loads" in a:
+        loads = a["loads"][:end]
+    else:
+        loads = np.asarray(wheel_loads(states[:end], inputs, params), dtype=float).reshape(end, 2)
+    forces = a["forces"][:end]
+    flags = a["flags"][:end]  # bit 0 saturated, bit 1 slipped, bit 2 lifted (the C side's, as below)
+    saturated: NDArray[np.bool_] = (flags & 1).astype(np.bool_)
+    if "ratio" in a:
+        ratio = a["ratio"][:end]
+        slipped: NDArray[np.bool_] = (flags & 2).astype(np.bool_)
+        lifted: NDArray[np.bool_] = (flags & 4).astype(np.bool_)
+    else:
+        ratio = wheel_slip_ratio(forces, loads, mu) if end > 0 else np.zeros((0, 2))
+        slipped = np.asarray((ratio > 1.0).any(axis=1), dtype=np.bool_)
+        lifted = np.asarray((loads < 0.0).any(axis=1), dtype=np.bool_)
+    # the times (the C loop's k * T_s), u and phi in the run's block (cloop._arena): no fresh pages
+    t: NDArray[np.float64] = a["t"][: end + 1]
+    u = np.add(inputs[:, _TAU_L], inputs[:, _TAU_R], out=a["u"][:end])
+    phi = np.subtract(inputs[:, _TAU_R], inputs[:, _TAU_L], out=a["phi"][:end])
+    wall = spent_s + time.perf_counter() - t_wall0
+    fall_time, message = end_message(reason, float(t[end]), n * ts)
+    sim_s = float(t[-1])
+    kind = loads_kind(wheel_loads)
+    return Trajectory(
+        t=t, states=states, inputs=inputs, v_sp=a["v_sp"][:end], theta_dot_sp=a["theta_dot_sp"][:end],
+        theta_des=a["theta_des"][:end], alpha_ref=a["alpha_ref"][:end], u=u, phi=phi,
+        saturated=saturated, target=None if target_xy is None else a["target"][:end],
+        ground_forces=forces, wheel_loads=loads, wheel_loads_kind=kind, mu=float(mu),
+        traction_over_load=ratio, slipped=slipped, lifted=lifted, fell=reason != "completed",
+        fall_time_s=fall_time, end_reason=reason, message=message, wall_s=wall,
+        realtime_factor=(sim_s / wall) if wall > 0 else math.inf,
+        path="c-loop" if precision == "double" else "c-loop-float", sample_time_s=ts, duration_s=n * ts,
+        extras=extras)

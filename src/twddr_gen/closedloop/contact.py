@@ -86,15 +86,12 @@ from numpy.typing import NDArray
 from ..core.errors import TwddrError
 from .. import model
 from . import mjcf
-from ..config.sensors import EstimatorSettings, SensorSettings
-from ..controllers.cascade import Cascade
+from ..config.sensors import SensorSettings
 from ..controllers.delay import CommandDelay
-from ..controllers.estimators import KalmanGain
-from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
-from ..controllers.planner import Planner, Target
 from ..params import DEFAULT, Motor, Params
-from .engine import HALF_PI, Trajectory, _sample, _target_positions, at_supply, end_message
+from .spec import PLANTS, RunSpec
+from .trajectory import HALF_PI, Trajectory, at_supply, end_message
 from .sensors import SensedLoop
 
 __all__ = [
@@ -112,8 +109,6 @@ __all__ = [
     "simulate_contact",
 ]
 
-#: The plants a run can use: the derived rolling model (default) and MuJoCo.
-PLANTS: tuple[str, ...] = ("rolling", "mujoco")
 #: A wheel slips where its contact point slides faster than this over the ground [m/s].
 SLIP_SPEED_M_S = 0.01
 #: The robot has rolled over (fallen onto its side) where ``|roll|`` exceeds this [rad].
@@ -347,34 +342,14 @@ def _tyre_heights(qpos: NDArray[np.float64], params: Params) -> NDArray[np.float
     return np.column_stack([qpos[:, 2] + half * axle_z, qpos[:, 2] - half * axle_z]) - params.r
 
 
-def simulate_contact(
-    cascade: Cascade | LQR,
-    duration_s: float,
-    params: Params | None = None,
-    *,
-    planner: Planner | None = None,
-    target: Target | Sequence[float] | None = None,
-    v_ref: float = 0.0,
-    theta_dot_ref: float = 0.0,
-    force: Callable[..., Any] | None = None,
-    torque: Callable[..., Any] | None = None,
-    x0: Sequence[float] | None = None,
-    mu: float = 1.0,
-    timestep_s: float | None = None,
-    progress: Callable[[float, float], None] | None = None,
-    progress_every_s: float = 5.0,
-    motor: Motor | None = None,
-    delay_samples: int = 0,
-    sensors: SensorSettings | None = None,
-    estimator: EstimatorSettings | None = None,
-    sensor_seed: int = 0,
-    kalman: KalmanGain | None = None,
-) -> Trajectory:
-    r"""Run the closed loop on the MuJoCo model; the same arguments as :func:`.engine.simulate`.
+def simulate_contact(spec: RunSpec, *, progress: Callable[[float, float], None] | None = None,
+                     progress_every_s: float = 5.0) -> Trajectory:
+    r"""Run ``spec`` on the MuJoCo model (:func:`.engine.simulate` calls it for ``plant = "mujoco"``).
 
-    ``max_step_s``, ``use_c`` and ``wheel_loads`` have no meaning here; ``timestep_s``
-    replaces the physics step (:data:`twddr_gen.closedloop.mjcf.TIMESTEP_S` by default, rounded so
-    that a whole number of steps fills a control period).
+    ``spec.max_step_s``, ``use_c``, ``c_loop``, ``precision`` and ``wheel_loads`` have no
+    meaning here; ``spec.timestep_s`` is the physics step (:data:`twddr_gen.closedloop.mjcf.TIMESTEP_S`
+    by default, rounded so that a whole number of steps fills a control period).
+    ``progress(t_s, duration_s)`` is called every ``progress_every_s`` simulated seconds.
 
     Returns
     -------
@@ -396,24 +371,17 @@ def simulate_contact(
     ------
     MujocoMissingError
         MuJoCo is not installed.
-    ValueError
-        Non-positive duration or mu; a planner without target; bad ``x0``.
     """
-    params = DEFAULT if params is None else params
-    duration_s = float(duration_s)
-    if not (math.isfinite(duration_s) and duration_s > 0.0):
-        raise ValueError(f"duration_s = {duration_s!r} s must be positive and finite")
-    if not (math.isfinite(mu) and mu > 0.0):
-        raise ValueError(f"mu = {mu!r} must be positive and finite")
-    if planner is not None and target is None:
-        raise ValueError("a planner needs a target; pass target=StationaryTarget(x, y) or similar")
+    cascade, params, motor, mu = spec.controller, spec.params, spec.motor, spec.mu
+    planner, estimator, kalman = spec.planner, spec.estimator, spec.kalman
+    sensors, sensor_seed, delay_samples = spec.sensors, spec.sensor_seed, spec.delay_samples
+    v_ref, theta_dot_ref, timestep_s = spec.v_ref, spec.theta_dot_ref, spec.timestep_s
+    grid = spec.grid()
     ts = cascade.sample_time_s
-    n = max(1, int(math.ceil(duration_s / ts - 1e-9)))
+    n = grid.n
     dt0 = mjcf.TIMESTEP_S if timestep_s is None else float(timestep_s)
     nsub = max(1, int(math.ceil(ts / dt0 - 1e-9)))
-    z0 = [0.0] * _STATES if x0 is None else [float(v) for v in x0]
-    if len(z0) != _STATES or not all(math.isfinite(v) for v in z0):
-        raise ValueError(f"x0 = {z0!r} must be 7 finite states {', '.join(model.STATES)}")
+    z0 = spec.initial_state()
 
     sensing = estimator is not None and estimator.kind != "none"
     sensor_set = sensors or SensorSettings()
@@ -422,11 +390,9 @@ def simulate_contact(
     plant.reset(z0)
     step = mj.mj_step
 
-    t_samples: NDArray[np.float64] = np.arange(n, dtype=float) * ts
-    t_mid = t_samples + 0.5 * ts
-    f_d = _sample(force, t_mid).tolist()
-    tau_d = _sample(torque, t_mid).tolist()
-    target_xy = _target_positions(target, t_samples) if target is not None else None
+    f_d = grid.force.tolist()
+    tau_d = grid.torque.tolist()
+    target_xy = grid.target_xy
 
     QP = np.empty((n + 1, mm.nq))
     QV = np.empty((n + 1, mm.nv))

@@ -82,8 +82,8 @@ from numpy.typing import NDArray
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import PITCH_SIGN, VELOCITY_SIGN, ActuatorLimits, Cascade, LoopGains
-from ..params import Params
-from .engine import Trajectory, simulate, state_vector
+from ..params import DEFAULT, Params
+from .engine import RunSpec, Trajectory, simulate, state_vector
 
 __all__ = [
     "DEFAULT_ALPHA_BAND_RAD",
@@ -249,9 +249,9 @@ def run_point(settings: SimSettings, params: Params | None, alpha0_rad: float, a
     crit = RecoveryCriteria() if criteria is None else criteria
     s = settings
     cascade = Cascade(s.gains, s.actuator, s.sample_time_s, velocity_loop=True, yaw_rate_loop=True)
-    traj = simulate(cascade, crit.duration_s, params,
-                    x0=state_vector(alpha=alpha0_rad, alpha_dot=alpha_dot0_rad_s, v=v0_m_s),
-                    v_ref=0.0, theta_dot_ref=0.0, max_step_s=s.max_step_s, mu=s.mu, use_c=use_c)
+    traj = simulate(RunSpec(cascade, crit.duration_s, params or DEFAULT,
+                            x0=state_vector(alpha=alpha0_rad, alpha_dot=alpha_dot0_rad_s, v=v0_m_s),
+                            v_ref=0.0, theta_dot_ref=0.0, max_step_s=s.max_step_s, mu=s.mu, use_c=use_c))
     return RunPoint(recovered(traj, crit), traj.fell, bool(traj.lifted.any()), bool(traj.slipped.any())), traj.path
 
 

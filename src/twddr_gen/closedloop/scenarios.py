@@ -33,20 +33,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 from ..config.settings import SimSettings
 from ..controllers.cascade import Cascade
 from ..controllers.estimators import KalmanGain
 from ..controllers.lqr import LQR
 from ..controllers.planner import CircularTarget, Planner, StationaryTarget, Target
-from ..params import Motor, Params
-from .contact import PLANTS, simulate_contact
+from ..params import DEFAULT, Motor, Params
 from .disturbances import FORCE_STREAM, TORQUE_STREAM, ImpulseTrain, rng_for
 from .engine import Trajectory, simulate, simulate_batch
+from .spec import PLANTS, RunSpec
 
 __all__ = ["SCENARIO_IDS", "STATIONARY_TARGETS", "Scenario", "build_scenario", "build_controller", "run_scenario",
-           "run_scenarios"]
+           "run_scenarios", "scenario_spec"]
 
 #: Run ids, in the paper's order.
 SCENARIO_IDS: tuple[str, ...] = ("7.1", "7.2", "7.3a", "7.3b", "7.3c", "7.3d", "7.4ccw", "7.4cw", "7.5")
@@ -211,10 +211,10 @@ def run_scenario(
     s = SimSettings() if settings is None else settings
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r}; valid: {', '.join(PLANTS)}")
-    args, common = _simulate_call(scenario, s, params, progress, progress_every_s, motor, kalman)
-    if plant == "mujoco":
-        return simulate_contact(*args, **common)
-    return simulate(*args, max_step_s=s.max_step_s, use_c=use_c, c_loop=c_loop, precision=precision, **common)
+    spec = scenario_spec(scenario, s, params, motor=motor, kalman=kalman, plant=plant, use_c=use_c,
+                         c_loop=c_loop, precision=precision)
+    return simulate(spec, progress=progress if scenario.duration_s > progress_every_s else None,
+                    progress_every_s=progress_every_s)
 
 
 def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], motor: Motor | None = None,
@@ -222,32 +222,23 @@ def run_scenarios(items: Sequence[tuple[Scenario, SimSettings, Params | None]], 
     """Several ``(scenario, settings, params)`` on the rolling plant (driven through ``motor`` when
     given), the runs the C loop can run in one batch call (:func:`~.engine.simulate_batch`);
     each trajectory is :func:`run_scenario`'s."""
-    calls, spent = [], []
+    specs, spent = [], []
     for scenario, s, params in items:
         t0 = time.perf_counter()
-        args, common = _simulate_call(scenario, s, params, None, 10.0, motor, kalman)
-        calls.append((args, dict(common, max_step_s=s.max_step_s)))
+        specs.append(scenario_spec(scenario, s, params, motor=motor, kalman=kalman))
         spent.append(time.perf_counter() - t0)
-    return simulate_batch(calls, spent)
+    return simulate_batch(specs, spent)
 
 
-def _simulate_call(scenario: Scenario, s: SimSettings, params: Params | None,
-                   progress: Callable[[float, float], None] | None, progress_every_s: float,
-                   motor: Motor | None, kalman: KalmanGain | None = None
-                   ) -> tuple[tuple[Any, ...], dict[str, Any]]:
-    """The positional and keyword arguments of the run's simulate (or simulate_contact) call."""
-    cascade = build_controller(scenario, s, motor)
-    planner = Planner(s.planner) if scenario.uses_planner else None
-    common: dict[str, Any] = dict(
-        planner=planner,
-        target=scenario.target,
-        force=scenario.force,
-        torque=scenario.torque,
-        mu=s.mu,
-        progress=progress if scenario.duration_s > progress_every_s else None,
-        progress_every_s=progress_every_s,
-        motor=motor,
-        delay_samples=s.delay_samples,
-    )
-    common.update(sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed, kalman=kalman)
-    return (cascade, scenario.duration_s, params), common
+def scenario_spec(scenario: Scenario, s: SimSettings, params: Params | None = None, *, motor: Motor | None = None,
+                  kalman: KalmanGain | None = None, plant: str = "rolling", use_c: bool | None = None,
+                  c_loop: bool | None = None, precision: str = "double") -> RunSpec:
+    """The :class:`~.spec.RunSpec` of one scenario: the controller (:func:`build_controller`) and the
+    planner from the settings ``s``, the scenario's target, disturbances and length, the robot
+    ``params`` (Table 1 when None), driven through ``motor`` when given."""
+    return RunSpec(
+        build_controller(scenario, s, motor), scenario.duration_s, params if params is not None else DEFAULT,
+        planner=Planner(s.planner) if scenario.uses_planner else None, target=scenario.target,
+        force=scenario.force, torque=scenario.torque, mu=s.mu, motor=motor, delay_samples=s.delay_samples,
+        sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed, kalman=kalman, plant=plant,
+        max_step_s=s.max_step_s, use_c=use_c, c_loop=c_loop, precision=precision)

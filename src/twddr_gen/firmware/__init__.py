@@ -63,7 +63,7 @@ from ..controllers.planner import Planner
 from ..linear.estimation import kalman_design
 from ..params import DEFAULT, load_robot
 from ..closedloop import cloop
-from ..closedloop.engine import simulate, substeps
+from ..closedloop.engine import RunSpec, simulate, substeps
 from ..closedloop.scenarios import build_scenario
 
 __all__ = ["VECTOR_COLUMNS", "LQR_VECTOR_COLUMNS", "KALMAN_VECTOR_COLUMNS", "VECTOR_RUN", "c_initializer",
@@ -193,8 +193,8 @@ def vectors(settings: Any, params: Any, duration_s: float) -> np.ndarray:
     """Test vectors (rows of :data:`VECTOR_COLUMNS`) from the Python loop on :data:`VECTOR_RUN`."""
     sc = build_scenario(VECTOR_RUN, settings)
     cascade, planner = _controller(settings)
-    tr = simulate(cascade, duration_s, params, planner=planner, target=sc.target, mu=settings.mu,
-                  max_step_s=settings.max_step_s, c_loop=False)
+    tr = simulate(RunSpec(cascade, duration_s, params, planner=planner, target=sc.target, mu=settings.mu,
+                          max_step_s=settings.max_step_s, c_loop=False))
     n = len(tr.inputs)
     z = tr.states[:n]
     assert tr.target is not None, "a planner run logs its target"
@@ -209,8 +209,8 @@ def lqr_vectors(settings: Any, params: Any, duration_s: float) -> np.ndarray:
     lqr = _lqr(settings)
     assert lqr is not None, "the profile's [lqr] is designed"
     sc = build_scenario(VECTOR_RUN, settings)
-    tr = simulate(lqr, duration_s, params, planner=Planner(settings.planner), target=sc.target, mu=settings.mu,
-                  max_step_s=settings.max_step_s, c_loop=False)
+    tr = simulate(RunSpec(lqr, duration_s, params, planner=Planner(settings.planner), target=sc.target, mu=settings.mu,
+                          max_step_s=settings.max_step_s, c_loop=False))
     n = len(tr.inputs)
     z = tr.states[:n]
     assert tr.target is not None, "a planner run logs its target"
@@ -227,9 +227,9 @@ def kalman_vectors(settings: Any, params: Any, gain: KalmanGain, duration_s: flo
     s = settings.replace(estimator=dataclasses.replace(settings.estimator, kind="kalman"))
     sc = build_scenario(VECTOR_RUN, s)
     cascade, planner = _controller(s)
-    tr = simulate(cascade, duration_s, params, planner=planner, target=sc.target, mu=s.mu, max_step_s=s.max_step_s,
-                  delay_samples=s.delay_samples, sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed,
-                  kalman=gain, c_loop=False)
+    tr = simulate(RunSpec(cascade, duration_s, params, planner=planner, target=sc.target, mu=s.mu, max_step_s=s.max_step_s,
+                          delay_samples=s.delay_samples, sensors=s.sensors, estimator=s.estimator, sensor_seed=s.seed,
+                          kalman=gain, c_loop=False))
     n = len(tr.inputs)
     held = np.vstack([np.zeros((1, 2)), tr.inputs[:n - 1, :2]])
     e = tr.extras

@@ -20,7 +20,7 @@ Example
 """
 
 from ..closedloop.disturbances import ImpulseTrain, rng_for
-from ..closedloop.engine import (Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
+from ..closedloop.engine import (RunSpec, Trajectory, derived_wheel_loads, simulate, static_wheel_loads,
                           wheel_slip_ratio)
 from ..closedloop.metrics import PAPER_CLAIMS, compute_metrics
 from ..closedloop.scenarios import SCENARIO_IDS, STATIONARY_TARGETS, Scenario, build_scenario, run_scenario
@@ -41,6 +41,7 @@ __all__ = [
     "MovingTargetSettings",
     "PAPER_CLAIMS",
     "RunLengths",
+    "RunSpec",
     "SCENARIO_IDS",
     "STATIONARY_TARGETS",
     "Scenario",

@@ -25,8 +25,8 @@ import numpy as np
 
 from ..controllers.cascade import Cascade
 from ..linear import loops
-from ..params import Params
-from ..closedloop.engine import simulate, state_vector
+from ..params import DEFAULT, Params
+from ..closedloop.engine import RunSpec, simulate, state_vector
 
 __all__ = ["CHECK_SECONDS", "loop_checks", "describe_loop_checks"]
 
@@ -58,15 +58,15 @@ def _sampled(loop_name: str, gains: Any, params: Params | None, sample_time_s: f
              max_step_s: float, use_c: bool | None) -> dict[str, Any]:
     if loop_name == "pitch":
         c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False, yaw_rate_loop=False)
-        tr = simulate(c, CHECK_SECONDS, params, x0=state_vector(alpha=0.01), max_step_s=max_step_s, use_c=use_c)
+        tr = simulate(RunSpec(c, CHECK_SECONDS, params or DEFAULT, x0=state_vector(alpha=0.01), max_step_s=max_step_s, use_c=use_c))
         step, err = 0.01, tr["alpha"]
     elif loop_name == "velocity":
         c = Cascade(gains, sample_time_s=sample_time_s, yaw_rate_loop=False)
-        tr = simulate(c, CHECK_SECONDS, params, v_ref=0.01, max_step_s=max_step_s, use_c=use_c)
+        tr = simulate(RunSpec(c, CHECK_SECONDS, params or DEFAULT, v_ref=0.01, max_step_s=max_step_s, use_c=use_c))
         step, err = 0.01, 0.01 - tr["v"]
     else:
         c = Cascade(gains, sample_time_s=sample_time_s, velocity_loop=False)
-        tr = simulate(c, CHECK_SECONDS, params, theta_dot_ref=0.01, max_step_s=max_step_s, use_c=use_c)
+        tr = simulate(RunSpec(c, CHECK_SECONDS, params or DEFAULT, theta_dot_ref=0.01, max_step_s=max_step_s, use_c=use_c))
         step, err = 0.01, 0.01 - tr["theta_dot"]
     out: dict[str, Any] = {"sampled_fell": tr.fell, "sampled_message": tr.message}
     if not tr.fell:
