@@ -16,7 +16,8 @@
 #   make bench-derive     benchmark: `make derive` from scratch
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
 #   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
-#   make docs             docs/CONFIGURATION.md from the setting declarations
+#   make docs             docs/CONFIGURATION.md from the setting declarations, then the manual (Sphinx, MyST):
+#                         docs/*.md and the API reference -> docs/_build/html/; any warning fails it
 #   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror,
 #                         double and float), a software-in-the-loop run, the replay of test vectors, callgrind
 #                         instruction counts and the stack per function -> out/firmware/
@@ -148,11 +149,16 @@ figures: demo
 	@echo "copied $(words $(FIGURES)) figures to docs/figures/"
 	$(PY) -m tools.measured --readme docs/simulation.md
 
+# The manual: docs/CONFIGURATION.md regenerated first (it is one of its pages), then the HTML build with
+# every warning an error (-W; --keep-going lists them all): a broken link to a page or an anchor, a page
+# in no toctree, an ambiguous cross-reference, a docstring that does not parse. -E reads every page each
+# time: an incremental build would not repeat the warnings of the pages it did not reread.
 docs: $(STAMP)
 	$(PY) -m twddr_gen.config > docs/.CONFIGURATION.md.tmp && mv docs/.CONFIGURATION.md.tmp docs/CONFIGURATION.md
+	$(PY) -m sphinx -W --keep-going -E -b html docs docs/_build/html
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache
+	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache docs/_build
 
 # The C controller (src/twddr_gen/csrc/twddr_control.[ch]) as a firmware build would compile it, for double and
 # for float (-DTWDDR_FLOAT), every compile line echoed; its configuration and test vectors from the profile

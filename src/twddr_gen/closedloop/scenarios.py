@@ -1,15 +1,15 @@
 r"""The experiments of paper Section 7, as runs of the closed loop.
 
-=========  ===================================================  ==========  ===============
-run id     experiment                                           figure      loops on
-=========  ===================================================  ==========  ===============
-7.1        force impulses F_d, period 1 s, width 5 %, U[-50,50] N  Fig. 10   pitch
-7.2        yaw-torque impulses tau_d, U[-20, 20] N m, 4.5 s      Fig. 11     pitch, yaw rate
-7.3a-d     stationary targets (10,10), (-10,10), (10,-10),       Fig. 12a-d  all three
+=========  ========================================================  ==========  ===============
+run id     experiment                                                figure      loops on
+=========  ========================================================  ==========  ===============
+7.1        force impulses F_d, period 1 s, width 5 %, U[-50, 50] N   Fig. 10     pitch
+7.2        yaw-torque impulses tau_d, U[-20, 20] N m, 4.5 s          Fig. 11     pitch, yaw rate
+7.3a-d     stationary targets (10,10), (-10,10), (10,-10),           Fig. 12a-d  all three
            (-10,-10)
-7.4ccw/cw  target circling the origin, faster than 12 m/s, 41 s  Fig. 13/14  all three
-7.5        7.4ccw with the disturbances of 7.1 and 7.2           (none)      all three
-=========  ===================================================  ==========  ===============
+7.4ccw/cw  target circling the origin, faster than 12 m/s, 41 s      Fig. 13/14  all three
+7.5        7.4ccw with the disturbances of 7.1 and 7.2               (none)      all three
+=========  ========================================================  ==========  ===============
 
 What "uncontrolled" means (the paper, 7.1: "Forward and yaw velocity are both
 uncontrolled"): in 7.1 only the pitch PID runs; the velocity loop is off

@@ -39,7 +39,7 @@ __all__ = [
     "target_positions",
 ]
 
-#: pi/2: the fall criterion |alpha| > pi/2.
+#: pi/2: the fall criterion ``|alpha| > pi/2``.
 HALF_PI = 0.5 * math.pi
 
 #: Column of each state in ``Trajectory.states`` (the names of :data:`twddr_gen.model.STATES`).

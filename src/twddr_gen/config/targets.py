@@ -22,7 +22,7 @@ class Targets:
     gm_db : float
         Minimum gain margin [dB], upward and (where it exists) downward.
     ms : float
-        Maximum peak sensitivity max |1/(1 + L)|.
+        Maximum peak sensitivity ``max |1/(1 + L)|``.
     crossover_ratio : float
         Minimum ratio of the pitch loop's lowest crossover to the velocity loop's highest.
     pitch_settling_s : float

@@ -176,6 +176,8 @@ class LoopGains:
     yaw_rate : PIDGains
         ``theta_dot`` [rad/s] -> ``phi`` [N m].
 
+    Notes
+    -----
     Any object with these three attributes is accepted by :class:`Cascade`.
     """
 

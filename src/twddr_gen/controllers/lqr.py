@@ -58,7 +58,7 @@ set-point limit has no counterpart (there is no lean set point).
 
 Loops switched off (paper 7.1: speed and yaw uncontrolled) do not exist for a state feedback:
 ``K`` is one design on every state, and without its speed columns the closed loop is unstable
-(largest |z| 1.0010 for the default design: checked), so ``velocity_loop`` and
+(largest ``|z|`` 1.0010 for the default design: checked), so ``velocity_loop`` and
 ``yaw_rate_loop`` are accepted for the cascade's interface and ignored; in 7.1 and 7.2 the LQR
 holds the speed (and yaw rate) at their set points 0, as the cascade does with
 ``[disturbances] velocity_loop = true`` (the ``recommended`` profile's setting).

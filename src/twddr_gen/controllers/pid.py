@@ -151,6 +151,8 @@ class PIDGains:
         Weight :math:`b \in [0, 1]` of the set point in the proportional term,
         :math:`K_P (b r - y)`; 1 (default) is eq. (68). A gain file may leave it out.
 
+    Notes
+    -----
     Gains are the positive numbers of Table 1; the sign that makes each loop's feedback
     negative is the cascade's (:data:`twddr_gen.controllers.cascade.PITCH_SIGN` etc.).
 

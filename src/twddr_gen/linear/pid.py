@@ -76,7 +76,7 @@ DERIVATIVE_ON: tuple[str, ...] = ("measurement", "error")
 class LoopPlantError(TwddrError, ValueError):
     """A loop or its PID has no usable linear model (uncontrollable plant, improper PID).
 
-    Defined here, at the bottom of the layer, so that :mod:`.pid` and :mod:`.loops` raise
+    Defined here, at the bottom of the layer, so that :mod:`twddr_gen.linear.pid` and :mod:`twddr_gen.linear.loops` raise
     the same error; :mod:`.loops` re-exports it.
     """
 

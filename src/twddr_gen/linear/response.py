@@ -33,7 +33,7 @@ import scipy.linalg
 
 __all__ = ["ORIGIN_EIG_RTOL", "StepMetrics", "step_metrics", "ModalResponse", "modal_step"]
 
-#: Eigenvalues with |lambda| below this times max(1, max |lambda|) are at the origin.
+#: Eigenvalues with ``|lambda|`` below this times ``max(1, max |lambda|)`` are at the origin.
 ORIGIN_EIG_RTOL: float = 1e-9
 
 #: Eigenvector matrices with a condition number above this are treated as defective.

@@ -12,7 +12,7 @@ a few micro-rad/s and a spurious gain margin. ``tests/test_tune_analysis.py`` sh
 So a plant's transfer function is built here from its poles (``eig(A)``), invariant
 zeros (``control.zeros``) and gain with every root closer to the origin than
 :data:`ORIGIN_RTOL` :math:`\max(1, \max|\text{root}|)` snapped to exactly 0
-(``control.zpk``). Products with the PID of :mod:`.pid` (whose integrator is an exact
+(``control.zpk``). Products with the PID of :mod:`twddr_gen.linear.pid` (whose integrator is an exact
 trailing zero) then keep exact factors :math:`s^k`, which :func:`cancel_origin`
 divides out. Everything else is python-control: ``*``, ``feedback``, ``minreal``,
 ``poles``, ``zeros``, evaluation.
@@ -123,7 +123,7 @@ def cancel_origin(sys: ct.TransferFunction, name: str | None = None, inputs: str
     """Divide out the common exact factor :math:`s^k` of numerator and denominator.
 
     Exact: only coefficients that are exactly 0 count (the factors of
-    :func:`transfer_function` and :mod:`.pid` are exact).
+    :func:`transfer_function` and :mod:`twddr_gen.linear.pid` are exact).
     """
     num, den = siso_coefficients(sys)
     k = min(_trailing_zeros(num), _trailing_zeros(den))
