@@ -12,9 +12,11 @@
 #   make typecheck        mypy over src/twddr_gen (py.typed promises types) and tools/
 #   make contract         the outside contract check (../shared/tools/check_contract.py)
 #   make check-install    `pip install .` into a scratch venv; the model loads from another directory
-#   make bench            benchmarks: simulation speed
-#   make bench-derive     benchmark: `make derive` from scratch
+#   make bench            benchmarks: simulation speed -> docs/bench/sim.json, docs/benchmarks.md
+#   make bench-derive     benchmark: `make derive` from scratch -> docs/bench/derive.json
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
+#   make bench-commands   benchmark: make test, make test-all, make demo, the gain designs -> docs/bench/cmd_*.json
+#   make check-bench      fail where docs/benchmarks.md or a quoted figure is not what docs/bench/*.json give
 #   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations, then the manual (Sphinx, MyST):
 #                         docs/*.md and the API reference -> docs/_build/html/; any warning fails it
@@ -29,7 +31,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
+.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust bench-commands check-bench demo figures clean
 
 venv: $(STAMP)
 
@@ -92,14 +94,26 @@ typecheck: $(STAMP)
 contract: $(STAMP)
 	$(PY) ../shared/tools/check_contract.py
 
+# Each bench saves its figures (docs/bench/*.json) and rewrites docs/benchmarks.md and the figures the README
+# and the manual quote from them (tools/benchdata.py); `make check-bench` fails where a page is not what they give.
 bench: $(STAMP)
-	$(PY) -m tools.bench
+	$(PY) -m tools.bench --save
+	$(PY) -m tools.benchdata
 
 bench-derive: $(STAMP)
-	$(PY) -m derive.bench
+	$(PY) -m tools.bench_derive --save
+	$(PY) -m tools.benchdata
 
 bench-robust: $(STAMP)
-	$(PY) -m tools.bench_robust
+	$(PY) -m tools.bench_robust --save
+	$(PY) -m tools.benchdata
+
+bench-commands: $(STAMP)
+	$(PY) -m tools.bench_commands --save
+	$(PY) -m tools.benchdata
+
+check-bench: $(STAMP)
+	$(PY) -m tools.benchdata --check
 
 # A short study of each profile (20 runs per scenario, default uncertainty; for the recommended
 # profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and

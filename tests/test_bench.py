@@ -64,3 +64,77 @@ def test_python_m_entry_points(module, argv, code, monkeypatch, capsys):
         assert captured.out.startswith("#") and "|" in captured.out
     else:
         assert len(captured.err.strip().splitlines()) == 1 and "--runs" in captured.err
+
+
+# ----------------------------------------------------------------- benchmarks as data
+from tools import bench_commands, benchdata  # noqa: E402
+
+
+def _records(tmp_path, **figures):
+    """Records saved into ``tmp_path`` (one bench ``t``), loaded back."""
+    benchdata.save("t", "A test bench", "make t", list(figures.values()), steal_percent=0.5, data=tmp_path)
+    return benchdata.load(tmp_path)
+
+
+def test_a_figure_gives_min_median_max_and_whether_its_target_is_met():
+    f = benchdata.Figure("wall_s", "wall", "s", [3.0, 1.0, 2.0, 10.0], target=1.5)
+    assert (f.stat("min"), f.stat("median"), f.stat("max")) == (1.0, 2.5, 10.0)
+    assert f.best == 1.0 and f.met() is True
+    rate = benchdata.Figure("rtf", "rate", "x", [4000.0, 5200.0], better="higher", target=5000.0)
+    assert rate.best == 5200.0 and rate.met() is True
+    assert benchdata.Figure("a", "a", "s", [2.0], target=1.0).met() is False
+    with pytest.raises(ValueError, match="samples must be finite"):
+        benchdata.Figure("bad", "bad", "s", [])
+    with pytest.raises(ValueError, match="samples must be finite"):
+        benchdata.Figure("bad", "bad", "s", [float("nan")])
+
+
+@pytest.mark.parametrize("lo, hi, unit, text", [(111.2, 146.5, "s", "111-146 s"), (1.39, 1.5, "s", "1.39-1.5 s"),
+                                                (4878.0, 5703.0, "x", "4878x-5703x"), (2.0, 2.0, "s", "2 s")])
+def test_ranges_print_their_unit_once(lo, hi, unit, text):
+    assert benchdata.fmt_range(lo, hi, unit) == text
+
+
+def test_a_saved_record_round_trips_and_names_its_machine_date_and_commit(tmp_path):
+    recs = _records(tmp_path, a=benchdata.Figure("wall_s", "wall time", "s", [1.0, 2.0, 4.0], instructions=1948.0))
+    rec = recs["t"]
+    assert rec.machine["cores"] and rec.machine["cpu"] and rec.date.endswith("UTC") and rec.commit
+    assert rec.figures[0].samples == [1.0, 2.0, 4.0] and rec.steal_percent == 0.5
+    page = benchdata.render_page(recs)
+    assert "## A test bench" in page and rec.machine["cpu"] in page and rec.commit in page
+    assert "| wall time | 1 s | 2 s | 4 s | 3 | 1948 |" in page
+
+
+def test_markers_are_filled_from_the_records_and_a_wrong_one_is_named(tmp_path):
+    recs = _records(tmp_path, a=benchdata.Figure("wall_s", "wall time", "s", [111.2, 146.5, 120.0]))
+    text = "took <!-- bench t.wall_s range -->old<!-- /bench --> (median <!-- bench t.wall_s median -->x<!-- /bench -->)"
+    assert benchdata.fill_markers(text, recs) == ("took <!-- bench t.wall_s range -->111-146 s<!-- /bench --> "
+                                                  "(median <!-- bench t.wall_s median -->120 s<!-- /bench -->)")
+    with pytest.raises(KeyError, match="no figure 'nope'"):
+        benchdata.fill_markers("<!-- bench t.nope min -->1<!-- /bench -->", recs)
+    with pytest.raises(KeyError, match="no record of bench 'zz'"):
+        benchdata.fill_markers("<!-- bench zz.wall_s min -->1<!-- /bench -->", recs)
+    with pytest.raises(KeyError, match="no instruction count"):
+        benchdata.fill_markers("<!-- bench t.wall_s instructions -->1<!-- /bench -->", recs)
+
+
+def test_the_benchmarks_page_and_every_quoted_figure_are_what_the_records_give(capsys):
+    """No measured figure is typed by hand: docs/benchmarks.md and every marked figure in the
+    README and the manual equal what ``python -m tools.benchdata`` writes from docs/bench/*.json."""
+    assert benchdata.main(["--check"]) == 0, capsys.readouterr().out
+
+
+def test_bench_commands_refuses_an_unknown_name(capsys):
+    assert bench_commands.main(["--only", "make_tset"]) == 2
+    assert "make_tset: not a command" in capsys.readouterr().err
+
+
+def test_bench_commands_times_a_command_in_a_fresh_process():
+    cmd = bench_commands.Command("py", "python", (sys.executable, "-c", "sum(range(10**6))"), 1)
+    wall, cpu = bench_commands.time_command(cmd)
+    assert wall > 0.0 and cpu >= 0.0
+
+
+def test_the_timed_test_runs_leave_out_only_the_page_check():
+    path, _, name = bench_commands.PAGE_CHECK.partition("::")
+    assert path == "tests/test_bench.py" and callable(globals().get(name)), bench_commands.PAGE_CHECK

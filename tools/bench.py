@@ -51,6 +51,7 @@ from typing import Any, Sequence
 
 from twddr_gen.core.errors import TwddrError
 from twddr_gen import model
+from .benchdata import Figure, save
 from .hoststat import StealMeter
 from twddr_gen.config.gains import load_gains
 from twddr_gen.config.profiles import load_profile
@@ -63,6 +64,8 @@ from twddr_gen.closedloop.engine import Trajectory
 from twddr_gen.closedloop.scenarios import build_scenario, run_scenario
 
 RUN_ID = "7.4ccw"
+#: The real-time factor the whole loop in C aims at on this run.
+TARGET_RTF = 5000.0
 #: The label of the compiled loop's line.
 _C_LOOP = "whole loop in C (the default)"
 
@@ -81,7 +84,7 @@ def _line(label: str, walls: list[float], sim_s: float, message: str) -> str:
             f"{sim_s / best:7.0f}x real time (median {sim_s / med:.0f}x)   [{message}]")
 
 
-def _rhs_in_c(lib: Any, p: Any) -> str:
+def _rhs_in_c(lib: Any, p: Any) -> tuple[str, dict[str, list[float]]]:
     """One right-hand side in C, torque model against motor model: 100,000 RK4 steps in one call
     (so that ctypes costs nothing), best of 9 alternated runs, divided by the 4 right-hand sides
     of a step."""
@@ -102,11 +105,12 @@ def _rhs_in_c(lib: Any, p: Any) -> str:
             call(z)
             times[name].append(time.perf_counter() - t0)
     best = {name: min(ts) / (4 * steps) for name, ts in times.items()}
+    per_rhs_ns = {name: [1e9 * x / (4 * steps) for x in ts] for name, ts in times.items()}
     return (f"  C right-hand side: torque model {best['torque'] * 1e9:5.1f} ns, motor model "
-            f"{best['motor'] * 1e9:5.1f} ns ({best['motor'] / best['torque']:.2f}x)")
+            f"{best['motor'] * 1e9:5.1f} ns ({best['motor'] / best['torque']:.2f}x)"), per_rhs_ns
 
 
-def _fresh_line(profile: str, gains: str | None, count: int) -> str:
+def _fresh_line(profile: str, gains: str | None, count: int) -> tuple[str, list[float]]:
     """The run as ``python -m twddr_gen.simulate`` makes it, each time in a fresh process: the
     ``realtime_factor`` of its ``metrics.json`` (its wall time: the call that sets the C loop up,
     runs it and assembles the trajectory), best and median of ``count``."""
@@ -119,7 +123,7 @@ def _fresh_line(profile: str, gains: str | None, count: int) -> str:
             subprocess.run(cmd, check=True, capture_output=True)
             factors.append(json.loads((Path(tmp) / "metrics.json").read_text())[RUN_ID]["realtime_factor"])
     return (f"  {'fresh process: simulate, its metrics.json':44s} {max(factors):7.0f}x real time best, median "
-            f"{statistics.median(factors):.0f}x (n={count})")
+            f"{statistics.median(factors):.0f}x (n={count})"), factors
 
 
 #: One run of the benchmark in a child process (argv: profile, gains file or "").
@@ -134,34 +138,41 @@ _ONE_RUN = (
 )
 
 
-def _callgrind_line(profile: str, gains: str | None, best_wall_s: float | None = None) -> str:
+def _callgrind_line(profile: str, gains: str | None, best_wall_s: float | None = None) -> tuple[str, float | None]:
     """Instructions per control step of the C loop: one run under ``valgrind --tool=callgrind``,
     counting inside ``twddr_loop_advance`` only (the loop, everything it calls, libm included).
     With ``best_wall_s`` (the C loop's best run), also the instructions a nanosecond that run
     retired: the count does not change with the host, so this figure shows the host's speed
     (its set-up and assembly counted in, so a little low)."""
     if shutil.which("valgrind") is None:
-        return "  instructions a step (callgrind): valgrind not installed, not counted"
+        return "  instructions a step (callgrind): valgrind not installed, not counted", None
     with tempfile.TemporaryDirectory() as tmp:
         cmd = ["valgrind", "--tool=callgrind", "--collect-atstart=no", "--toggle-collect=twddr_loop_advance",
                f"--callgrind-out-file={Path(tmp) / 'cg.out'}", sys.executable, "-c", _ONE_RUN, profile, gains or ""]
         res = subprocess.run(cmd, capture_output=True, text=True)
     found = re.search(r"Collected : (\d+)", res.stderr)
     if res.returncode != 0 or found is None:
-        return f"  instructions a step (callgrind): valgrind failed (exit {res.returncode}), not counted"
+        return f"  instructions a step (callgrind): valgrind failed (exit {res.returncode}), not counted", None
     settings = load_profile(profile).settings
     steps = round(build_scenario(RUN_ID, settings).duration_s / settings.sample_time_s)
     per_step = int(found.group(1)) / steps
     rate = "" if best_wall_s is None else (f"; the best run above: {per_step * steps / best_wall_s * 1e-9:.1f} "
                                            "a ns, fewer on a slower host")
     return (f"  {'instructions a step of the C loop (callgrind)':44s} {per_step:7.0f} "
-            f"(twddr_loop_advance and all it calls, {steps} steps){rate}")
+            f"(twddr_loop_advance and all it calls, {steps} steps){rate}"), per_step
 
 
-def _parts(gains: Any) -> list[str]:
-    """Cost of each part of one control step, in microseconds per call."""
+def _parts(gains: Any) -> tuple[list[str], list[Figure]]:
+    """Cost of each part of one control step, in microseconds per call (best of 5 timeit repeats)."""
     n = 100_000
-    out = []
+    out: list[str] = []
+    figs: list[Figure] = []
+
+    def timed(name: str, label: str, fn: Any, number: int, scale: float = 1e6, unit: str = "us") -> None:
+        samples = [scale * x / number for x in timeit.repeat(fn, number=number, repeat=5)]
+        figs.append(Figure(name, label, unit, samples))
+        out.append(f"  {label:46s}{min(samples):7.2f} {unit}")
+
     lib = model.c_library()
     if lib is not None:
         f = lib["twddr_rk4_step"]
@@ -170,20 +181,20 @@ def _parts(gains: Any) -> list[str]:
         u = (ctypes.c_double * 4)()
         p = (ctypes.c_double * 12)(*model.param_vector().tolist())
         h, one = ctypes.c_double(1e-3), ctypes.c_int(1)
-        t = timeit.timeit(lambda: f(z, u, p, h, one, z), number=n) / n
-        out.append(f"  C RK4 step via ctypes (4 right-hand sides)   {t * 1e6:6.2f} us")
-        out.append(_rhs_in_c(lib, p))
+        timed("rk4_ctypes_us", "C RK4 step via ctypes (4 right-hand sides)", lambda: f(z, u, p, h, one, z), n)
+        line, per_rhs = _rhs_in_c(lib, p)
+        out.append(line)
+        figs.append(Figure("rhs_torque_ns", "one right-hand side in C, torque model", "ns", per_rhs["torque"]))
+        figs.append(Figure("rhs_motor_ns", "one right-hand side in C, motor model", "ns", per_rhs["motor"]))
     zl = [0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0]
-    t = timeit.timeit(lambda: model.rk4_step(zl, (0.0, 0.0, 0.0, 0.0), use_c=False), number=n // 20) / (n // 20)
-    out.append(f"  Python RK4 step (model.rk4_step, use_c=False) {t * 1e6:6.2f} us")
+    timed("python_rk4_us", "Python RK4 step (model.rk4_step, use_c=False)",
+          lambda: model.rk4_step(zl, (0.0, 0.0, 0.0, 0.0), use_c=False), n // 20)
     c = Cascade(gains)
     c.reset()
-    t = timeit.timeit(lambda: c.update(1.0, 0.1, 0.01, 0.5, 0.05), number=n) / n
-    out.append(f"  Cascade.update (3 PIDs)                       {t * 1e6:6.2f} us")
+    timed("cascade_us", "Cascade.update (3 PIDs)", lambda: c.update(1.0, 0.1, 0.01, 0.5, 0.05), n)
     pl = Planner()
-    t = timeit.timeit(lambda: pl.step(10.0, 5.0, 1.0, 2.0, 0.3, 1.0), number=n) / n
-    out.append(f"  Planner.step (floats)                         {t * 1e6:6.2f} us")
-    return out
+    timed("planner_us", "Planner.step (floats)", lambda: pl.step(10.0, 5.0, 1.0, 2.0, 0.3, 1.0), n)
+    return out, figs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -200,6 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--no-mujoco", action="store_true", help="skip the plant with contacts (MuJoCo)")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
     ap.add_argument("--no-callgrind", action="store_true", help="skip the instruction count (valgrind)")
+    ap.add_argument("--save", action="store_true",
+                    help="save the figures to docs/bench/sim.json (make bench does; then python -m tools.benchdata)")
     args = ap.parse_args(argv)
     try:
         profile = load_profile(args.profile)
@@ -210,45 +223,73 @@ def main(argv: Sequence[str] | None = None) -> int:
     settings = profile.settings.replace(gains=gains)
     sc = build_scenario(RUN_ID, settings)
     lib = model.c_library()
+    steps = round(sc.duration_s / settings.sample_time_s)
     print(f"benchmark: {RUN_ID}, {sc.title}; {sc.duration_s:g} s at "
-          f"{1 / settings.sample_time_s:g} Hz control = {round(sc.duration_s / settings.sample_time_s)} steps; "
+          f"{1 / settings.sample_time_s:g} Hz control = {steps} steps; "
           f"profile {profile.name}, gains: {args.gains or 'the profile' + chr(39) + 's'}")
     print(f"compiled C model: {'loaded' if lib is not None else 'NOT available (fallback only)'}")
     print("wall time of the simulation itself (loop and ground forces; no start-up, no plotting):")
+    figures: list[Figure] = []
+    steal_percent = None
+    run_how = f"{RUN_ID} ({sc.duration_s:g} s simulated), profile {profile.name}, real-time factor of each run"
     if lib is not None:
-        kinds: list[tuple[str, dict[str, Any]]] = [("Python loop: C RK4 step + float planner", {"c_loop": False})]
+        kinds: list[tuple[str, str, dict[str, Any], float | None]] = [
+            ("python_loop_rtf", "Python loop: C RK4 step + float planner", {"c_loop": False}, None)]
         if cloop.library() is not None:
-            kinds.insert(0, (_C_LOOP, {"c_loop": True}))
+            kinds.insert(0, ("c_loop_rtf", _C_LOOP, {"c_loop": True}, TARGET_RTF))
         if cloop.library("float") is not None:
-            kinds.insert(1, ("whole loop in C, float controller", {"c_loop": True, "precision": "float"}))
-        walls: dict[str, list[float]] = {label: [] for label, _ in kinds}
+            kinds.insert(1, ("c_loop_float_rtf", "whole loop in C, float controller",
+                             {"c_loop": True, "precision": "float"}, None))
+        walls: dict[str, list[float]] = {label: [] for _, label, _, _ in kinds}
         last: dict[str, Trajectory] = {}
         with StealMeter() as steal:
             for _ in range(max(1, args.repeat)):  # alternated, so that a busy machine slows all alike
-                for label, kw in kinds:
+                for _, label, kw, _ in kinds:
                     last[label] = _run(settings, use_c=True, **kw)
                     walls[label].append(last[label].wall_s)
-            for label, _ in kinds:
+            for name, label, _, target in kinds:
                 print(_line(label, walls[label], last[label].simulated_s, last[label].message))
+                figures.append(Figure(name, f"{RUN_ID}: {label}", "x",
+                                      [last[label].simulated_s / w for w in walls[label]], better="higher",
+                                      target=target, how=run_how + " (alternated repetitions)"))
             if args.fresh > 0 and cloop.library() is not None:
-                print(_fresh_line(args.profile, args.gains, args.fresh))
+                line, factors = _fresh_line(args.profile, args.gains, args.fresh)
+                print(line)
+                figures.append(Figure("fresh_rtf", f"{RUN_ID}: `python -m twddr_gen.simulate` in a fresh process",
+                                      "x", factors, better="higher", target=TARGET_RTF,
+                                      how="the realtime_factor of its metrics.json (set-up, run, assembly)"))
         print(steal.line())
-        if not args.no_callgrind and cloop.library() is not None:
+        steal_percent = steal.percent
+        if cloop.library() is not None:
             c_walls = walls.get(_C_LOOP)
-            print(_callgrind_line(args.profile, args.gains, min(c_walls) if c_walls else None))
+            per_step = None
+            if not args.no_callgrind:
+                line, per_step = _callgrind_line(args.profile, args.gains, min(c_walls) if c_walls else None)
+                print(line)
+            if c_walls:
+                figures.append(Figure("c_loop_step_us", f"{RUN_ID}: one control step of the C loop", "us",
+                                      [1e6 * w / steps for w in c_walls], instructions=per_step,
+                                      how="the C loop's wall time over its steps; instructions: callgrind inside "
+                                          "twddr_loop_advance (everything it calls, libm included)"))
     if not args.no_fallback or lib is None:
         tr = _run(settings, use_c=False)
         print(_line("fallback: Python RK4 (generated rhs_scalar)", [tr.wall_s], tr.simulated_s, tr.message))
+        figures.append(Figure("fallback_rtf", f"{RUN_ID}: fallback, Python RK4 over the generated code", "x",
+                              [tr.simulated_s / tr.wall_s], better="higher", how="no C compiler: one run"))
     if not args.no_mujoco:
         if mujoco_available():
             runs = [_run(settings, use_c=None, plant="mujoco") for _ in range(max(1, min(3, args.repeat)))]
             print(_line("with contacts: MuJoCo, 10 steps of 0.1 ms", [r.wall_s for r in runs], runs[-1].simulated_s,
                         runs[-1].message))
+            figures.append(Figure("mujoco_rtf", f"{RUN_ID}: with contacts (MuJoCo, 10 steps of 0.1 ms a period)",
+                                  "x", [r.simulated_s / r.wall_s for r in runs], better="higher"))
         else:
             print("  with contacts: MuJoCo not installed (pip install '.[mujoco]'), not timed")
     print("cost of the parts of one control step:")
-    for line in _parts(gains):
+    lines, part_figures = _parts(gains)
+    for line in lines:
         print(line)
+    figures += part_figures
     if not args.no_profile:
         prof = cProfile.Profile()
         prof.enable()
@@ -261,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("cProfile of one run of the Python loop, top 10 by own time (under the profiler everything is "
               "slower; the ctypes call is counted in simulate's own time):")
         print(text[start:].rstrip() if start >= 0 else text.rstrip())
+    if args.save:
+        save("sim", "Simulation speed (`make bench`)", "make bench", figures, steal_percent=steal_percent)
     return 0
 
 

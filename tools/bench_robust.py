@@ -6,7 +6,8 @@ parameters through a LocalCluster of one worker per core: the study's own wall t
 start-up), the cost of one run in a worker, and the scheduling overhead (the wall time
 beyond the runs' own time divided over the workers); then, unless ``--no-python``, the same
 study once with every run in the Python loop (the reference), and whether its rows give the
-compiled loop's outcomes. docs/benchmarks.md quotes it.
+compiled loop's outcomes. With ``--save`` (``make bench-robust``) the figures go to
+``docs/bench/robust.json`` (:mod:`tools.benchdata`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import statistics
 import time
 from typing import Sequence
 
+from .benchdata import Figure, save
 from .hoststat import StealMeter
 from twddr_gen.config.profiles import load_profile
 from twddr_gen.config.uncertainty import NO_UNCERTAINTY
@@ -26,6 +28,9 @@ from twddr_gen.robust.execute import execute
 
 __all__ = ["main"]
 
+#: The study's wall time the project aims at [s].
+TARGET_S = 2.0
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; prints the figures; returns 0."""
@@ -33,7 +38,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=1000, help="runs of 7.1 (default 1000)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="LocalCluster workers")
     ap.add_argument("--repeat", type=int, default=3, help="studies timed (default 3)")
-    ap.add_argument("--no-python", action="store_true", help="skip the study in the Python loop (about 30 s)")
+    ap.add_argument("--no-python", action="store_true", help="skip the study in the Python loop (the slow one)")
+    ap.add_argument("--save", action="store_true", help="save the figures to docs/bench/robust.json")
     args = ap.parse_args(argv)
     settings = load_profile("recommended").settings
     t0 = time.perf_counter()
@@ -57,6 +63,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{1e3 * per_run:.1f} ms); planning {1e3 * plan_s:.0f} ms; wall beyond the runs' own time per "
           f"worker: {overhead:.2f} s ({1e3 * overhead / res.chunks:.1f} ms per chunk)")
     print(steal.line().strip())
+    what = f"{args.runs} runs of 7.1 (recommended, nominal robot), LocalCluster of {res.workers} workers"
+    figures = [
+        Figure("study_s", f"{what}: study wall", "s", walls, target=TARGET_S,
+               how="summary.json's study.wall_s: planning, running, gathering (not the cluster's start-up)"),
+        Figure("run_in_worker_ms", "one run of 7.1 in a worker (the whole loop in C, in batch calls)", "ms",
+               [1e3 * b / len(res.rows) for b in busy]),
+        Figure("run_alone_ms", "one run of 7.1 in this process", "ms", [1e3 * r["wall_s"] for r in one])]
     if not args.no_python:
         py = execute(runs, settings, workers=args.workers, task=run_chunk_python_loop)
         same = [r["fell"] for r in py.rows] == [r["fell"] for r in res.rows]
@@ -66,6 +79,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{'the same' if same else 'DIFFERENT'} outcomes, "
               + ("every run's max |alpha| the compiled loop's to the rows' 4 decimals" if alpha == 0.0 else
                  f"max |alpha| per run within {alpha:.1g} rad of the compiled loop's"))
+        figures.append(Figure("study_python_loop_s", f"{what}: study wall, every run in the Python loop", "s",
+                              [plan_s + py.wall_s], how="the reference loop; the same outcomes run for run"))
+    if args.save:
+        save("robust", "Robustness studies through Dask (`make bench-robust`)", "make bench-robust", figures,
+             steal_percent=steal.percent)
     return 0
 
 

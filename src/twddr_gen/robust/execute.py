@@ -1,7 +1,6 @@
 """Run a planned study on Dask: chunks of runs as tasks, on a LocalCluster or any cluster.
 
-One task holds many runs (scheduling costs about 2 ms a task here, one run of 7.1 about
-20 ms): :func:`chunk_size` aims at a few tasks per worker, so that the cluster stays busy
+One task holds many runs (scheduling a task costs a sizeable part of a run of 7.1): :func:`chunk_size` aims at a few tasks per worker, so that the cluster stays busy
 to the end while the overhead stays small. Chunks interleave the scenarios (run 0 of
 each, then run 1 of each, ...), so that every chunk costs about the same and the time
 left that the progress line gives is honest. The rows come back in the order of the plan,
