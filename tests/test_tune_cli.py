@@ -167,10 +167,17 @@ def test_failed_write_leaves_old_output_intact(tmp_path, monkeypatch):
     assert (out / "marker").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
-def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
+def _targets_not_met(tmp_path, monkeypatch, capsys, drawn):
+    """The CLI on a fake design whose targets are not met; the figures of the loops in ``drawn``
+    are drawn (each loop's three figures take seconds: the fast tier draws one loop, the slow
+    tier all three)."""
+    import twddr_gen.tune as tune
     import twddr_gen.tune.__main__ as cli
 
+    draw = tune.loop_figures
     monkeypatch.setattr(cli, "run_tune", lambda *a, **k: _fake_result())
+    monkeypatch.setattr(tune, "loop_figures", lambda analyses, folder, loop:
+                        draw(analyses, folder, loop) if loop in drawn else {})
     rc, so, se = _run(["--out", str(tmp_path / "out"), "--quiet"], capsys)
     assert rc == EXIT_TARGETS_NOT_MET
     assert "target not met: velocity: stable" in se and "pitch settling" in se
@@ -181,9 +188,21 @@ def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
         assert f"| {loop} | Table 1 |" in report
         for kind in ("root_locus", "bode", "step"):
             png = tmp_path / "out" / f"{loop}_{kind}.png"
+            if loop not in drawn:
+                assert not png.exists()
+                continue
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
             assert f"]({png.name})" in report
     assert "GM down" in report and "Nyquist" in report
+
+
+def test_targets_not_met_exits_3_and_names_them(tmp_path, monkeypatch, capsys):
+    _targets_not_met(tmp_path, monkeypatch, capsys, drawn=("pitch",))
+
+
+@pytest.mark.slow
+def test_targets_not_met_draws_every_loops_figures(tmp_path, monkeypatch, capsys):
+    _targets_not_met(tmp_path, monkeypatch, capsys, drawn=LOOPS)
 
 
 def test_write_replaces_the_old_output_as_a_whole(tmp_path, monkeypatch):
