@@ -30,7 +30,7 @@ def _figure(text: str, pattern: str) -> float:
 
 def test_bench_prints_the_speed_and_the_cost_of_each_part(capsys):
     assert bench.main(["--repeat", "1", "--fresh", "1", "--no-fallback", "--no-mujoco", "--no-profile",
-                       "--no-callgrind"]) == 0
+                       "--no-callgrind", "--quick"]) == 0
     out = capsys.readouterr().out
     _figure(out, NUMBER + r"x real time best")
     _figure(out, r"C RK4 step via ctypes \(4 right-hand sides\)\s+" + NUMBER + " us")

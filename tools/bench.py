@@ -84,7 +84,7 @@ def _line(label: str, walls: list[float], sim_s: float, message: str) -> str:
             f"{sim_s / best:7.0f}x real time (median {sim_s / med:.0f}x)   [{message}]")
 
 
-def _rhs_in_c(lib: Any, p: Any) -> tuple[str, dict[str, list[float]]]:
+def _rhs_in_c(lib: Any, p: Any, rounds: int = 9) -> tuple[str, dict[str, list[float]]]:
     """One right-hand side in C, torque model against motor model: 100,000 RK4 steps in one call
     (so that ctypes costs nothing), best of 9 alternated runs, divided by the 4 right-hand sides
     of a step."""
@@ -98,7 +98,7 @@ def _rhs_in_c(lib: Any, p: Any) -> tuple[str, dict[str, list[float]]]:
     u_v = (ctypes.c_double * 4)(3.0, 2.0, 0.0, 0.0)
     calls = (("torque", lambda z: torque(z, u_t, p, h, ns, z)), ("motor", lambda z: motor(z, u_v, p, mv, h, ns, z)))
     times: dict[str, list[float]] = {"torque": [], "motor": []}
-    for _ in range(9):  # alternated, so that a busy machine slows both alike; the best of each
+    for _ in range(rounds):  # alternated, so that a busy machine slows both alike; the best of each
         for name, call in calls:
             z = (ctypes.c_double * 7)(*x0)
             t0 = time.perf_counter()
@@ -162,14 +162,16 @@ def _callgrind_line(profile: str, gains: str | None, best_wall_s: float | None =
             f"(twddr_loop_advance and all it calls, {steps} steps){rate}"), per_step
 
 
-def _parts(gains: Any) -> tuple[list[str], list[Figure]]:
-    """Cost of each part of one control step, in microseconds per call (best of 5 timeit repeats)."""
-    n = 100_000
+def _parts(gains: Any, quick: bool = False) -> tuple[list[str], list[Figure]]:
+    """Cost of each part of one control step, in microseconds per call (5 timeit repeats; ``quick``:
+    one repeat of a tenth as many calls, to check that the bench runs)."""
+    n = 10_000 if quick else 100_000
+    repeat = 1 if quick else 5
     out: list[str] = []
     figs: list[Figure] = []
 
     def timed(name: str, label: str, fn: Any, number: int, scale: float = 1e6, unit: str = "us") -> None:
-        samples = [scale * x / number for x in timeit.repeat(fn, number=number, repeat=5)]
+        samples = [scale * x / number for x in timeit.repeat(fn, number=number, repeat=repeat)]
         figs.append(Figure(name, label, unit, samples))
         out.append(f"  {label:46s}{min(samples):7.2f} {unit}")
 
@@ -182,7 +184,7 @@ def _parts(gains: Any) -> tuple[list[str], list[Figure]]:
         p = (ctypes.c_double * 12)(*model.param_vector().tolist())
         h, one = ctypes.c_double(1e-3), ctypes.c_int(1)
         timed("rk4_ctypes_us", "C RK4 step via ctypes (4 right-hand sides)", lambda: f(z, u, p, h, one, z), n)
-        line, per_rhs = _rhs_in_c(lib, p)
+        line, per_rhs = _rhs_in_c(lib, p, rounds=1 if quick else 9)
         out.append(line)
         figs.append(Figure("rhs_torque_ns", "one right-hand side in C, torque model", "ns", per_rhs["torque"]))
         figs.append(Figure("rhs_motor_ns", "one right-hand side in C, motor model", "ns", per_rhs["motor"]))
@@ -211,6 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--no-mujoco", action="store_true", help="skip the plant with contacts (MuJoCo)")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile summary")
     ap.add_argument("--no-callgrind", action="store_true", help="skip the instruction count (valgrind)")
+    ap.add_argument("--quick", action="store_true", help="time the parts of a step once, briefly (a smoke test)")
     ap.add_argument("--save", action="store_true",
                     help="save the figures to docs/bench/sim.json (make bench does; then python -m tools.benchdata)")
     args = ap.parse_args(argv)
@@ -286,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print("  with contacts: MuJoCo not installed (pip install '.[mujoco]'), not timed")
     print("cost of the parts of one control step:")
-    lines, part_figures = _parts(gains)
+    lines, part_figures = _parts(gains, quick=args.quick)
     for line in lines:
         print(line)
     figures += part_figures
