@@ -667,10 +667,13 @@ def test_readme_firmware_main_loop_compiles_and_computes_the_python_torques(tmp_
     assert (tl, tr) == pytest.approx(ref, abs=1e-12) and abs(ref[0]) > 1e-3
 
 
+JITTER = 1.3323124061025417e-4  #: one LSB of the MPU-6050 gyro [rad/s]
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp_path):
     """The manual's second firmware loop (the LQR on the Kalman filter) compiles with -std=c99 -Wall
-    -Wextra -pedantic -Werror and, against stub drivers (constant IMU readings, encoders turning at
+    -Wextra -pedantic -Werror and, against stub drivers (constant IMU readings but for an LSB of gyro noise, encoders turning at
     constant rates, the robot at the origin, target (10, 10)), gives after 100 ticks the wheel torques
     of the Python planner, LQR and SteadyKalman of the same profile driven the same way (to 1e-12 N m)."""
     from twddr_gen.firmware import kalman_gain, main as firmware_main
@@ -681,6 +684,8 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
     out = tmp_path / "fw"
     assert firmware_main(["--duration", "0.1", "--out", str(out)]) == 0
     gyro, accel = (0.001, 0.02, -0.003), (-0.3, 0.01, 9.7)
+    # the gyro's pitch rate moves by an LSB every other tick: a gyro whose three readings repeat for 50
+    # samples is stuck, a fault (the exported filter's plausibility test)
     (out / "loop.c").write_text(code)
     (out / "stubs.c").write_text(
         '#include <stdio.h>\n#include <stdlib.h>\n#include "twddr_control.h"\n'
@@ -689,7 +694,8 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
         'void wait_for_tick(void) { if (++ticks > 100) { printf("%.17g %.17g\\n", (double)last_l, (double)last_r); '
         "exit(0); } }\n"
         "void read_sensors(twddr_real gyro[3], twddr_real accel[3], int64_t counts[2], twddr_real pose[3])\n"
-        f"{{ gyro[0] = {gyro[0]!r}; gyro[1] = {gyro[1]!r}; gyro[2] = {gyro[2]!r}; accel[0] = {accel[0]!r}; "
+        f"{{ gyro[0] = {gyro[0]!r}; gyro[1] = {gyro[1]!r} + ((ticks & 1) ? {JITTER!r} : 0.0); gyro[2] = {gyro[2]!r}; "
+        f"accel[0] = {accel[0]!r}; "
         f"accel[1] = {accel[1]!r}; accel[2] = {accel[2]!r};\n"
         "  counts[0] = 3 * (ticks - 1); counts[1] = 4 * (ticks - 1); pose[0] = pose[1] = pose[2] = 0; }\n"
         "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
@@ -703,13 +709,14 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
     ref = (0.0, 0.0)
     for k in range(100):
         rates = (0.0, 0.0) if k == 0 else (wl, wr)
+        gy = gyro[1] + (JITTER if (k + 1) & 1 else 0.0)  # the stub's tick counts from 1
         if k == 0:
             tilt = math.atan2(-accel[0], accel[2])
-            kf.reset([tilt, gyro[1], DEFAULT.r * (0.5 * (rates[0] + rates[1]) + gyro[1]),
+            kf.reset([tilt, gy, DEFAULT.r * (0.5 * (rates[0] + rates[1]) + gy),
                       DEFAULT.r * (rates[1] - rates[0]) / DEFAULT.d, 0.0])
         else:
             kf.predict(ref)
-        est = kf.update((gyro[1], accel[0], rates[0], rates[1]))
+        est = kf.update((gy, accel[0], rates[0], rates[1]))
         if k == 0:
             c.reset(est[0], est[2], est[3])
             pl.reset(0.0)

@@ -64,8 +64,9 @@ __all__ = ["PRECISIONS", "DELAY_MAX", "RUNNING", "FELL", "NON_FINITE", "library"
 
 #: Largest computation delay the C pipeline holds [samples] (``TWDDR_DELAY_MAX``).
 DELAY_MAX = 16
-#: ``twddr_loop.reason`` values.
-RUNNING, FELL, NON_FINITE = 0, 1, 2
+#: ``twddr_loop.reason`` values (``TWDDR_REFUSED``: a delay out of range; :func:`unsupported` keeps such runs
+#: from the C loop).
+RUNNING, FELL, NON_FINITE, REFUSED = 0, 1, 2, 3
 _NX, _NU, _NP, _NM = len(model.STATES), len(model.INPUTS), 12, 6
 _TAU_L, _TAU_R = INPUT_INDEX["tau_L"], INPUT_INDEX["tau_R"]
 _MODULES = {"double": "twddr_gen._twddr_c", "float": "twddr_gen._twddr_c_float"}
@@ -84,25 +85,29 @@ _PI64 = ctypes.POINTER(ctypes.c_int64)
 def _structs(real: Any) -> dict[str, Any]:
     """The ctypes mirrors of the C structs for one ``twddr_real`` (field for field, in order)."""
 
+    class Fault(ctypes.Structure):
+        _fields_ = [("flags", ctypes.c_uint32), ("sample", ctypes.c_uint32), ("samples", ctypes.c_uint32)]
+
     class Pid(ctypes.Structure):
         _fields_ = [(n, real) for n in ("kp", "one_minus_b", "ki_ts", "d_keep", "d_gain", "ts_over_tt", "lo", "hi")]
         _fields_ += [("has_limits", ctypes.c_int), ("mode", ctypes.c_int), ("integral", real),
                      ("derivative", real), ("y_prev", real), ("has_y_prev", ctypes.c_int)]
         _fields_ += [(n, real) for n in ("raw_p", "raw_i", "raw_d", "raw_v", "raw_u")]
+        _fields_ += [("refused", ctypes.c_int)]
 
     class CascadeS(ctypes.Structure):
         _fields_ = [("pitch", Pid), ("velocity", Pid), ("yaw_rate", Pid), ("velocity_loop", ctypes.c_int),
                     ("yaw_rate_loop", ctypes.c_int), ("has_torque_limit", ctypes.c_int), ("torque_limit", real),
                     ("velocity_anti_windup", ctypes.c_int), ("has_dv_max", ctypes.c_int), ("dv_max", real),
                     ("demand_sign", real), ("v_ref", real), ("alpha_ref", real), ("u", real), ("phi", real),
-                    ("saturated", ctypes.c_int)]
+                    ("saturated", ctypes.c_int), ("fault", Fault)]
 
     class PlannerS(ctypes.Structure):
         _fields_ = [("soft", ctypes.c_int)] + [(n, real) for n in ("rho", "v_far", "v_near", "k_a", "k_b",
                                                                     "k_a_theta", "k_b_theta")]
         _fields_ += [("has_heading", ctypes.c_int), ("heading", real), ("heading_scale", real), ("has_brake", ctypes.c_int),
                      ("a_brake", real), ("has_lat", ctypes.c_int), ("a_lat", real), ("v_floor", real),
-                     ("theta_des", real)]
+                     ("theta_des", real), ("fault", Fault)]
 
     class Delay(ctypes.Structure):
         _fields_ = [("samples", ctypes.c_int), ("head", ctypes.c_int), ("queue", (real * 4) * DELAY_MAX)]
@@ -111,21 +116,27 @@ def _structs(real: Any) -> dict[str, Any]:
         _fields_ = [("gain", real), ("emf", real), ("v_max", real)]
 
     class Estimator(ctypes.Structure):
-        _fields_ = [(n, real) for n in ("a", "ts", "tau_a", "count_rad", "r", "d", "g0", "alpha", "v_lp")]
-        _fields_ += [("has_v_lp", ctypes.c_int), ("started", ctypes.c_int), ("prev_counts", ctypes.c_int64 * 2)]
+        _fields_ = [(n, real) for n in ("a", "ts", "tau_a", "count_rad", "r", "d", "g0", "gyro_max", "accel_max")]
+        _fields_ += [("persist_samples", ctypes.c_int), ("counter_bits", ctypes.c_int)]
+        _fields_ += [(n, real) for n in ("alpha", "v_lp")]
+        _fields_ += [("has_v_lp", ctypes.c_int), ("started", ctypes.c_int), ("prev_counts", ctypes.c_int64 * 2),
+                     ("gyro_last", real * 3), ("gyro_same", ctypes.c_int), ("clip_same", ctypes.c_int), ("fault", Fault)]
 
     class LQRS(ctypes.Structure):
         _fields_ = [("kl", real * 6), ("kr", real * 6), ("bv", real), ("bw", real), ("nl", real * 2),
                     ("nr", real * 2), ("ts", real), ("voltage", ctypes.c_int), ("has_torque_limit", ctypes.c_int),
                     ("torque_limit", real), ("has_dv_max", ctypes.c_int), ("dv_max", real), ("v_ref", real),
-                    ("z_v", real), ("z_w", real), ("u", real), ("phi", real), ("saturated", ctypes.c_int)]
+                    ("z_v", real), ("z_w", real), ("u", real), ("phi", real), ("saturated", ctypes.c_int),
+                    ("fault", Fault)]
 
     class Kalman(ctypes.Structure):
         _fields_ = [("A", real * (_KX * _KX)), ("B", real * (_KX * _KU)), ("C", real * (_KY * _KX)),
                     ("D", real * (_KY * _KU)), ("L", real * (_KX * _KY))]
-        _fields_ += [(n, real) for n in ("ts", "count_rad", "r", "d", "g0")]
+        _fields_ += [(n, real) for n in ("ts", "count_rad", "r", "d", "g0", "gyro_max", "accel_max")]
+        _fields_ += [("persist_samples", ctypes.c_int), ("counter_bits", ctypes.c_int)]
         _fields_ += [("x", real * _KX), ("u", real * _KU), ("est", real * _KX), ("started", ctypes.c_int),
-                     ("prev_counts", ctypes.c_int64 * 2)]
+                     ("prev_counts", ctypes.c_int64 * 2), ("gyro_last", real * 3), ("gyro_same", ctypes.c_int), ("clip_same", ctypes.c_int),
+                     ("fault", Fault)]
 
     class Loop(ctypes.Structure):
         _fields_ = [("n", ctypes.c_int), ("n_sub", ctypes.c_int), ("h", _D), ("ts", _D), ("plant", ctypes.c_int),
@@ -145,7 +156,7 @@ def _structs(real: Any) -> dict[str, Any]:
         _fields_ += [("k", ctypes.c_int), ("end", ctypes.c_int), ("reason", ctypes.c_int), ("phi", _D * 2),
                      ("phid", _D * 2), ("constants", _PD), ("trig", _D * 4)]
 
-    return {"Pid": Pid, "Cascade": CascadeS, "LQR": LQRS, "Kalman": Kalman, "Planner": PlannerS, "Delay": Delay,
+    return {"Fault": Fault, "Pid": Pid, "Cascade": CascadeS, "LQR": LQRS, "Kalman": Kalman, "Planner": PlannerS, "Delay": Delay,
             "Driver": Driver, "Estimator": Estimator, "Loop": Loop, "real": real}
 
 
@@ -252,6 +263,19 @@ def _fill_kalman(dst: Any, gain: KalmanGain) -> None:
             raise ValueError(f"the Kalman filter's {name} is {m.shape[0]} x {m.shape[1]}; the C filter holds "
                              f"{shape[0]} x {shape[1]} (states {', '.join(gain.states)})")
         getattr(dst, name)[:] = m.ravel().tolist()
+
+
+def _fill_estimator(e: Any, estimator: EstimatorSettings, sensors: SensorSettings, ts: float, params: Params) -> None:
+    """The C complementary estimator as :class:`~.sensors.SensedLoop` runs it: its plausibility tests off (the
+    simulated sensors clip and quantize, so a reading at full scale or a repeated one is no fault there)."""
+    tau = float(estimator.pitch_time_constant_s)
+    e.a = tau / (tau + float(ts))  # ComplementaryFilter._a
+    e.ts = float(ts)
+    e.tau_a = float(estimator.acceleration_filter_s)
+    e.count_rad = sensors.encoder.count_rad
+    e.r, e.d, e.g0 = float(params.r), float(params.d), G0
+    e.gyro_max = e.accel_max = 0.0
+    e.persist_samples = e.counter_bits = 0
 
 
 def _fill_planner(dst: Any, p: Planner) -> None:
@@ -374,13 +398,7 @@ def prepare(cascade: Cascade | LQR, n: int, n_sub: int, h: float, params: Params
         L.gyro_lsb, L.gyro_full_scale = imu.gyro_lsb, imu.gyro_full_scale
         L.accel_lsb, L.accel_full_scale = imu.accel_lsb, imu.accel_full_scale
         L.count_rad = sensors.encoder.count_rad
-        e = L.estimator
-        tau = float(estimator.pitch_time_constant_s)
-        e.a = tau / (tau + float(ts))  # ComplementaryFilter._a
-        e.ts = float(ts)
-        e.tau_a = float(estimator.acceleration_filter_s)
-        e.count_rad = sensors.encoder.count_rad
-        e.r, e.d, e.g0 = float(params.r), float(params.d), G0
+        _fill_estimator(L.estimator, estimator, sensors, ts, params)
         L.estimator_kind = _ESTIMATORS[estimator.kind]
         if estimator.kind == "kalman":  # as SensedLoop
             kf = L.kalman

@@ -130,6 +130,8 @@ from dataclasses import dataclass, fields
 from typing import Any, Iterator
 
 from ..core.schema import check, section, setting
+from .faults import (FAULT_ALPHA, FAULT_BOUNDS, FAULT_SETPOINT, FAULT_STATE, FAULT_THETA_DOT, FAULT_V, FaultRecord,
+                     finite_flags)
 from .pid import ANTI_WINDUP_MODES, DEFAULT_SAMPLE_TIME_S, PID, AntiWindup, PIDGains
 
 __all__ = [
@@ -385,17 +387,23 @@ class Cascade:
         self.u: float = 0.0
         self.phi: float = 0.0
         self.saturated: bool = False
+        #: The latched fault (:mod:`twddr_gen.controllers.faults`): zero torque until :meth:`reset`.
+        self.fault: FaultRecord = FaultRecord()
 
     def reset(self, alpha: float = 0.0, v: float = 0.0, theta_dot: float = 0.0) -> None:
         """Start a run from the measured ``alpha`` [rad], ``v`` [m/s], ``theta_dot`` [rad/s].
 
         Integrators and derivative filters are cleared; each derivative differences
-        against the first measurement (no derivative kick on the first sample).
+        against the first measurement (no derivative kick on the first sample). The fault is
+        cleared, or latched at sample 0 where a measurement is not finite (the state then zeros).
         """
+        bad = finite_flags(((alpha, FAULT_ALPHA), (v, FAULT_V), (theta_dot, FAULT_THETA_DOT)))
         self.pitch_pid.reset(measurement=alpha)
         self.velocity_pid.reset(measurement=v)
         self.yaw_rate_pid.reset(measurement=theta_dot)
-        self.v_ref = float(v)
+        self.v_ref = float(v) if not bad & FAULT_V else 0.0
+        self.fault.clear()
+        self.fault.latch(bad, 0)
         self.alpha_ref = 0.0
         self.u = 0.0
         self.phi = 0.0
@@ -443,6 +451,15 @@ class Cascade:
         with :math:`\sigma = \mathrm{VELOCITY\_SIGN}\cdot\operatorname{sign}(u)`).
         """
         vel = self._velocity
+        t = v_ref + theta_dot_ref + alpha + v + theta_dot
+        bad = 0
+        if t - t != 0.0:  # one test for the usual sample; which input, only when one is not finite
+            bad = finite_flags(((v_ref, FAULT_SETPOINT), (theta_dot_ref, FAULT_SETPOINT), (alpha, FAULT_ALPHA),
+                                (v, FAULT_V), (theta_dot, FAULT_THETA_DOT)))
+        if wheel_bounds is not None and not all(math.isfinite(b) for b in wheel_bounds):
+            bad |= FAULT_BOUNDS
+        if self.fault.count(bad):
+            return self._safe()
         dv = self._dv_max
         if dv is not None:
             prev = self.v_ref
@@ -454,6 +471,10 @@ class Cascade:
         phi = YAW_RATE_SIGN * yaw(theta_dot_ref, theta_dot) if yaw is not None else 0.0
         tau_l = 0.5 * (u - phi)
         tau_r = 0.5 * (u + phi)
+        if (self.pitch_pid.refused or (vel is not None and self.velocity_pid.refused)
+                or (yaw is not None and self.yaw_rate_pid.refused) or not (math.isfinite(tau_l) and math.isfinite(tau_r))):
+            self.fault.latch(FAULT_STATE, self.fault.this())
+            return self._safe()
         self.alpha_ref = alpha_ref
         lim = self.torque_limit_Nm
         clipped = False
@@ -491,6 +512,12 @@ class Cascade:
         self.u = u
         self.phi = phi
         return tau_l, tau_r
+
+    def _safe(self) -> tuple[float, float]:
+        """A latched fault's sample: zero torque, no state moves."""
+        self.alpha_ref = self.u = self.phi = 0.0
+        self.saturated = False
+        return 0.0, 0.0
 
     def __repr__(self) -> str:
         return (

@@ -42,6 +42,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .faults import FAULT_INPUT, FAULT_STATE, FaultRecord
+
 __all__ = ["ComplementaryFilter", "accel_pitch", "SteadyKalman", "KalmanGain"]
 
 
@@ -139,6 +141,8 @@ class SteadyKalman:
         self._x: list[float] = [0.0] * n  # the prediction x_{k|k-1}
         self._u_prev: list[float] = [0.0] * m
         self._est: list[float] = [0.0] * n
+        #: The latched fault (:mod:`twddr_gen.controllers.faults`): estimates NaN until :meth:`reset`.
+        self.fault: FaultRecord = FaultRecord()
 
     @property
     def x(self) -> np.ndarray:
@@ -151,28 +155,50 @@ class SteadyKalman:
         return np.array(self._est)
 
     def reset(self, x0: Sequence[float] | None = None) -> None:
-        """Start from the state ``x0`` (zeros by default), no input yet."""
+        """Start from the state ``x0`` (zeros by default), no input yet; the fault cleared (latched, the
+        state zeros, where ``x0`` is not finite)."""
         n, m = self.B.shape
         self._x = [0.0] * n if x0 is None else [float(v) for v in x0]
         if len(self._x) != n:
             raise ValueError(f"x0 has {len(self._x)} entries; the filter has {n} states")
         self._u_prev = [0.0] * m
+        self.fault.clear()
+        if not all(math.isfinite(v) for v in self._x):
+            self._x = [0.0] * n
+            self.fault.latch(FAULT_INPUT, 0)
 
     def update(self, y: Sequence[float]) -> np.ndarray:
-        """Correct with the measurements ``y`` of this sample; returns the estimate ``x_{k|k}``."""
+        """Correct with the measurements ``y`` of this sample; returns the estimate ``x_{k|k}`` (NaN while a
+        fault is latched: a ``y`` or a result not finite)."""
         _, _, C, D, L = self._rows
         x, u = self._x, self._u_prev
         yv = [float(v) for v in y]
+        if self.fault.count(0 if all(math.isfinite(v) for v in yv) else FAULT_INPUT):
+            return np.full(len(x), math.nan)
         e = [yv[i] - _dot(C[i], x) - _dot(D[i], u) for i in range(len(C))]
-        self._est = [x[i] + _dot(L[i], e) for i in range(len(x))]
+        est = [x[i] + _dot(L[i], e) for i in range(len(x))]
+        if not all(math.isfinite(v) for v in est):
+            self.fault.latch(FAULT_STATE, self.fault.this())
+            return np.full(len(x), math.nan)
+        self._est = est
         return np.array(self._est)
 
     def predict(self, u: Sequence[float]) -> None:
         """Advance with the input ``u`` applied over the coming sample."""
         A, B, _, _, _ = self._rows
-        self._u_prev = [float(v) for v in u]
-        est, uv = self._est, self._u_prev
-        self._x = [_dot(A[i], est) + _dot(B[i], uv) for i in range(len(A))]
+        if self.fault.flags:
+            return
+        uv = [float(v) for v in u]
+        if not all(math.isfinite(v) for v in uv):
+            self.fault.latch(FAULT_INPUT, self.fault.samples)
+            return
+        est = self._est
+        x = [_dot(A[i], est) + _dot(B[i], uv) for i in range(len(A))]
+        if not all(math.isfinite(v) for v in x):
+            self.fault.latch(FAULT_STATE, self.fault.samples)
+            return
+        self._u_prev = uv
+        self._x = x
 
 
 def _dot(row: Sequence[float], v: Sequence[float]) -> float:

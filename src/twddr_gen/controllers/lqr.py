@@ -77,6 +77,8 @@ from dataclasses import dataclass
 
 from ..core.schema import SettingError, check, section, setting
 from .cascade import NO_LIMITS, ActuatorLimits, _intersect, _share_within
+from .faults import (FAULT_ALPHA, FAULT_ALPHA_DOT, FAULT_BOUNDS, FAULT_CONFIG, FAULT_SETPOINT, FAULT_STATE,
+                     FAULT_THETA_DOT, FAULT_V, FaultRecord, finite_flags)
 from .pid import DEFAULT_SAMPLE_TIME_S
 
 __all__ = ["PLANT_STATES", "INTEGRATOR_STATES", "LQR_STATES", "LQR_INPUTS", "LQRLimits", "LQRGains", "LQR"]
@@ -212,10 +214,16 @@ class LQR:
         self.u = 0.0
         self.phi = 0.0
         self.saturated = False
+        #: The latched fault (:mod:`twddr_gen.controllers.faults`): zero commands until :meth:`reset`.
+        self.fault: FaultRecord = FaultRecord()
 
     def reset(self, alpha: float = 0.0, v: float = 0.0, theta_dot: float = 0.0) -> None:
-        """Start a run: integrators cleared, the speed set point's slew starting from ``v`` [m/s]."""
-        self.v_ref = float(v)
+        """Start a run: integrators cleared, the speed set point's slew starting from ``v`` [m/s]; the fault
+        cleared (latched at sample 0 where ``v`` is not finite, the slew then from 0)."""
+        bad = finite_flags(((v, FAULT_V),))
+        self.fault.clear()
+        self.fault.latch(bad, 0)
+        self.v_ref = 0.0 if bad else float(v)
         self.z_v = self.z_w = 0.0
         self.u = self.phi = 0.0
         self.saturated = False
@@ -231,6 +239,17 @@ class LQR:
         """
         if alpha_dot is None:
             raise TypeError("LQR.update needs alpha_dot (the pitch rate, exact or estimated)")
+        t = v_ref + theta_dot_ref + alpha + v + theta_dot + alpha_dot
+        bad = 0
+        if t - t != 0.0:  # one test for the usual sample; which input, only when one is not finite
+            bad = finite_flags(((v_ref, FAULT_SETPOINT), (theta_dot_ref, FAULT_SETPOINT), (alpha, FAULT_ALPHA),
+                                (v, FAULT_V), (theta_dot, FAULT_THETA_DOT), (alpha_dot, FAULT_ALPHA_DOT)))
+        if wheel_bounds is not None and not all(math.isfinite(b) for b in wheel_bounds):
+            bad |= FAULT_BOUNDS
+        if not (self.sample_time_s > 0.0 and math.isfinite(self.sample_time_s)):
+            bad |= FAULT_CONFIG
+        if self.fault.count(bad):
+            return self._safe()
         dv = self._dv_max
         if dv is not None:
             prev = self.v_ref
@@ -254,6 +273,11 @@ class LQR:
         ts = self.sample_time_s
         dzv = ts * ev
         dzw = ts * ew
+        t = u + phi + (zv + dzv) + (zw + dzw)
+        if t - t != 0.0 and not (math.isfinite(u) and math.isfinite(phi) and math.isfinite(zv + dzv)
+                                 and math.isfinite(zw + dzw)):
+            self.fault.latch(FAULT_STATE, self.fault.this())
+            return self._safe()
         clipped = False
         if wheel_bounds is not None or lim is not None:
             if wheel_bounds is None:
@@ -285,6 +309,12 @@ class LQR:
         self.u = u
         self.phi = phi
         return ul, ur
+
+    def _safe(self) -> tuple[float, float]:
+        """A latched fault's sample: zero commands (torques, or 0 V), no state moves."""
+        self.u = self.phi = 0.0
+        self.saturated = False
+        return 0.0, 0.0
 
     def __repr__(self) -> str:
         return (f"LQR({self.gains!r}, {self.limits!r}, sample_time_s={self.sample_time_s!r}, "

@@ -34,6 +34,7 @@ constants come in as floats.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 __all__ = ["MotorDriver"]
@@ -85,7 +86,10 @@ class MotorDriver:
     def voltage(self, tau: float, w: float) -> float:
         """The armature voltage [V] that gives the wheel torque ``tau`` [N m] at the relative rate
         ``w`` [rad/s], ``R_a tau / (n_g K_t) + K_b n_g w``, within ``[-V_max, V_max]`` (a torque
-        inside :meth:`torque_bounds` is reproduced exactly; the clip only removes rounding)."""
+        inside :meth:`torque_bounds` is reproduced exactly; the clip only removes rounding); 0 V (the
+        motor short-circuited: braking) where ``tau`` or ``w`` is not finite."""
+        if not (math.isfinite(tau) and math.isfinite(w)):
+            return 0.0
         v = tau / self._gain + self._emf * w
         vm = self.V_max
         return vm if v > vm else (-vm if v < -vm else v)
@@ -136,7 +140,10 @@ class MotorDriver:
         vl, vr = update(v_sp, theta_dot_sp, alpha, v, theta_dot, self.voltage_bounds(w_L, w_R, torque_limit),
                         alpha_dot=alpha_dot)
         g, e = self._gain, self._emf
-        return g * (vl - e * w_L), g * (vr - e * w_R), vl, vr
+        # the motor law's torques; 0 where a rate is not finite (the controller's fault gave 0 V)
+        tl = g * (vl - e * w_L) if math.isfinite(w_L) else 0.0
+        tr = g * (vr - e * w_R) if math.isfinite(w_R) else 0.0
+        return tl, tr, vl, vr
 
     def sampler(self, controller: object) -> Callable[..., tuple[float, float, float, float]]:
         """The one-sample function for ``controller``, called as

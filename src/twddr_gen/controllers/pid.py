@@ -337,6 +337,9 @@ class PID:
         self._derivative = 0.0
         self._y_prev: float | None = None
         self._raw: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+        #: True when the last :meth:`update` refused its sample (an input or a result not finite):
+        #: nothing stored, the output 0 (the cascade latches the fault).
+        self.refused: bool = False
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -378,6 +381,9 @@ class PID:
             ``output`` (for ``b = 1`` the same as a set point equal to ``measurement``).
         """
         self._derivative = 0.0
+        self.refused = False
+        if measurement is not None and not math.isfinite(float(measurement)):
+            measurement = setpoint = None  # not finite: difference against the first update's own
         self._y_prev = None if measurement is None else float(measurement)
         if measurement is None or setpoint is None:
             p = 0.0  # the integrator is set to ``output`` (cleared by default)
@@ -410,6 +416,10 @@ class PID:
         """
         r = float(setpoint)
         y = float(measurement)
+        self.refused = True
+        t = r + y
+        if t - t != 0.0 and not (math.isfinite(r) and math.isfinite(y)):
+            return 0.0  # nothing stored
         yp = self._y_prev
         if yp is None:
             yp = y
@@ -427,7 +437,12 @@ class PID:
         elif mode == 2:
             if u != v and di * (v - u) > 0.0:
                 di = 0.0
-        self._integral = i + di
+        ni = i + di
+        t = v + d + ni
+        if t - t != 0.0 and not (math.isfinite(v) and math.isfinite(d) and math.isfinite(ni)):
+            return 0.0  # a result not finite: nothing stored
+        self.refused = False
+        self._integral = ni
         self._derivative = d
         self._y_prev = y
         self._raw = (p, i, d, v, u)
@@ -480,7 +495,7 @@ class PID:
         """
         p, i, d, v, u = self._raw
         applied = float(applied)
-        if applied == u:
+        if applied == u or not math.isfinite(applied):
             return
         if self._mode == 1:
             self._integral += self._ts_over_tt * (applied - u)

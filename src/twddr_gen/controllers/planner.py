@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.schema import SettingError, check, setting
+from .faults import FAULT_POSE, FAULT_SETPOINT, FAULT_STATE, FAULT_V, FaultRecord, finite_flags
 
 __all__ = [
     "attractive_potential",
@@ -524,11 +525,17 @@ class Planner:
         self._a_brake = None if s.a_brake_max is None else float(s.a_brake_max)
         self._a_lat = None if s.a_lat_max is None else float(s.a_lat_max)
         self._v_floor = float(s.lateral_speed_floor)
+        #: The latched fault (:mod:`twddr_gen.controllers.faults`): set points 0 until :meth:`reset`.
+        self.fault: FaultRecord = FaultRecord()
         self.reset()
 
     def reset(self, theta0: float = 0.0) -> None:
-        """Start a run: the wind-up begins at the robot's initial yaw ``theta0`` [rad]."""
-        self.theta_des = float(theta0)
+        """Start a run: the wind-up begins at the robot's initial yaw ``theta0`` [rad]; the fault cleared
+        (latched at sample 0, ``theta_des`` 0, where ``theta0`` is not finite)."""
+        bad = finite_flags(((theta0, FAULT_POSE),))
+        self.theta_des = 0.0 if bad else float(theta0)
+        self.fault.clear()
+        self.fault.latch(bad, 0)
 
     def field(self, e: ArrayLike) -> NDArray[np.float64]:
         """The velocity field of ``settings.speed_field`` at position error ``e`` [m] -> [m/s]."""
@@ -610,6 +617,14 @@ class Planner:
         breaks it (to :math:`+\pi` or :math:`-\pi`), and once the robot turns either way the
         error moves away from the tie, so the choice does not chatter.
         """
+        t = tx + ty + x + y + theta + v
+        bad = 0
+        if t - t != 0.0:  # one test for the usual sample; which input, only when one is not finite
+            bad = finite_flags(((tx, FAULT_SETPOINT), (ty, FAULT_SETPOINT), (x, FAULT_POSE), (y, FAULT_POSE),
+                                (theta, FAULT_POSE), (v, FAULT_V)))
+        if self.fault.count(bad):
+            return 0.0, 0.0  # stop, do not turn; theta_des held
+        theta_des = self.theta_des
         ex = tx - x
         ey = ty - y
         # sqrt of the sum of squares, not math.hypot: Python's hypot is its own algorithm and
@@ -625,8 +640,8 @@ class Planner:
         if v_sp > 0.0:  # eq. (65)-(67); where the field vanishes the heading is held
             # both fields are the error vector times a factor >= 0 (> 0 here): atan2 of the
             # error is the field's direction, and needs neither the square root nor the division
-            self.theta_des = wind_up(math.atan2(ey, ex), self.theta_des)
-        e_theta = math.remainder(self.theta_des - theta, _TWO_PI)  # the short way (Notes)
+            theta_des = wind_up(math.atan2(ey, ex), theta_des)
+        e_theta = math.remainder(theta_des - theta, _TWO_PI)  # the short way (Notes)
         w = self._k_a_theta * e_theta
         kb = self._k_b_theta
         w_sp = kb if w > kb else (-kb if w < -kb else w)
@@ -639,4 +654,9 @@ class Planner:
         if self._a_lat is not None:
             cap = self._a_lat / max(abs(v), self._v_floor)
             w_sp = min(max(w_sp, -cap), cap)
+        t = v_sp + w_sp + theta_des
+        if t - t != 0.0 and not (math.isfinite(v_sp) and math.isfinite(w_sp) and math.isfinite(theta_des)):
+            self.fault.latch(FAULT_STATE, self.fault.this())
+            return 0.0, 0.0
+        self.theta_des = theta_des
         return v_sp, w_sp

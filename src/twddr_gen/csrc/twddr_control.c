@@ -4,7 +4,14 @@
 
 #include <math.h>
 
-#if defined(TWDDR_FLOAT)
+/* -ffast-math (-Ofast) lets the compiler assume no NaN and no infinity (it removes the isfinite
+ * tests every update relies on) and reassociate (it removes the exact rounding of round_even). */
+#if defined(__FAST_MATH__)
+#error "twddr_control.c needs IEEE arithmetic: build without -ffast-math/-Ofast (-fno-math-errno alone is fine)"
+#endif
+
+/* libm chosen from the type (twddr_control.h: TWDDR_REAL_KIND) */
+#if TWDDR_REAL_KIND == 1
 #define R_ATAN2 atan2f
 #define R_SIN sinf
 #define R_HYPOT hypotf
@@ -13,9 +20,10 @@
 #define R_FABS fabsf
 #define R_REMAINDER remainderf
 #define R_NEARBYINT nearbyintf
+#define R_NAN ((float)NAN)
 #define ROUND_SHIFT 12582912.0f /* 1.5 * 2^23 */
 #define ROUND_EXACT_BELOW 4194304.0f /* 2^22 */
-#else
+#elif TWDDR_REAL_KIND == 2
 #define R_ATAN2 atan2
 #define R_SIN sin
 #define R_HYPOT hypot
@@ -24,9 +32,13 @@
 #define R_FABS fabs
 #define R_REMAINDER remainder
 #define R_NEARBYINT nearbyint
+#define R_NAN ((double)NAN)
 #define ROUND_SHIFT 6755399441055744.0 /* 1.5 * 2^52 */
 #define ROUND_EXACT_BELOW 2251799813685248.0 /* 2^51 */
+#else
+#error "twddr_control.c: TWDDR_REAL must be float or double"
 #endif
+#define FIN(x) isfinite(x)
 
 #define TWDDR_PI ((twddr_real)3.14159265358979323846)
 #define TWO_PI ((twddr_real)6.28318530717958647692)
@@ -38,34 +50,67 @@
 
 int twddr_control_real_size(void) { return (int)sizeof(twddr_real); }
 
+/* ---------------------------------------------------------------------------- faults */
+/* Latch `bad` (nonzero) at sample `index` unless a fault is latched already. */
+static void fault_latch(twddr_fault *f, uint32_t bad, uint32_t index)
+{
+    if (bad && !f->flags) {
+        f->flags = bad;
+        f->sample = index;
+    }
+}
+
+/* Count one update and latch `bad` at its index; returns 1 while a fault is latched. */
+static int fault_count(twddr_fault *f, uint32_t bad)
+{
+    uint32_t k = f->samples;
+    if (k != UINT32_MAX) f->samples = k + 1u;
+    fault_latch(f, bad, k);
+    return f->flags != 0u;
+}
+
+/* The index of the update just counted (for a fault found in its results). */
+static uint32_t fault_this(const twddr_fault *f) { return f->samples == UINT32_MAX ? UINT32_MAX : f->samples - 1u; }
+
+static void fault_clear(twddr_fault *f)
+{
+    f->flags = 0u;
+    f->sample = 0u;
+    f->samples = 0u;
+}
+
 /* ------------------------------------------------------------------------------ PID */
 void twddr_pid_reset(twddr_pid *pid, twddr_real measurement)
 {
+    int ok = FIN(measurement);
     pid->derivative = 0;
-    pid->y_prev = measurement;
-    pid->has_y_prev = 1;
+    pid->y_prev = ok ? measurement : 0;
+    pid->has_y_prev = ok;
     pid->integral = 0;
     pid->raw_p = 0;
     pid->raw_i = pid->integral;
     pid->raw_d = 0;
     pid->raw_v = 0;
     pid->raw_u = 0;
+    pid->refused = 0;
 }
 
 twddr_real twddr_pid_update(twddr_pid *pid, twddr_real setpoint, twddr_real measurement)
 {
     twddr_real r = setpoint, y = measurement;
-    twddr_real yp = pid->has_y_prev ? pid->y_prev : y;
-    twddr_real e = r - y;
-    twddr_real p = pid->kp * (e - pid->one_minus_b * r);
-    twddr_real d = pid->d_keep * pid->derivative - pid->d_gain * (y - yp);
-    twddr_real i = pid->integral;
-    twddr_real v = p + i + d;
-    twddr_real u = v;
-    twddr_real di;
-    if (pid->has_limits) {
-        u = v > pid->lo ? v : pid->lo;   /* max(v, lo) */
-        u = u < pid->hi ? u : pid->hi;   /* min(., hi) */
+    twddr_real yp, e, p, d, i, v, u, di, ni;
+    pid->refused = 1;
+    if (!(FIN(r) && FIN(y))) return 0; /* nothing stored */
+    yp = pid->has_y_prev ? pid->y_prev : y;
+    e = r - y;
+    p = pid->kp * (e - pid->one_minus_b * r);
+    d = pid->d_keep * pid->derivative - pid->d_gain * (y - yp);
+    i = pid->integral;
+    v = p + i + d;
+    u = v;
+    if (pid->has_limits) { /* min(max(v, lo), hi); a NaN cannot reach here (checked below anyway) */
+        u = v > pid->lo ? v : pid->lo;
+        u = u < pid->hi ? u : pid->hi;
     }
     di = pid->ki_ts * e;
     if (pid->mode == TWDDR_AW_BACK_CALCULATION) {
@@ -73,7 +118,10 @@ twddr_real twddr_pid_update(twddr_pid *pid, twddr_real setpoint, twddr_real meas
     } else if (pid->mode == TWDDR_AW_CLAMPING) {
         if (u != v && di * (v - u) > 0) di = 0;
     }
-    pid->integral = i + di;
+    ni = i + di;
+    if (!(FIN(v) && FIN(d) && FIN(ni))) return 0; /* a result not finite: nothing stored */
+    pid->refused = 0;
+    pid->integral = ni;
     pid->derivative = d;
     pid->y_prev = y;
     pid->has_y_prev = 1;
@@ -96,7 +144,7 @@ int twddr_pid_hold_integral(twddr_pid *pid, twddr_real direction)
 
 void twddr_pid_track(twddr_pid *pid, twddr_real applied)
 {
-    if (applied == pid->raw_u) return;
+    if (applied == pid->raw_u || !FIN(applied)) return;
     if (pid->mode == TWDDR_AW_BACK_CALCULATION) {
         pid->integral += pid->ts_over_tt * (applied - pid->raw_u);
     } else if (pid->mode == TWDDR_AW_CLAMPING) {
@@ -107,28 +155,44 @@ void twddr_pid_track(twddr_pid *pid, twddr_real applied)
 }
 
 /* -------------------------------------------------------------------------- cascade */
-void twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
+int twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
 {
+    uint32_t bad = (FIN(alpha) ? 0u : TWDDR_FAULT_ALPHA) | (FIN(v) ? 0u : TWDDR_FAULT_V)
+                   | (FIN(theta_dot) ? 0u : TWDDR_FAULT_THETA_DOT);
     twddr_pid_reset(&c->pitch, alpha);
     twddr_pid_reset(&c->velocity, v);
     twddr_pid_reset(&c->yaw_rate, theta_dot);
-    c->v_ref = v;
+    c->v_ref = FIN(v) ? v : 0;
     c->alpha_ref = 0;
     c->u = 0;
     c->phi = 0;
     c->saturated = 0;
+    fault_clear(&c->fault);
+    fault_latch(&c->fault, bad, 0u);
+    return bad ? -1 : 0;
 }
 
 static twddr_real rmax(twddr_real a, twddr_real b) { return b > a ? b : a; } /* Python max(a, b) */
 static twddr_real rmin(twddr_real a, twddr_real b) { return b < a ? b : a; } /* Python min(a, b) */
 
+/* Python min(max(x, lo), hi) for lo <= hi, written so that a NaN gives lo, never itself */
+static twddr_real clip(twddr_real x, twddr_real lo, twddr_real hi) { return x >= lo ? (x > hi ? hi : x) : lo; }
+
+/* Every one of the n values finite (one test per value). */
+static int all_finite(const twddr_real *x, int n)
+{
+    int i, ok = 1;
+    for (i = 0; i < n; ++i) ok &= FIN(x[i]) ? 1 : 0;
+    return ok;
+}
+
 /* cascade.py _share_torque */
 static void share_torque(twddr_real u, twddr_real phi, twddr_real limit, twddr_real *u_s, twddr_real *phi_s)
 {
     twddr_real both = 2 * limit;
-    twddr_real us = u > both ? both : (u < -both ? -both : u);
+    twddr_real us = clip(u, -both, both);
     twddr_real left = both - R_FABS(us);
-    *phi_s = phi > left ? left : (phi < -left ? -left : phi);
+    *phi_s = clip(phi, -left, left);
     *u_s = us;
 }
 
@@ -137,10 +201,10 @@ static void share_within(twddr_real u, twddr_real phi, twddr_real lo_l, twddr_re
                          twddr_real hi_r, twddr_real *u_s, twddr_real *phi_s)
 {
     twddr_real u_lo = lo_l + lo_r, u_hi = hi_l + hi_r;
-    twddr_real us = u > u_hi ? u_hi : (u < u_lo ? u_lo : u);
+    twddr_real us = clip(u, u_lo, u_hi);
     twddr_real p_lo = rmax(us - 2 * hi_l, 2 * lo_r - us);
     twddr_real p_hi = rmin(us - 2 * lo_l, 2 * hi_r - us);
-    *phi_s = phi > p_hi ? p_hi : (phi < p_lo ? p_lo : phi);
+    *phi_s = clip(phi, p_lo, p_hi);
     *u_s = us;
 }
 
@@ -161,8 +225,6 @@ static void intersect(twddr_real lo, twddr_real hi, int has_lim, twddr_real lim,
     *b_out = b;
 }
 
-/* Python min(max(x, lo), hi) */
-static twddr_real clip(twddr_real x, twddr_real lo, twddr_real hi) { return rmin(rmax(x, lo), hi); }
 
 void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
                           twddr_real v, twddr_real theta_dot, const twddr_real *wheel_bounds,
@@ -170,9 +232,14 @@ void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_d
 {
     twddr_real alpha_ref, u, phi, tau_l, tau_r, u_dem = 0;
     int clipped = 0;
+    uint32_t bad = ((FIN(v_ref) && FIN(theta_dot_ref)) ? 0u : TWDDR_FAULT_SETPOINT)
+                   | (FIN(alpha) ? 0u : TWDDR_FAULT_ALPHA) | (FIN(v) ? 0u : TWDDR_FAULT_V)
+                   | (FIN(theta_dot) ? 0u : TWDDR_FAULT_THETA_DOT)
+                   | ((wheel_bounds && !all_finite(wheel_bounds, 4)) ? TWDDR_FAULT_BOUNDS : 0u);
+    if (fault_count(&c->fault, bad)) goto safe;
     if (c->has_dv_max) {
         twddr_real prev = c->v_ref, dv = c->dv_max;
-        v_ref = v_ref > prev + dv ? prev + dv : (v_ref < prev - dv ? prev - dv : v_ref);
+        v_ref = clip(v_ref, prev - dv, prev + dv);
         c->v_ref = v_ref;
     }
     alpha_ref = c->velocity_loop ? VELOCITY_SIGN * twddr_pid_update(&c->velocity, v_ref, v) : 0;
@@ -180,6 +247,11 @@ void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_d
     phi = c->yaw_rate_loop ? YAW_RATE_SIGN * twddr_pid_update(&c->yaw_rate, theta_dot_ref, theta_dot) : 0;
     tau_l = (twddr_real)0.5 * (u - phi);
     tau_r = (twddr_real)0.5 * (u + phi);
+    if (c->pitch.refused || (c->velocity_loop && c->velocity.refused) || (c->yaw_rate_loop && c->yaw_rate.refused)
+        || !(FIN(tau_l) && FIN(tau_r))) {
+        fault_latch(&c->fault, TWDDR_FAULT_STATE, fault_this(&c->fault));
+        goto safe;
+    }
     c->alpha_ref = alpha_ref;
     if (wheel_bounds) {
         twddr_real lo_l, hi_l, lo_r, hi_r;
@@ -218,6 +290,14 @@ void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_d
     c->phi = phi;
     tau[0] = tau_l;
     tau[1] = tau_r;
+    return;
+safe: /* a latched fault: zero torque, no state moves */
+    c->alpha_ref = 0;
+    c->u = 0;
+    c->phi = 0;
+    c->saturated = 0;
+    tau[0] = 0;
+    tau[1] = 0;
 }
 
 /* -------------------------------------------------------------------------- planner */
@@ -234,27 +314,36 @@ static twddr_real round_even(twddr_real x)
     return R_NEARBYINT(x);
 }
 
-void twddr_planner_reset(twddr_planner *pl, twddr_real theta0) { pl->theta_des = theta0; }
+int twddr_planner_reset(twddr_planner *pl, twddr_real theta0)
+{
+    int ok = FIN(theta0);
+    pl->theta_des = ok ? theta0 : 0;
+    fault_clear(&pl->fault);
+    fault_latch(&pl->fault, ok ? 0u : TWDDR_FAULT_POSE, 0u);
+    return ok ? 0 : -1;
+}
 
 void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_real x, twddr_real y,
                         twddr_real theta, twddr_real v, twddr_real out[2])
 {
-    twddr_real ex = tx - x, ey = ty - y;
-    twddr_real n = R_SQRT(ex * ex + ey * ey);
-    twddr_real v_sp, e_theta, w, kb, w_sp;
+    twddr_real ex = tx - x, ey = ty - y, n, v_sp, e_theta, w, kb, w_sp, theta_des = pl->theta_des;
+    uint32_t bad = ((FIN(tx) && FIN(ty)) ? 0u : TWDDR_FAULT_SETPOINT)
+                   | ((FIN(x) && FIN(y) && FIN(theta)) ? 0u : TWDDR_FAULT_POSE) | (FIN(v) ? 0u : TWDDR_FAULT_V);
+    if (fault_count(&pl->fault, bad)) goto safe;
+    n = R_SQRT(ex * ex + ey * ey);
     /* eq. (64), the magnitude of the field along the error, in closed form (as planner.py):
      * k_a n inside rho, k_b outside (eq. (62)); v_near, v_far for the cone of Fig. 7 */
     if (pl->soft) v_sp = n <= pl->rho ? pl->k_a * n : pl->k_b;
     else v_sp = n > pl->rho ? pl->v_far : (n > 0 ? pl->v_near : 0);
     if (v_sp > 0) { /* eq. (65)-(67): wind_up, the branch of atan2 nearest the previous value */
         twddr_real ang = R_ATAN2(ey, ex); /* the field is the error times a factor > 0 here */
-        pl->theta_des = ang + TWO_PI * round_even((pl->theta_des - ang) * INV_TWO_PI);
+        theta_des = ang + TWO_PI * round_even((theta_des - ang) * INV_TWO_PI);
     }
-    e_theta = pl->theta_des - theta; /* math.remainder(., 2 pi), exact; it is e itself for |e| <= pi */
+    e_theta = theta_des - theta; /* math.remainder(., 2 pi), exact; it is e itself for |e| <= pi */
     if (!(R_FABS(e_theta) <= TWDDR_PI)) e_theta = R_REMAINDER(e_theta, TWO_PI);
     w = pl->k_a_theta * e_theta;
     kb = pl->k_b_theta;
-    w_sp = w > kb ? kb : (w < -kb ? -kb : w);
+    w_sp = clip(w, -kb, kb);
     if (pl->has_heading) {
         twddr_real wid = pl->heading, a = R_FABS(e_theta);
         v_sp *= a < wid ? R_COS(a * pl->heading_scale) : 0; /* cos(pi/2 a / wid) */
@@ -262,29 +351,38 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
     if (pl->has_brake) v_sp = rmin(v_sp, R_SQRT(2 * pl->a_brake * n));
     if (pl->has_lat) {
         twddr_real cap = pl->a_lat / rmax(R_FABS(v), pl->v_floor);
-        w_sp = rmin(rmax(w_sp, -cap), cap);
+        w_sp = clip(w_sp, -cap, cap);
     }
+    if (!(FIN(v_sp) && FIN(w_sp) && FIN(theta_des))) {
+        fault_latch(&pl->fault, TWDDR_FAULT_STATE, fault_this(&pl->fault));
+        goto safe;
+    }
+    pl->theta_des = theta_des;
     out[0] = v_sp;
     out[1] = w_sp;
+    return;
+safe: /* stop and do not turn; theta_des held */
+    out[0] = 0;
+    out[1] = 0;
 }
 
 /* ---------------------------------------------------------------- command delay */
 int twddr_delay_reset(twddr_delay *d, int samples)
 {
-    int i, j;
-    if (samples < 0 || samples > TWDDR_DELAY_MAX) return -1;
-    d->samples = samples;
+    int i, j, ok = samples >= 0 && samples <= TWDDR_DELAY_MAX;
+    d->samples = ok ? samples : 0; /* refused: no delay, never an index past the queue */
     d->head = 0;
     for (i = 0; i < TWDDR_DELAY_MAX; ++i)
-        for (j = 0; j < 4; ++j) d->queue[i][j] = 0;
-    return 0;
+        for (j = 0; j < TWDDR_DELAY_WIDTH; ++j) d->queue[i][j] = 0;
+    return ok ? 0 : -1;
 }
 
-void twddr_delay_step(twddr_delay *d, twddr_real cmd[4])
+void twddr_delay_step(twddr_delay *d, twddr_real cmd[TWDDR_DELAY_WIDTH])
 {
     int j;
-    if (d->samples == 0) return;
-    for (j = 0; j < 4; ++j) {
+    /* a struct not set by twddr_delay_reset (samples or head out of range) passes the command through */
+    if (d->samples <= 0 || d->samples > TWDDR_DELAY_MAX || d->head < 0 || d->head >= d->samples) return;
+    for (j = 0; j < TWDDR_DELAY_WIDTH; ++j) {
         twddr_real old = d->queue[d->head][j];
         d->queue[d->head][j] = cmd[j];
         cmd[j] = old;
@@ -306,9 +404,10 @@ void twddr_motor_torque_bounds(const twddr_motor_driver *m, twddr_real w_l, twdd
 
 twddr_real twddr_motor_voltage(const twddr_motor_driver *m, twddr_real tau, twddr_real w)
 {
-    twddr_real v = tau / m->gain + m->emf * w;
-    twddr_real vm = m->v_max;
-    return v > vm ? vm : (v < -vm ? -vm : v);
+    twddr_real v, vm = m->v_max;
+    if (!(FIN(tau) && FIN(w))) return 0; /* 0 V: the motor short-circuited, braking */
+    v = tau / m->gain + m->emf * w;
+    return clip(v, -vm, vm);
 }
 
 void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_real v_sp,
@@ -333,68 +432,147 @@ void twddr_estimator_reset(twddr_estimator *e)
     e->started = 0;
     e->prev_counts[0] = 0;
     e->prev_counts[1] = 0;
+    e->gyro_last[0] = e->gyro_last[1] = e->gyro_last[2] = 0;
+    e->gyro_same = 0;
+    e->clip_same = 0;
+    fault_clear(&e->fault);
+}
+
+/* The change of an encoder count from `before` to `now`. bits 1..32: a hardware counter of that width,
+ * the difference taken modulo 2^bits and sign-extended, so a counter that wraps between two samples
+ * gives its true step (|step| below 2^(bits-1) counts per sample), in 32-bit arithmetic only. bits 0:
+ * the full 64-bit difference (counts that never wrap), converted in two 32-bit halves (hi 2^32 + lo:
+ * one rounding, the conversion of the 64-bit value itself in the double build), so that no 64-bit
+ * conversion helper (__aeabi_l2f, __aeabi_l2d) is needed either way. */
+static twddr_real count_step(int64_t now, int64_t before, int bits)
+{
+    uint32_t d, mask;
+    if (bits <= 0) {
+        uint64_t d64 = (uint64_t)now - (uint64_t)before;
+        uint32_t lo = (uint32_t)d64, hi = (uint32_t)(d64 >> 32);
+        twddr_real h = hi <= 0x7FFFFFFFu ? (twddr_real)(int32_t)hi : -(twddr_real)(int32_t)(~hi) - 1;
+        return h * (twddr_real)4294967296.0 + (twddr_real)lo;
+    }
+    mask = bits >= 32 ? 0xFFFFFFFFu : ((1u << bits) - 1u);
+    d = ((uint32_t)(uint64_t)now - (uint32_t)(uint64_t)before) & mask;
+    if (d & ~(mask >> 1)) d |= ~mask; /* the sign bit of a bits-wide difference */
+    return d <= 0x7FFFFFFFu ? (twddr_real)(int32_t)d : -(twddr_real)(int32_t)(~d) - 1;
 }
 
 /* The wheels' rates relative to the body from two successive encoder counts (count_rad c [rad],
- * period ts [s]): zero at the first sample (prev taken from counts); prev moves on to counts.
- * Both estimators read the encoders through it. */
-static void encoder_rates(int64_t prev[2], const int64_t counts[2], int first, twddr_real c, twddr_real ts,
-                          twddr_real *wl, twddr_real *wr)
+ * period ts [s]): zero at the first sample. Both estimators read the encoders through it. */
+static void encoder_rates(const int64_t prev[2], const int64_t counts[2], int first, int bits, twddr_real c,
+                          twddr_real ts, twddr_real *wl, twddr_real *wr)
 {
     if (first) {
-        prev[0] = counts[0];
-        prev[1] = counts[1];
+        *wl = (twddr_real)0 * c / ts; /* (counts - counts) c / ts, as the Python loop's */
+        *wr = *wl;
+        return;
     }
-    *wl = (twddr_real)(counts[0] - prev[0]) * c / ts;
-    *wr = (twddr_real)(counts[1] - prev[1]) * c / ts;
-    prev[0] = counts[0];
-    prev[1] = counts[1];
+    *wl = count_step(counts[0], prev[0], bits) * c / ts;
+    *wr = count_step(counts[1], prev[1], bits) * c / ts;
+}
+
+/* The readings' faults: not finite; at full scale (max > 0) or, for the gyro, repeating bit for bit,
+ * `persist` samples in a row (persist > 0; the counts move on only for finite readings). */
+static uint32_t reading_faults(const twddr_real gyro[3], const twddr_real accel[3], twddr_real gyro_max,
+                               twddr_real accel_max, int persist, int started, twddr_real last[3], int *same,
+                               int *clip_same)
+{
+    uint32_t bad = 0, clipped = 0;
+    int i;
+    if (!all_finite(gyro, 3)) bad |= TWDDR_FAULT_GYRO;
+    if (!all_finite(accel, 3)) bad |= TWDDR_FAULT_ACCEL;
+    if (persist <= 0 || bad) return bad;
+    for (i = 0; i < 3; ++i) {
+        if (gyro_max > 0 && !(R_FABS(gyro[i]) < gyro_max)) clipped |= TWDDR_FAULT_GYRO;
+        if (accel_max > 0 && !(R_FABS(accel[i]) < accel_max)) clipped |= TWDDR_FAULT_ACCEL;
+    }
+    *clip_same = clipped ? (*clip_same < persist ? *clip_same + 1 : persist) : 0;
+    if (*clip_same >= persist) bad |= clipped;
+    {
+        int repeat = started && gyro[0] == last[0] && gyro[1] == last[1] && gyro[2] == last[2];
+        *same = repeat ? (*same < persist ? *same + 1 : persist) : 0;
+    }
+    for (i = 0; i < 3; ++i) last[i] = gyro[i];
+    if (*same >= persist) bad |= TWDDR_FAULT_GYRO;
+    return bad;
+}
+
+static int ts_ok(twddr_real ts) { return ts > 0 && FIN(ts); }
+
+static void fill_nan(twddr_real *out, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) out[i] = R_NAN;
 }
 
 void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
                             const int64_t counts[2], twddr_real out[5])
 {
-    twddr_real c = e->count_rad, wl, wr, v_hat, ax = accel[0], az = accel[2], a;
+    twddr_real c = e->count_rad, ts = e->ts, wl, wr, v_hat, w_hat, ax = accel[0], az = accel[2], a, alpha;
+    twddr_real v_lp = e->v_lp;
     int first = !e->started;
-    encoder_rates(e->prev_counts, counts, first, c, e->ts, &wl, &wr);
+    uint32_t bad = (ts_ok(ts) ? 0u : TWDDR_FAULT_CONFIG)
+                   | reading_faults(gyro, accel, e->gyro_max, e->accel_max, e->persist_samples, e->started,
+                                    e->gyro_last, &e->gyro_same, &e->clip_same);
+    if (fault_count(&e->fault, bad)) {
+        fill_nan(out, 5);
+        return;
+    }
+    encoder_rates(e->prev_counts, counts, first, e->counter_bits, c, ts, &wl, &wr);
     v_hat = e->r * ((twddr_real)0.5 * (wl + wr) + gyro[1]);
+    alpha = e->alpha;
     if (e->tau_a > 0) { /* the forward acceleration off the accelerometer */
-        twddr_real dv, a_prev;
-        if (!e->has_v_lp) {
-            e->v_lp = v_hat;
-            e->has_v_lp = 1;
-        }
-        e->v_lp += (e->ts / (e->tau_a + e->ts)) * (v_hat - e->v_lp);
-        dv = (v_hat - e->v_lp) / e->tau_a;
-        a_prev = e->alpha;
-        ax = ax - dv * R_COS(a_prev);
-        az = az - dv * R_SIN(a_prev);
+        twddr_real dv;
+        if (!e->has_v_lp) v_lp = v_hat;
+        v_lp += (ts / (e->tau_a + ts)) * (v_hat - v_lp);
+        dv = (v_hat - v_lp) / e->tau_a;
+        ax = ax - dv * R_COS(alpha);
+        az = az - dv * R_SIN(alpha);
     }
     if (first) { /* start from the accelerometer's tilt where it reads about g */
         twddr_real g_read = R_HYPOT(ax, az);
-        e->alpha = ((twddr_real)0.8 * e->g0 < g_read && g_read < (twddr_real)1.2 * e->g0) ? R_ATAN2(-ax, az) : 0;
-        e->started = 1;
+        alpha = (TWDDR_G_LOW * e->g0 < g_read && g_read < TWDDR_G_HIGH * e->g0) ? R_ATAN2(-ax, az) : 0;
     }
     a = e->a;
-    e->alpha = a * (e->alpha + e->ts * gyro[1]) + (1 - a) * R_ATAN2(-ax, az);
-    out[0] = e->alpha;
-    out[1] = v_hat;
-    out[2] = e->r * (wr - wl) / e->d;
-    out[3] = wl;
-    out[4] = wr;
+    alpha = a * (alpha + ts * gyro[1]) + (1 - a) * R_ATAN2(-ax, az);
+    w_hat = e->r * (wr - wl) / e->d;
+    if (!(FIN(alpha) && FIN(v_hat) && FIN(w_hat) && FIN(v_lp) && FIN(wl) && FIN(wr))) {
+        fault_latch(&e->fault, TWDDR_FAULT_STATE, fault_this(&e->fault));
+        fill_nan(out, 5);
+        return;
+    }
+    e->alpha = alpha;
+    if (e->tau_a > 0) {
+        e->v_lp = v_lp;
+        e->has_v_lp = 1;
+    }
+    e->started = 1;
+    e->prev_counts[0] = counts[0];
+    e->prev_counts[1] = counts[1];
+    out[TWDDR_EST_ALPHA] = alpha;
+    out[TWDDR_EST_V] = v_hat;
+    out[TWDDR_EST_THETA_DOT] = w_hat;
+    out[TWDDR_EST_W_L] = wl;
+    out[TWDDR_EST_W_R] = wr;
 }
 
 /* ---------------------------------------------------------------------------- LQR */
-void twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
+int twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot)
 {
+    uint32_t bad = FIN(v) ? 0u : TWDDR_FAULT_V;
     (void)alpha;
     (void)theta_dot;
-    c->v_ref = v;
+    fault_clear(&c->fault);
+    fault_latch(&c->fault, bad, 0u);
+    c->v_ref = FIN(v) ? v : 0;
     c->z_v = 0;
     c->z_w = 0;
     c->u = 0;
     c->phi = 0;
     c->saturated = 0;
+    return bad ? -1 : 0;
 }
 
 void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
@@ -404,9 +582,15 @@ void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, 
     const twddr_real *kl = c->kl, *kr = c->kr;
     twddr_real ev, ew, zv = c->z_v, zw = c->z_w, ul, ur, u, phi, dzv, dzw;
     int has_lim = !c->voltage && c->has_torque_limit, clipped = 0;
+    uint32_t bad = ((FIN(v_ref) && FIN(theta_dot_ref)) ? 0u : TWDDR_FAULT_SETPOINT)
+                   | (FIN(alpha) ? 0u : TWDDR_FAULT_ALPHA) | (FIN(v) ? 0u : TWDDR_FAULT_V)
+                   | (FIN(theta_dot) ? 0u : TWDDR_FAULT_THETA_DOT) | (FIN(alpha_dot) ? 0u : TWDDR_FAULT_ALPHA_DOT)
+                   | ((wheel_bounds && !all_finite(wheel_bounds, 4)) ? TWDDR_FAULT_BOUNDS : 0u)
+                   | (ts_ok(c->ts) ? 0u : TWDDR_FAULT_CONFIG);
+    if (fault_count(&c->fault, bad)) goto safe;
     if (c->has_dv_max) {
         twddr_real prev = c->v_ref, dv = c->dv_max;
-        v_ref = v_ref > prev + dv ? prev + dv : (v_ref < prev - dv ? prev - dv : v_ref);
+        v_ref = clip(v_ref, prev - dv, prev + dv);
         c->v_ref = v_ref;
     }
     ev = v_ref - v;
@@ -421,6 +605,10 @@ void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, 
     phi = ur - ul;
     dzv = c->ts * ev;
     dzw = c->ts * ew;
+    if (!(FIN(u) && FIN(phi) && FIN(zv + dzv) && FIN(zw + dzw))) {
+        fault_latch(&c->fault, TWDDR_FAULT_STATE, fault_this(&c->fault));
+        goto safe;
+    }
     if (wheel_bounds || has_lim) {
         twddr_real lo_l, hi_l, lo_r, hi_r;
         if (!wheel_bounds) {
@@ -458,6 +646,13 @@ void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, 
     c->phi = phi;
     cmd[0] = ul;
     cmd[1] = ur;
+    return;
+safe: /* a latched fault: zero commands, no state moves */
+    c->u = 0;
+    c->phi = 0;
+    c->saturated = 0;
+    cmd[0] = 0;
+    cmd[1] = 0;
 }
 
 void twddr_motor_voltage_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r, int has_limit,
@@ -497,8 +692,9 @@ void twddr_motor_command_lqr(const twddr_motor_driver *m, twddr_lqr *c, twddr_re
         twddr_real g = m->gain, e = m->emf;
         twddr_motor_voltage_bounds(m, w_l, w_r, c->has_torque_limit, c->torque_limit, bounds);
         twddr_lqr_update(c, v_sp, theta_dot_sp, alpha, v, theta_dot, alpha_dot, bounds, cmd);
-        out[0] = g * (cmd[0] - e * w_l);
-        out[1] = g * (cmd[1] - e * w_r);
+        /* the motor law's torques; 0 where the rate is not finite (the LQR's fault gave 0 V) */
+        out[0] = FIN(w_l) ? g * (cmd[0] - e * w_l) : 0;
+        out[1] = FIN(w_r) ? g * (cmd[1] - e * w_r) : 0;
         out[2] = cmd[0];
         out[3] = cmd[1];
     }
@@ -522,53 +718,84 @@ void twddr_kalman_reset(twddr_kalman *kf)
     kf->started = 0;
     kf->prev_counts[0] = 0;
     kf->prev_counts[1] = 0;
+    kf->gyro_last[0] = kf->gyro_last[1] = kf->gyro_last[2] = 0;
+    kf->gyro_same = 0;
+    kf->clip_same = 0;
+    fault_clear(&kf->fault);
 }
 
 void twddr_kalman_start(twddr_kalman *kf, const twddr_real x0[TWDDR_KALMAN_NX])
 {
-    int i;
-    for (i = 0; i < TWDDR_KALMAN_NX; ++i) kf->x[i] = x0[i];
+    int i, ok = all_finite(x0, TWDDR_KALMAN_NX);
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) kf->x[i] = ok ? x0[i] : 0;
     kf->u[0] = kf->u[1] = 0;
+    fault_clear(&kf->fault);
+    fault_latch(&kf->fault, ok ? 0u : TWDDR_FAULT_INPUT, 0u);
 }
 
 void twddr_kalman_correct(twddr_kalman *kf, const twddr_real y[TWDDR_KALMAN_NY], twddr_real est[TWDDR_KALMAN_NX])
 {
-    twddr_real e[TWDDR_KALMAN_NY];
+    twddr_real e[TWDDR_KALMAN_NY], x[TWDDR_KALMAN_NX];
     int i;
+    if (fault_count(&kf->fault, all_finite(y, TWDDR_KALMAN_NY) ? 0u : TWDDR_FAULT_INPUT)) {
+        fill_nan(est, TWDDR_KALMAN_NX);
+        return;
+    }
     for (i = 0; i < TWDDR_KALMAN_NY; ++i)
         e[i] = y[i] - dot(kf->C + TWDDR_KALMAN_NX * i, kf->x, TWDDR_KALMAN_NX)
                - dot(kf->D + TWDDR_KALMAN_NU * i, kf->u, TWDDR_KALMAN_NU);
-    for (i = 0; i < TWDDR_KALMAN_NX; ++i) {
-        kf->est[i] = kf->x[i] + dot(kf->L + TWDDR_KALMAN_NY * i, e, TWDDR_KALMAN_NY);
-        est[i] = kf->est[i];
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) x[i] = kf->x[i] + dot(kf->L + TWDDR_KALMAN_NY * i, e, TWDDR_KALMAN_NY);
+    if (!all_finite(x, TWDDR_KALMAN_NX)) {
+        fault_latch(&kf->fault, TWDDR_FAULT_STATE, fault_this(&kf->fault));
+        fill_nan(est, TWDDR_KALMAN_NX);
+        return;
     }
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) est[i] = kf->est[i] = x[i];
 }
 
 void twddr_kalman_predict(twddr_kalman *kf, const twddr_real u[TWDDR_KALMAN_NU])
 {
+    twddr_real x[TWDDR_KALMAN_NX];
     int i;
+    if (kf->fault.flags) return;
+    if (!all_finite(u, TWDDR_KALMAN_NU)) {
+        fault_latch(&kf->fault, TWDDR_FAULT_INPUT, kf->fault.samples);
+        return;
+    }
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i)
+        x[i] = dot(kf->A + TWDDR_KALMAN_NX * i, kf->est, TWDDR_KALMAN_NX) + dot(kf->B + TWDDR_KALMAN_NU * i, u, TWDDR_KALMAN_NU);
+    if (!all_finite(x, TWDDR_KALMAN_NX)) {
+        fault_latch(&kf->fault, TWDDR_FAULT_STATE, kf->fault.samples);
+        return;
+    }
     kf->u[0] = u[0];
     kf->u[1] = u[1];
-    for (i = 0; i < TWDDR_KALMAN_NX; ++i)
-        kf->x[i] = dot(kf->A + TWDDR_KALMAN_NX * i, kf->est, TWDDR_KALMAN_NX)
-                   + dot(kf->B + TWDDR_KALMAN_NU * i, kf->u, TWDDR_KALMAN_NU);
+    for (i = 0; i < TWDDR_KALMAN_NX; ++i) kf->x[i] = x[i];
 }
 
 void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr_real accel[3],
                          const int64_t counts[2], const twddr_real u_before[2], twddr_real out[6])
 {
-    twddr_real c = kf->count_rad, wl, wr, y[TWDDR_KALMAN_NY], est[TWDDR_KALMAN_NX];
-    encoder_rates(kf->prev_counts, counts, !kf->started, c, kf->ts, &wl, &wr);
-    if (!kf->started) { /* start from the accelerometer's tilt where it reads about g */
+    twddr_real c = kf->count_rad, ts = kf->ts, wl, wr, y[TWDDR_KALMAN_NY], est[TWDDR_KALMAN_NX];
+    int first = !kf->started;
+    uint32_t bad = (ts_ok(ts) ? 0u : TWDDR_FAULT_CONFIG)
+                   | reading_faults(gyro, accel, kf->gyro_max, kf->accel_max, kf->persist_samples, kf->started,
+                                    kf->gyro_last, &kf->gyro_same, &kf->clip_same)
+                   | ((first || all_finite(u_before, TWDDR_KALMAN_NU)) ? 0u : TWDDR_FAULT_INPUT);
+    if (bad || kf->fault.flags) {
+        fault_count(&kf->fault, bad);
+        fill_nan(out, 6);
+        return;
+    }
+    encoder_rates(kf->prev_counts, counts, first, kf->counter_bits, c, ts, &wl, &wr);
+    if (first) { /* start from the accelerometer's tilt where it reads about g */
         twddr_real g_read = R_HYPOT(accel[0], accel[2]), x0[TWDDR_KALMAN_NX];
-        x0[0] = ((twddr_real)0.8 * kf->g0 < g_read && g_read < (twddr_real)1.2 * kf->g0)
-                    ? R_ATAN2(-accel[0], accel[2]) : 0;
+        x0[0] = (TWDDR_G_LOW * kf->g0 < g_read && g_read < TWDDR_G_HIGH * kf->g0) ? R_ATAN2(-accel[0], accel[2]) : 0;
         x0[1] = gyro[1];
         x0[2] = kf->r * ((twddr_real)0.5 * (wl + wr) + gyro[1]);
         x0[3] = kf->r * (wr - wl) / kf->d;
         x0[4] = 0;
         twddr_kalman_start(kf, x0);
-        kf->started = 1;
     } else {
         twddr_kalman_predict(kf, u_before);
     }
@@ -577,10 +804,17 @@ void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr
     y[2] = wl;
     y[3] = wr;
     twddr_kalman_correct(kf, y, est);
-    out[0] = est[0];
-    out[1] = est[2];
-    out[2] = est[3];
-    out[3] = wl;
-    out[4] = wr;
-    out[5] = est[1];
+    if (kf->fault.flags) {
+        fill_nan(out, 6);
+        return;
+    }
+    kf->started = 1;
+    kf->prev_counts[0] = counts[0];
+    kf->prev_counts[1] = counts[1];
+    out[TWDDR_EST_ALPHA] = est[0];
+    out[TWDDR_EST_V] = est[2];
+    out[TWDDR_EST_THETA_DOT] = est[3];
+    out[TWDDR_EST_W_L] = wl;
+    out[TWDDR_EST_W_R] = wr;
+    out[TWDDR_EST_ALPHA_DOT] = est[1];
 }

@@ -29,17 +29,62 @@
 extern "C" {
 #endif
 
-#ifdef TWDDR_FLOAT
-#define TWDDR_REAL float   /* -DTWDDR_FLOAT: float arithmetic and float libm (sinf, atan2f, ...) */
+/* One switch: -DTWDDR_FLOAT (or -DTWDDR_REAL=float, the same build) selects float arithmetic and
+ * the float functions of libm (sinf, atan2f, ...); nothing (or -DTWDDR_REAL=double) the double
+ * build. Any other type is an #error in twddr_control.c, where libm is chosen from it. */
+#if defined(TWDDR_FLOAT) && !defined(TWDDR_REAL)
+#define TWDDR_REAL float
 #endif
 #ifndef TWDDR_REAL
 #define TWDDR_REAL double
 #endif
-/* The controller's floating-point type (double, or float with -DTWDDR_REAL=float). */
+/* TWDDR_REAL_KIND: 1 for float, 2 for double, 0 for anything else (an #error below). */
+#define TWDDR_REAL_KIND_float 1
+#define TWDDR_REAL_KIND_double 2
+#define TWDDR_CAT_(a, b) a##b
+#define TWDDR_CAT(a, b) TWDDR_CAT_(a, b)
+#define TWDDR_REAL_KIND TWDDR_CAT(TWDDR_REAL_KIND_, TWDDR_REAL)
+#if TWDDR_REAL_KIND != 1 && TWDDR_REAL_KIND != 2
+#error "TWDDR_REAL must be float or double (-DTWDDR_FLOAT is -DTWDDR_REAL=float)"
+#endif
+#if defined(TWDDR_FLOAT) && TWDDR_REAL_KIND != 1
+#error "-DTWDDR_FLOAT with TWDDR_REAL other than float: pick one"
+#endif
 typedef TWDDR_REAL twddr_real;
 
 /* sizeof(twddr_real) in bytes: 8 for the double build, 4 for the float build. */
 int twddr_control_real_size(void);
+
+/* ---------------------------------------------------------------------------- faults
+ * Every update checks its inputs (finite; dt > 0 and the other ranges where the configuration
+ * states them) before it uses them and its results before it stores them, so no integrator,
+ * filter or command ever holds a NaN or an infinity. A bad sample latches a fault: `flags` says
+ * which input (TWDDR_FAULT_* bits of that sample), `sample` when (the update's index since the
+ * last reset, from 0). While latched, a controller commands zero torque (a motor driver the
+ * voltage that gives zero current; a non-finite wheel rate gives 0 V) and an estimator reports
+ * NaN ("no estimate"), which latches the controller it feeds; no state moves. Recovery is the
+ * caller's decision, never automatic: once the inputs are good again (and the robot is upright
+ * or held), call the *_reset function, which clears the fault and starts from the measurement.
+ * The Python controllers (controllers/faults.py) do the same, bit for bit.
+ */
+#define TWDDR_FAULT_SETPOINT 0x0001u  /* v_ref or theta_dot_ref (planner: the target) not finite */
+#define TWDDR_FAULT_ALPHA 0x0002u     /* pitch not finite */
+#define TWDDR_FAULT_V 0x0004u         /* forward speed not finite */
+#define TWDDR_FAULT_THETA_DOT 0x0008u /* yaw rate not finite */
+#define TWDDR_FAULT_ALPHA_DOT 0x0010u /* pitch rate not finite */
+#define TWDDR_FAULT_BOUNDS 0x0020u    /* a wheel interval (wheel_bounds) not finite */
+#define TWDDR_FAULT_POSE 0x0040u      /* planner: x, y or theta not finite */
+#define TWDDR_FAULT_GYRO 0x0080u      /* a gyro reading not finite, or clipped or stuck for persist_samples */
+#define TWDDR_FAULT_ACCEL 0x0100u     /* an accelerometer reading not finite, or clipped for persist_samples */
+#define TWDDR_FAULT_INPUT 0x0200u     /* Kalman filter: a held command u (or a measurement y) not finite */
+#define TWDDR_FAULT_STATE 0x0400u     /* a result (state, output) would not be finite: not stored */
+#define TWDDR_FAULT_CONFIG 0x0800u    /* the configuration: T_s (dt) not > 0 and finite */
+
+typedef struct {
+    uint32_t flags;         /* TWDDR_FAULT_* bits of the sample that latched it; 0: no fault */
+    uint32_t sample;        /* index of that sample (updates since the reset, from 0) [samples] */
+    uint32_t samples;       /* updates since the reset, saturating at UINT32_MAX [samples] */
+} twddr_fault;
 
 /* ------------------------------------------------------------------------------ PID
  * The discrete PID of eq. (68) (controllers/pid.py):
@@ -69,12 +114,16 @@ typedef struct {
     twddr_real derivative;  /* D of the last sample [output unit] */
     twddr_real y_prev;      /* y_{k-1} [measurement unit], valid when has_y_prev */
     int has_y_prev;         /* 0: the next update differences against its own y (no kick) */
-    twddr_real raw_p, raw_i, raw_d, raw_v, raw_u; /* last sample's P, I_k, D, v, u (or applied u) */
+    twddr_real raw_p, raw_i, raw_d, raw_v, raw_u; /* last sample's P, I_k, D, v [output unit], u
+                                                   * (or the applied u) [output unit] */
+    int refused;            /* 1: the last update refused its sample (an input or a result not finite) */
 } twddr_pid;
 
-/* Clear the state; y_{-1} = measurement (no derivative kick), I = 0. */
+/* Clear the state; y_{-1} = measurement (no derivative kick), I = 0 (a non-finite measurement: the
+ * next update differences against its own). */
 void twddr_pid_reset(twddr_pid *pid, twddr_real measurement);
-/* One sample: set point r_k and measurement y_k -> u_k. */
+/* One sample: set point r_k and measurement y_k -> u_k. A non-finite r_k or y_k, or a result that
+ * would not be finite, leaves the state as it was and returns 0 (the cascade latches the fault). */
 twddr_real twddr_pid_update(twddr_pid *pid, twddr_real setpoint, twddr_real measurement);
 /* The last update's integrator change undone if (I_{k+1} - I_k) direction > 0; returns 1 if undone. */
 int twddr_pid_hold_integral(twddr_pid *pid, twddr_real direction);
@@ -107,13 +156,15 @@ typedef struct {
     twddr_real alpha_ref;   /* last pitch set point [rad] */
     twddr_real u, phi;      /* last applied u = tau_L + tau_R, phi = tau_R - tau_L [N m] */
     int saturated;          /* 1: a wheel was clipped in the last sample */
+    twddr_fault fault;      /* latched fault (zero torque until twddr_cascade_reset) */
 } twddr_cascade;
 
-/* Start a run from the measured alpha [rad], v [m/s], theta_dot [rad/s]. */
-void twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
+/* Start a run from the measured alpha [rad], v [m/s], theta_dot [rad/s]; clears the fault. Returns
+ * 0, or -1 if a measurement is not finite (the fault is then latched, the state cleared to zeros). */
+int twddr_cascade_reset(twddr_cascade *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
 /* One sample -> tau[0] = tau_L, tau[1] = tau_R [N m]. wheel_bounds: NULL, or this sample's
  * intervals {lo_L, hi_L, lo_R, hi_R} [N m] (a voltage-limited motor's), applied within the
- * torque limit. */
+ * torque limit. A non-finite input latches c->fault: tau = {0, 0} until the reset. */
 void twddr_cascade_update(twddr_cascade *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
                           twddr_real v, twddr_real theta_dot, const twddr_real *wheel_bounds,
                           twddr_real tau[2]);
@@ -141,12 +192,15 @@ typedef struct {
     twddr_real v_floor;     /* [m/s] */
     /* state */
     twddr_real theta_des;   /* desired yaw, wound up (eq. 65-67) [rad] */
+    twddr_fault fault;      /* latched fault (set points 0 until twddr_planner_reset) */
 } twddr_planner;
 
-/* Start a run: theta_des = theta0 [rad]. */
-void twddr_planner_reset(twddr_planner *pl, twddr_real theta0);
+/* Start a run: theta_des = theta0 [rad]; clears the fault. Returns 0, or -1 (fault latched,
+ * theta_des = 0) if theta0 is not finite. */
+int twddr_planner_reset(twddr_planner *pl, twddr_real theta0);
 /* One step: target (tx, ty) [m], pose x, y [m], theta [rad], speed v [m/s] ->
- * out[0] = v_sp [m/s], out[1] = theta_dot_sp [rad/s]; theta_des updated. */
+ * out[0] = v_sp [m/s], out[1] = theta_dot_sp [rad/s]; theta_des updated. A non-finite input
+ * latches pl->fault: out = {0, 0} (stop, do not turn) until the reset. */
 void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_real x, twddr_real y,
                         twddr_real theta, twddr_real v, twddr_real out[2]);
 
@@ -154,17 +208,20 @@ void twddr_planner_step(twddr_planner *pl, twddr_real tx, twddr_real ty, twddr_r
  * The computation delay (controllers/delay.py): the command computed now acts `samples`
  * calls later (zeros before). At most TWDDR_DELAY_MAX samples, 4 values each.
  */
-#define TWDDR_DELAY_MAX 16
+#define TWDDR_DELAY_MAX 16  /* [samples] */
+#define TWDDR_DELAY_WIDTH 4 /* values per command: out[] of twddr_motor_command (TWDDR_CMD_*) */
 typedef struct {
     int samples;            /* delay [samples], 0 .. TWDDR_DELAY_MAX */
     int head;               /* index of the oldest entry (state) */
-    twddr_real queue[TWDDR_DELAY_MAX][4]; /* the commands in flight (state) */
+    twddr_real queue[TWDDR_DELAY_MAX][TWDDR_DELAY_WIDTH]; /* the commands in flight [N m, V] (state) */
 } twddr_delay;
 
-/* Empty the pipeline (zeros) for `samples` stages; returns 0, or -1 if samples is out of range. */
+/* Empty the pipeline (zeros) for `samples` stages; returns 0, or -1 if samples is out of range:
+ * the delay is then left empty with samples = 0 (no delay, never an index past the queue); the
+ * caller must check the return value (a configuration error, not a run-time fault). */
 int twddr_delay_reset(twddr_delay *d, int samples);
 /* Push cmd[4], pop the command of `samples` calls ago into cmd (in place). */
-void twddr_delay_step(twddr_delay *d, twddr_real cmd[4]);
+void twddr_delay_step(twddr_delay *d, twddr_real cmd[TWDDR_DELAY_WIDTH]);
 
 /* ----------------------------------------------------------------- motor driver
  * Torque demands to armature voltages (controllers/motor_driver.py):
@@ -180,12 +237,31 @@ typedef struct {
 /* bounds[4] = {lo_L, hi_L, lo_R, hi_R} [N m] at the relative rates w_l, w_r [rad/s]. */
 void twddr_motor_torque_bounds(const twddr_motor_driver *m, twddr_real w_l, twddr_real w_r,
                                twddr_real bounds[4]);
-/* The voltage [V] for the torque tau [N m] at the relative rate w [rad/s]. */
+/* The voltage [V] for the torque tau [N m] at the relative rate w [rad/s], within +-v_max; 0 V
+ * (the motor short-circuited: braking) if tau or w is not finite. */
 twddr_real twddr_motor_voltage(const twddr_motor_driver *m, twddr_real tau, twddr_real w);
 /* One sample through the motors: out[4] = {tau_L, tau_R, V_L, V_R}. */
 void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_real v_sp,
                          twddr_real theta_dot_sp, twddr_real alpha, twddr_real v, twddr_real theta_dot,
                          twddr_real w_l, twddr_real w_r, twddr_real out[4]);
+
+/* Named indices of the arrays the functions below fill: the estimates (out[] of
+ * twddr_estimator_update: the first five; of twddr_kalman_update: all six), a motor command (out[]
+ * of twddr_motor_command and twddr_motor_command_lqr) and a wheel interval (wheel_bounds, bounds). */
+#define TWDDR_EST_ALPHA 0       /* alpha_hat [rad] */
+#define TWDDR_EST_V 1           /* v_hat [m/s] */
+#define TWDDR_EST_THETA_DOT 2   /* theta_dot_hat [rad/s] */
+#define TWDDR_EST_W_L 3         /* left wheel's rate relative to the body [rad/s] */
+#define TWDDR_EST_W_R 4         /* right wheel's [rad/s] */
+#define TWDDR_EST_ALPHA_DOT 5   /* alpha_dot_hat [rad/s] (Kalman filter only) */
+#define TWDDR_CMD_TAU_L 0       /* [N m] */
+#define TWDDR_CMD_TAU_R 1       /* [N m] */
+#define TWDDR_CMD_V_L 2         /* [V] */
+#define TWDDR_CMD_V_R 3         /* [V] */
+#define TWDDR_BOUND_LO_L 0      /* [N m] or [V] */
+#define TWDDR_BOUND_HI_L 1
+#define TWDDR_BOUND_LO_R 2
+#define TWDDR_BOUND_HI_R 3
 
 /* ------------------------------------------------------- complementary estimator
  * What the firmware estimates from the IMU and the encoders (controllers/estimators.py,
@@ -195,6 +271,10 @@ void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_re
  * tau_a > 0; v = r ((w_L + w_R)/2 + gyro_y), theta_dot = r (w_R - w_L) / d from the change
  * of the counts over the sample.
  */
+/* The first sample's plausibility window: the accelerometer's tilt is taken as the start where the
+ * reading's magnitude in the x-z plane is within (TWDDR_G_LOW g0, TWDDR_G_HIGH g0), else 0 rad. */
+#define TWDDR_G_LOW ((twddr_real)0.8)
+#define TWDDR_G_HIGH ((twddr_real)1.2)
 typedef struct {
     /* configuration */
     twddr_real a;           /* tau / (tau + T_s) [-] */
@@ -204,18 +284,34 @@ typedef struct {
     twddr_real r;           /* wheel radius [m] */
     twddr_real d;           /* track width [m] */
     twddr_real g0;          /* standard gravity [m/s^2] (the first sample's plausibility test) */
+    twddr_real gyro_max;    /* gyro full scale [rad/s] (0: no full-scale test of the gyro) */
+    twddr_real accel_max;   /* accelerometer full scale [m/s^2] (0: no full-scale test of it) */
+    int persist_samples;    /* a fault when, this many samples in a row [samples], a reading stays at its full
+                             * scale (|x| >= max: clipped; a shorter clip, a hard manoeuvre, is no fault) or
+                             * the gyro's three readings repeat bit for bit (stuck; a real gyro's noise moves
+                             * its LSB every sample); 0: neither test */
+    int counter_bits;       /* width of the hardware encoder counters [bits], 1..32: pass the counter's
+                             * reading as it is, the difference is taken modulo 2^bits (a counter that wraps
+                             * needs no care, up to 2^(bits-1) counts per sample); 0: counts that never wrap
+                             * (the full 64-bit difference) */
     /* state */
     twddr_real alpha;       /* pitch estimate [rad] */
     twddr_real v_lp;        /* low-passed speed [m/s], valid when has_v_lp */
-    int has_v_lp;
+    int has_v_lp;           /* 1: v_lp holds a value (set on the first sample when tau_a > 0) */
     int started;            /* 0 before the first sample */
     int64_t prev_counts[2]; /* counts of the last sample */
+    twddr_real gyro_last[3];/* the last gyro readings (the stuck test) [rad/s] */
+    int gyro_same;          /* samples in a row with those readings [samples] */
+    int clip_same;          /* samples in a row with a reading at full scale [samples] */
+    twddr_fault fault;      /* latched fault (out = NaN until twddr_estimator_reset) */
 } twddr_estimator;
 
-/* Before a run. */
+/* Before a run (and to recover from a fault): the state and the fault cleared. */
 void twddr_estimator_reset(twddr_estimator *e);
 /* One sample: gyro[3] [rad/s], accel[3] [m/s^2], counts[2] -> out[5] = {alpha_hat [rad],
- * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s, wheel rates relative to the body]}. */
+ * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s, wheel rates relative to the body]}; index
+ * with TWDDR_EST_*. A bad reading (not finite; clipped or stuck for persist_samples) or T_s not > 0 latches
+ * e->fault: out = NaN, the state untouched, until the reset. */
 void twddr_estimator_update(twddr_estimator *e, const twddr_real gyro[3], const twddr_real accel[3],
                             const int64_t counts[2], twddr_real out[5]);
 
@@ -250,13 +346,17 @@ typedef struct {
     twddr_real z_w;         /* integral of the yaw-rate error [rad] */
     twddr_real u, phi;      /* last applied u = u_L + u_R, phi = u_R - u_L [N m or V] */
     int saturated;          /* 1: a command was clipped in the last sample */
+    twddr_fault fault;      /* latched fault (zero commands until twddr_lqr_reset) */
 } twddr_lqr;
 
-/* Start a run: integrators cleared, the speed set point's slew from v [m/s]. */
-void twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
+/* Start a run: integrators cleared, the speed set point's slew from v [m/s]; clears the fault. Returns
+ * 0, or -1 if v is not finite (fault latched, v_ref = 0). */
+int twddr_lqr_reset(twddr_lqr *c, twddr_real alpha, twddr_real v, twddr_real theta_dot);
 /* One sample -> cmd[0] = u_L, cmd[1] = u_R (torques [N m] or voltages [V]). alpha_dot [rad/s]: the
  * pitch rate (exact or estimated). wheel_bounds: NULL, or this sample's intervals
- * {lo_L, hi_L, lo_R, hi_R} in the commands' unit, applied within the torque limit. */
+ * {lo_L, hi_L, lo_R, hi_R} in the commands' unit, applied within the torque limit. A non-finite
+ * input, or T_s not > 0, latches c->fault: cmd = {0, 0} until the reset (a voltage LQR: through
+ * twddr_motor_command_lqr, the voltages of zero torque instead). */
 void twddr_lqr_update(twddr_lqr *c, twddr_real v_ref, twddr_real theta_dot_ref, twddr_real alpha,
                       twddr_real v, twddr_real theta_dot, twddr_real alpha_dot, const twddr_real *wheel_bounds,
                       twddr_real cmd[2]);
@@ -300,25 +400,36 @@ typedef struct {
     twddr_real r;           /* wheel radius [m] */
     twddr_real d;           /* track width [m] */
     twddr_real g0;          /* standard gravity [m/s^2] (the first sample's plausibility test) */
+    twddr_real gyro_max;    /* gyro full scale [rad/s] (0: no test), as twddr_estimator's */
+    twddr_real accel_max;   /* accelerometer full scale [m/s^2] (0: no test) */
+    int persist_samples;    /* the clipped and stuck tests [samples] (0: neither), as twddr_estimator's */
+    int counter_bits;       /* encoder counter width [bits] (0: counts that never wrap), as twddr_estimator's */
     /* state */
     twddr_real x[TWDDR_KALMAN_NX];   /* the prediction x_{k|k-1} */
     twddr_real u[TWDDR_KALMAN_NU];   /* the input of the last prediction */
     twddr_real est[TWDDR_KALMAN_NX]; /* the last estimate x_{k|k} */
     int started;            /* 0 before the first sample */
     int64_t prev_counts[2]; /* counts of the last sample */
+    twddr_real gyro_last[3];/* the last gyro readings (the stuck test) [rad/s] */
+    int gyro_same;          /* samples in a row with those readings [samples] */
+    int clip_same;          /* samples in a row with a reading at full scale [samples] */
+    twddr_fault fault;      /* latched fault (out = NaN until twddr_kalman_reset) */
 } twddr_kalman;
 
-/* Before a run. */
+/* Before a run (and to recover from a fault): the state and the fault cleared. */
 void twddr_kalman_reset(twddr_kalman *kf);
-/* The filter alone: set the prediction to x0 and the held input to zero (SteadyKalman.reset). */
+/* The filter alone: set the prediction to x0 and the held input to zero, the fault cleared (latched,
+ * the prediction zeros, where x0 is not finite) (SteadyKalman.reset). */
 void twddr_kalman_start(twddr_kalman *kf, const twddr_real x0[TWDDR_KALMAN_NX]);
-/* The filter alone: correct with y -> est (SteadyKalman.update). */
+/* The filter alone: correct with y -> est (SteadyKalman.update). A non-finite y (or result) latches
+ * kf->fault and est = NaN, the state untouched; so does predict with a non-finite u. */
 void twddr_kalman_correct(twddr_kalman *kf, const twddr_real y[TWDDR_KALMAN_NY], twddr_real est[TWDDR_KALMAN_NX]);
 /* The filter alone: advance with the input u applied over the coming sample (SteadyKalman.predict). */
 void twddr_kalman_predict(twddr_kalman *kf, const twddr_real u[TWDDR_KALMAN_NU]);
 /* One sample as the firmware runs it: gyro[3] [rad/s], accel[3] [m/s^2], counts[2], the wheel commands
  * held over the sample before u_before[2] (ignored on the first sample) -> out[6] = {alpha_hat [rad],
- * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s], alpha_dot_hat [rad/s]}. */
+ * v_hat [m/s], theta_dot_hat [rad/s], w_L, w_R [rad/s], alpha_dot_hat [rad/s]} (TWDDR_EST_*). Faults
+ * as twddr_estimator_update's (a non-finite held command too): out = NaN until twddr_kalman_reset. */
 void twddr_kalman_update(twddr_kalman *kf, const twddr_real gyro[3], const twddr_real accel[3],
                          const int64_t counts[2], const twddr_real u_before[2], twddr_real out[6]);
 

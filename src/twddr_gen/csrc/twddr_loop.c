@@ -22,12 +22,13 @@ static void controller_reset(twddr_loop *L, twddr_real alpha, twddr_real v, twdd
 void twddr_loop_start(twddr_loop *L)
 {
     const double *z0 = L->states;
+    int refused;
     if (L->plant == TWDDR_PLANT_MOTOR) twddr_motor_constants(L->p, L->motor, L->constants);
     else twddr_constants(L->p, L->constants);
     twddr_trig(z0, L->trig);
     controller_reset(L, (twddr_real)z0[IAL], (twddr_real)z0[IV], (twddr_real)z0[IW]);
     if (L->has_planner) twddr_planner_reset(&L->planner, (twddr_real)z0[ITH]);
-    twddr_delay_reset(&L->delay, L->delay.samples);
+    refused = twddr_delay_reset(&L->delay, L->delay.samples) != 0;
     if (L->sensed) {
         if (L->estimator_kind == TWDDR_ESTIMATOR_KALMAN) twddr_kalman_reset(&L->kalman);
         else twddr_estimator_reset(&L->estimator);
@@ -35,7 +36,7 @@ void twddr_loop_start(twddr_loop *L)
     if (L->t) L->t[0] = 0.0;
     L->k = 0;
     L->end = 0;
-    L->reason = TWDDR_RUNNING;
+    L->reason = refused ? TWDDR_REFUSED : TWDDR_RUNNING;
     L->phi[0] = L->phi[1] = 0.0;
     L->phid[0] = L->phid[1] = 0.0;
 }
@@ -98,7 +99,7 @@ static void sense(twddr_loop *L, int k, const double *z, const double *u_before,
         twddr_kalman_update(&L->kalman, gyro, accel, counts, held, est);
     } else {
         twddr_estimator_update(&L->estimator, gyro, accel, counts, est);
-        est[5] = gyro[1]; /* the complementary estimator's pitch rate is the gyro's */
+        est[TWDDR_EST_ALPHA_DOT] = gyro[1]; /* the complementary estimator's pitch rate is the gyro's */
     }
     if (L->alpha_dot_hat) L->alpha_dot_hat[k] = (double)est[5];
     if (L->alpha_hat) L->alpha_hat[k] = (double)est[0];

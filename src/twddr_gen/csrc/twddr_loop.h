@@ -12,7 +12,8 @@
  *
  * Logs go into arrays the caller owns (NULL where not wanted, see each field). A run ends
  * early when |alpha| > pi/2 (TWDDR_FELL) or a state stops being finite (TWDDR_NON_FINITE):
- * `end` is then the number of completed intervals, as the Python loop reports it.
+ * `end` is then the number of completed intervals, as the Python loop reports it. A configuration
+ * twddr_loop_start refuses (a delay out of range) leaves reason TWDDR_REFUSED and runs nothing.
  * No allocation, no globals, no I/O.
  */
 #ifndef TWDDR_LOOP_H
@@ -30,6 +31,7 @@ extern "C" {
 #define TWDDR_RUNNING 0     /* not finished, or completed every interval */
 #define TWDDR_FELL 1        /* |alpha| > pi/2 */
 #define TWDDR_NON_FINITE 2  /* a state not finite */
+#define TWDDR_REFUSED 3     /* twddr_loop_start refused the configuration (delay.samples out of range): no interval runs */
 
 #define TWDDR_PLANT_TORQUE 0 /* inputs tau_L, tau_R, F_d, tau_d */
 #define TWDDR_PLANT_MOTOR 1  /* inputs V_L, V_R, F_d, tau_d (motor-driven model) */
@@ -101,7 +103,7 @@ typedef struct {
     /* ------------------------------------------------------------------ state */
     int k;                  /* next interval to run */
     int end;                /* completed intervals */
-    int reason;             /* TWDDR_RUNNING, TWDDR_FELL, TWDDR_NON_FINITE */
+    int reason;             /* TWDDR_RUNNING, TWDDR_FELL, TWDDR_NON_FINITE, TWDDR_REFUSED */
     double phi[2];          /* the wheels' angles relative to the body, integrated [rad] */
     double phid[2];         /* their rates at the last sample [rad/s] */
     double *constants;      /* [twddr_loop_constants_size()] the caller's scratch: the plant's constants

@@ -38,7 +38,12 @@ The controller a robot runs is the C library in ``src/twddr_gen/csrc/twddr_contr
 
 Usage::
 
-    python -m twddr_gen.firmware [--profile P] [--duration S] [--out DIR]
+    python -m twddr_gen.firmware [--profile P] [--duration S] [--out DIR] [--precision double|float] [--header-only]
+
+``--precision float`` writes the float configuration: every literal the controller reads is a float
+literal (``f``), so that a ``-DTWDDR_FLOAT`` build with ``-Wconversion -Wdouble-promotion`` is clean; it
+refuses (``#error``) a build of another type. The double configuration also builds for float (each
+literal rounded to the nearest float), without ``-Wconversion``.
 """
 
 from __future__ import annotations
@@ -70,6 +75,9 @@ __all__ = ["VECTOR_COLUMNS", "LQR_VECTOR_COLUMNS", "KALMAN_VECTOR_COLUMNS", "VEC
            "config_header", "kalman_gain", "vectors", "lqr_vectors", "kalman_vectors", "main"]
 
 PROG = "python -m twddr_gen.firmware"
+#: The exported estimator's plausibility tests: a reading clipped at full scale, or the gyro's three readings
+#: repeating, this many samples in a row is a fault [samples] (50 ms at 1 kHz).
+PERSIST_SAMPLES = 50
 #: The run the test vectors come from.
 VECTOR_RUN = "7.3a"
 #: Columns of vectors.txt: inputs of the controller, then its outputs.
@@ -85,32 +93,50 @@ KALMAN_VECTOR_COLUMNS: tuple[str, ...] = ("gyro_x", "gyro_y", "gyro_z", "accel_x
                                           "theta_dot_hat", "alpha_dot_hat")
 
 
-def _literal(value: float) -> str:
-    """A C double literal that parses back to ``value`` exactly (``repr``), or HUGE_VAL."""
+#: ``--precision``: the configuration's floating-point type (the controller's ``twddr_real``).
+PRECISIONS: tuple[str, ...] = ("double", "float")
+
+
+def _literal(value: float, precision: str = "double") -> str:
+    """A C literal of ``precision`` that parses back to ``value`` rounded to that type exactly (``repr``;
+    float: the shortest decimal of the nearest float, with ``f``), or HUGE_VAL / HUGE_VALF."""
     if math.isinf(value):
-        return "HUGE_VAL" if value > 0 else "-HUGE_VAL"
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".en") else text + ".0"
+        text = "HUGE_VALF" if precision == "float" else "HUGE_VAL"
+        return text if value > 0 else "-" + text
+    text = repr(float(value)) if precision == "double" else str(np.float32(value))
+    text = text if any(ch in text for ch in ".en") else text + ".0"
+    return text + ("f" if precision == "float" else "")
 
 
-def c_initializer(struct: Any, indent: int = 4) -> str:
-    """A ctypes struct of :mod:`twddr_gen.closedloop.cloop` as a C99 designated initializer (nested)."""
+def c_initializer(struct: Any, indent: int = 4, precision: str = "double") -> str:
+    """A ctypes struct of :mod:`twddr_gen.closedloop.cloop` as a C99 designated initializer (nested), its
+    floating-point fields as literals of ``precision`` (``f`` suffixes for float)."""
     pad = " " * indent
     lines = []
     for name, ftype in struct._fields_:
         value = getattr(struct, name)
         if isinstance(value, ctypes.Structure):
-            lines.append(f"{pad}.{name} = {c_initializer(value, indent + 4)},")
+            lines.append(f"{pad}.{name} = {c_initializer(value, indent + 4, precision)},")
         elif (isinstance(value, ctypes.Array) and value._type_ in (ctypes.c_double, ctypes.c_float)
               and any(v != 0.0 for v in value)):  # a configuration array (gains, matrices)
-            lines.append(f"{pad}.{name} = {{{', '.join(_literal(v) for v in value)}}},")
+            lines.append(f"{pad}.{name} = {{{', '.join(_literal(v, precision) for v in value)}}},")
         elif isinstance(value, (ctypes.Array, ctypes._Pointer)):
             continue  # buffers and state arrays: zero
-        elif ftype in (ctypes.c_int, ctypes.c_int64, ctypes.c_uint8):
+        elif ftype in (ctypes.c_int, ctypes.c_int64, ctypes.c_uint8, ctypes.c_uint32):
             lines.append(f"{pad}.{name} = {int(value)},")
         else:
-            lines.append(f"{pad}.{name} = {_literal(value)},")
+            lines.append(f"{pad}.{name} = {_literal(value, precision)},")
     return "{\n" + "\n".join(lines) + "\n" + " " * (indent - 4) + "}"
+
+
+def _plausibility(dst: Any, sensors: Any) -> None:
+    """The firmware's reading tests (``persist_samples`` in a row): a reading at its sensor's full scale
+    (clipped), and the gyro repeating its three readings (stuck) where its noise moves its LSB every sample;
+    32-bit encoder counters."""
+    imu = sensors.imu
+    noisy = imu.gyro_noise_density * math.sqrt(imu.rate_hz) >= imu.gyro_lsb > 0
+    dst.gyro_max, dst.accel_max = imu.gyro_full_scale, imu.accel_full_scale
+    dst.persist_samples, dst.counter_bits = (PERSIST_SAMPLES if noisy else 0), 32
 
 
 def _controller(settings: Any) -> tuple[Cascade, Planner]:
@@ -131,8 +157,17 @@ def kalman_gain(settings: Any, params: Any, motor: Any = None) -> KalmanGain | N
         return None
 
 
-def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None) -> str:
-    """The text of ``twddr_config.h`` for a profile's settings and robot (module docstring)."""
+def _comment_safe(text: str) -> str:
+    """``text`` for a C comment: letters, digits and ``_ . - +`` kept, anything else (``*/`` included) ``?``."""
+    return "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "_.-+" else "?" for ch in text)
+
+
+def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None, precision: str = "double") -> str:
+    """The text of ``twddr_config.h`` for a profile's settings and robot (module docstring); ``precision``
+    ``"float"``: every literal the controller reads a float literal (``f``), the plant's own (``TWDDR_PARAMS``,
+    the SIL sensors' constants) double."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision = {precision!r}; pass one of {', '.join(PRECISIONS)}")
     S = cloop._structs(ctypes.c_double)
     cascade, planner = _controller(settings)
     cs, ps = S["Cascade"](), S["Planner"]()
@@ -145,7 +180,7 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         cloop._fill_lqr(ls, lqr)
         what = "voltages V_L, V_R [V]" if lqr.voltage else "wheel torques tau_L, tau_R [N m]"
         extra += [f"/* The LQR of [lqr], commanding {what} (reset it with twddr_lqr_reset). */",
-                  f"static const twddr_lqr TWDDR_LQR = {c_initializer(ls)};"]
+                  f"static const twddr_lqr TWDDR_LQR = {c_initializer(ls, precision=precision)};"]
     gain = kalman_gain(settings, params, motor)
     extra += ["", f"#define TWDDR_HAS_KALMAN {int(gain is not None)} /* 1: TWDDR_KALMAN is designed */"]
     if gain is not None:
@@ -153,15 +188,31 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         cloop._fill_kalman(ks, gain)
         ks.ts, ks.count_rad = settings.sample_time_s, settings.sensors.encoder.count_rad
         ks.r, ks.d, ks.g0 = float(params.r), float(params.d), G0
+        _plausibility(ks, settings.sensors)
         extra += ["/* The steady-state Kalman filter for this robot and its sensors (states "
                   + ", ".join(gain.states) + "; inputs " + ", ".join(gain.inputs) + "),",
                   " * designed by twddr_gen.linear.estimation.kalman_design (reset it with twddr_kalman_reset). */",
-                  f"static const twddr_kalman TWDDR_KALMAN = {c_initializer(ks)};"]
+                  f"static const twddr_kalman TWDDR_KALMAN = {c_initializer(ks, precision=precision)};"]
+    es = S["Estimator"]()
+    cloop._fill_estimator(es, settings.estimator, settings.sensors, settings.sample_time_s, params)
+    imu = settings.sensors.imu
+    _plausibility(es, settings.sensors)
+    extra += ["", "/* The complementary estimator of [estimator] and [sensors] (reset it with twddr_estimator_reset). */",
+              f"static const twddr_estimator TWDDR_ESTIMATOR = {c_initializer(es, precision=precision)};",
+              f"#define TWDDR_IMU_HEIGHT_M {_literal(imu.height_m)} /* IMU above the axle [m] (the SIL sensors) */",
+              f"#define TWDDR_GYRO_LSB {_literal(imu.gyro_lsb)} /* [rad/s] */",
+              f"#define TWDDR_ACCEL_LSB {_literal(imu.accel_lsb)} /* [m/s^2] */",
+              f"#define TWDDR_COUNT_RAD {_literal(settings.sensors.encoder.count_rad)} /* one encoder count [rad] */"]
     ts = settings.sample_time_s
     nsub = substeps(ts, settings.max_step_s)
     p = ", ".join(_literal(v) for v in model.param_vector(params).tolist())
+    kind = {"double": 2, "float": 1}[precision]
+    guard = [] if precision == "double" else [
+        "#if TWDDR_REAL_KIND != 1",
+        "#error \"this twddr_config.h is the float configuration (--precision float): build with -DTWDDR_FLOAT\"",
+        "#endif"]
     return "\n".join([
-        f"/* twddr_config.h: the controller of profile {profile_name!r}, written by `{PROG}`.",
+        f"/* twddr_config.h: the controller of profile '{_comment_safe(profile_name)}' ({precision}), written by `{PROG}`.",
         " * Do not edit: rerun the command (or `make firmware`). Every number is the Python controller's",
         " * (twddr_gen.closedloop.cloop fills the structs from the Cascade and Planner the simulator runs). */",
         "#ifndef TWDDR_CONFIG_H",
@@ -169,16 +220,18 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         "",
         "#include <math.h>",
         "#include \"twddr_control.h\"",
+        *guard,
+        f"#define TWDDR_CONFIG_REAL_KIND {kind} /* the type of its literals (TWDDR_REAL_KIND: 1 float, 2 double) */",
         "",
-        f"#define TWDDR_SAMPLE_TIME_S {_literal(ts)} /* controller period T_s [s] */",
+        f"#define TWDDR_SAMPLE_TIME_S {_literal(ts, precision)} /* controller period T_s [s] */",
         f"#define TWDDR_N_SUB {nsub} /* RK4 steps per period in the software-in-the-loop plant */",
         f"#define TWDDR_MODEL_ID \"{model.model_id()}\" /* the generated model the SIL plant must be */",
         "",
         "/* The cascade of Fig. 9, all three loops on (reset it with twddr_cascade_reset before a run). */",
-        f"static const twddr_cascade TWDDR_CASCADE = {c_initializer(cs)};",
+        f"static const twddr_cascade TWDDR_CASCADE = {c_initializer(cs, precision=precision)};",
         "",
         "/* The planner of eq. (58)-(67) (reset it with twddr_planner_reset). */",
-        f"static const twddr_planner TWDDR_PLANNER = {c_initializer(ps)};",
+        f"static const twddr_planner TWDDR_PLANNER = {c_initializer(ps, precision=precision)};",
         *extra,
         "",
         "/* The robot's parameter vector of the generated model (model.param_vector), for the SIL plant. */",
@@ -250,6 +303,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=5.0, metavar="S",
                     help=f"seconds of {VECTOR_RUN} in the test vectors (default 5)")
     ap.add_argument("--out", default="out/firmware", help="output folder (default out/firmware)")
+    ap.add_argument("--precision", default="double", choices=PRECISIONS,
+                    help="the literals of twddr_config.h: double (default) or float (f suffixes, for -DTWDDR_FLOAT)")
+    ap.add_argument("--header-only", action="store_true", help="write twddr_config.h alone (no test vectors)")
     try:
         args = ap.parse_args(argv)
     except UsageError as exc:
@@ -267,13 +323,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OutputError as exc:
         return fail(PROG, f"--out {exc}")
     s = profile.settings
+    if args.header_only:
+        with output_folder(Path(args.out), keep_others=True) as tmp:
+            (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision),
+                                                encoding="utf-8")
+        print(f"wrote twddr_config.h ({args.precision}) to {args.out}/")
+        return 0
     rows = vectors(s, params, args.duration)
     lqr_rows = lqr_vectors(s, params, args.duration) if s.lqr.designed else None
     gain = kalman_gain(s, params)
     kalman_rows = kalman_vectors(s, params, gain, args.duration) if gain is not None else None
     what = f"{VECTOR_RUN}, profile {profile.name}, Python loop"
     with output_folder(Path(args.out), keep_others=True) as tmp:
-        (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params), encoding="utf-8")
+        (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision), encoding="utf-8")
         _write_vectors(tmp / "vectors.txt", rows, what, VECTOR_COLUMNS)
         if lqr_rows is not None:
             _write_vectors(tmp / "vectors_lqr.txt", lqr_rows, what + ", the LQR", LQR_VECTOR_COLUMNS)

@@ -31,8 +31,8 @@ int main(int argc, char **argv)
     twddr_kalman kf = TWDDR_KALMAN;
 #endif
     double z[TWDDR_NX] = {0, 0, 0, 0, 0, 0, 0}, u[TWDDR_NU] = {0, 0, 0, 0};
-    const double ts = TWDDR_SAMPLE_TIME_S, tx = 10.0, ty = 10.0;
-    long steps = argc > 1 ? atol(argv[1]) : (long)(20.0 / TWDDR_SAMPLE_TIME_S + 0.5), k;
+    const double ts = (double)TWDDR_SAMPLE_TIME_S, tx = 10.0, ty = 10.0;
+    long steps = argc > 1 ? atol(argv[1]) : (long)(20.0 / ts + 0.5), k;
     const char *mode = argc > 2 ? argv[2] : "loop";
     int lqr = strcmp(mode, "lqr") == 0 || strcmp(mode, "lqr-loop") == 0, kalman = strcmp(mode, "kalman") == 0;
     int controller_only = strcmp(mode, "controller") == 0 || strcmp(mode, "lqr") == 0;
