@@ -18,9 +18,10 @@
 #   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations, then the manual (Sphinx, MyST):
 #                         docs/*.md and the API reference -> docs/_build/html/; any warning fails it
-#   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror,
-#                         double and float), a software-in-the-loop run, the replay of test vectors, callgrind
-#                         instruction counts and the stack per function -> out/firmware/
+#   make firmware         the C controller built as firmware would build it (C99, -Wall -Wextra -pedantic -Werror
+#                         -Wdouble-promotion -Wconversion -Wshadow, double and float), a software-in-the-loop run,
+#                         the replay of test vectors, injected faults, callgrind instruction counts, the stack per
+#                         function, the Cortex-M4F cross-compile where arm-none-eabi-gcc is installed -> out/firmware/
 #   make clean            remove the venv, build files and out/
 
 PYTHON ?= python3
@@ -161,24 +162,34 @@ clean:
 	rm -rf $(VENV) build src/*.egg-info src/twddr_gen/*.so out .pytest_cache docs/_build
 
 # The C controller (src/twddr_gen/csrc/twddr_control.[ch]) as a firmware build would compile it, for double and
-# for float (-DTWDDR_FLOAT), every compile line echoed; its configuration and test vectors from the profile
-# (python -m twddr_gen.firmware: the cascade's, the LQR's and the Kalman filter's); a software-in-the-loop program
-# (the controller against the generated plant, 7.3a: the cascade, then the LQR) and the replay of the vectors in
-# both builds (double to 1e-9, float to 1e-3 of each column's largest value); callgrind's instructions per control
-# step of the cascade, the LQR (each with the planner, alone and with the plant) and the Kalman filter's sample
-# (the difference of two run lengths, so start-up cancels)
-# where valgrind is installed; the stack of each controller function (gcc -fstack-usage).
+# for float (-DTWDDR_FLOAT), every compile line echoed, with -Wdouble-promotion -Wconversion -Wshadow besides the
+# strict flags; its configuration and test vectors from the profile (python -m twddr_gen.firmware: the cascade's,
+# the LQR's, the estimators'; the float build reads the float configuration, out/firmware/float/twddr_config.h,
+# whose literals are float); a software-in-the-loop program (the controller against the generated plant, 7.3a:
+# the cascade, then the LQR) and the replay of the vectors in both builds (double to 1e-9, float to 1e-3 of each
+# column's largest value); the injected faults (csrc/firmware/twddr_faults.c: NaN and inf in each IMU channel, a
+# stuck gyro, a saturated accelerometer, dt = 0, a delay out of range, 16-bit encoder counters that wrap; one line
+# each and `faults: N of N handled`); callgrind's instructions per control step of the cascade, the LQR (each with
+# the planner, alone and with the plant) and the Kalman filter's sample (the difference of two run lengths, so
+# start-up cancels) where valgrind is installed; the stack of each controller function (gcc -fstack-usage); and,
+# where arm-none-eabi-gcc is installed, the float library cross-compiled for a Cortex-M4F (-Os, hard float): its
+# code size, its stack per function, and a failure if it references a double-precision helper (__aeabi_d*).
 FW := out/firmware
 CSRC := src/twddr_gen/csrc
-FWFLAGS := -std=c99 -Wall -Wextra -pedantic -Werror -O2
+FWFLAGS := -std=c99 -Wall -Wextra -pedantic -Werror -Wdouble-promotion -Wconversion -Wshadow -O2
+M4FLAGS := -std=c99 -Wall -Wextra -pedantic -Werror -Wdouble-promotion -Wconversion -Wshadow -mcpu=cortex-m4 \
+           -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os -ffunction-sections -fdata-sections -DTWDDR_FLOAT
 firmware: $(STAMP)
 	$(PY) -m twddr_gen.firmware --out $(FW)
+	$(PY) -m twddr_gen.firmware --out $(FW)/float --precision float --header-only
 	gcc $(FWFLAGS) -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control.o
 	gcc $(FWFLAGS) -DTWDDR_FLOAT -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control_float.o
 	gcc $(FWFLAGS) -I$(CSRC) -I$(FW) -Igenerated $(CSRC)/firmware/twddr_sil.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_sil
-	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW) -Igenerated $(CSRC)/firmware/twddr_sil.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_sil_float
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW)/float -Igenerated $(CSRC)/firmware/twddr_sil.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_sil_float
 	gcc $(FWFLAGS) -I$(CSRC) -I$(FW) $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay
-	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW) $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay_float
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW)/float $(CSRC)/firmware/twddr_replay.c $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_replay_float
+	gcc $(FWFLAGS) -I$(CSRC) -I$(FW) -Igenerated $(CSRC)/firmware/twddr_faults.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_faults
+	gcc $(FWFLAGS) -DTWDDR_FLOAT -I$(CSRC) -I$(FW)/float -Igenerated $(CSRC)/firmware/twddr_faults.c $(CSRC)/twddr_control.c generated/twddr_model.c -lm -o $(FW)/twddr_faults_float
 	$(FW)/twddr_sil
 	$(FW)/twddr_sil_float
 	$(FW)/twddr_sil 20000 lqr-loop
@@ -189,8 +200,20 @@ firmware: $(STAMP)
 	$(FW)/twddr_replay_float $(FW)/vectors_lqr.txt 1e-3 lqr
 	$(FW)/twddr_replay $(FW)/vectors_kalman.txt 1e-9 kalman
 	$(FW)/twddr_replay_float $(FW)/vectors_kalman.txt 1e-3 kalman
+	$(FW)/twddr_faults
+	$(FW)/twddr_faults_float
 	@echo "stack per function [bytes] (gcc -fstack-usage, double build):"; sed 's/^/  /' $(FW)/twddr_control.su
 	@echo "stack per function [bytes] (float build):"; sed 's/^/  /' $(FW)/twddr_control_float.su
+	@if command -v arm-none-eabi-gcc >/dev/null 2>&1; then \
+	  echo "arm-none-eabi-gcc $(M4FLAGS) -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control_m4f.o"; \
+	  arm-none-eabi-gcc $(M4FLAGS) -fstack-usage -I$(CSRC) -c $(CSRC)/twddr_control.c -o $(FW)/twddr_control_m4f.o || exit 1; \
+	  echo "Cortex-M4F float build, code size [bytes] (arm-none-eabi-size):"; arm-none-eabi-size $(FW)/twddr_control_m4f.o | sed 's/^/  /'; \
+	  echo "Cortex-M4F float build, libm and libc functions it calls: $$(arm-none-eabi-nm -u $(FW)/twddr_control_m4f.o | awk '{print $$2}' | tr '\n' ' ')"; \
+	  echo "stack per function [bytes] (Cortex-M4F float build, -Os; libm's own frames not included):"; sed 's/^/  /' $(FW)/twddr_control_m4f.su; \
+	  if arm-none-eabi-nm -u $(FW)/twddr_control_m4f.o | grep -q '__aeabi_[dl]'; then \
+	    echo "Cortex-M4F float build references double-precision or 64-bit helpers:"; arm-none-eabi-nm -u $(FW)/twddr_control_m4f.o | grep '__aeabi_[dl]'; exit 1; \
+	  else echo "Cortex-M4F float build: no __aeabi_d* (double) or __aeabi_l* (64-bit) helper referenced"; fi; \
+	else echo "arm-none-eabi-gcc is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi); no Cortex-M4F build"; fi
 	@if command -v valgrind >/dev/null 2>&1; then \
 	  for build in twddr_sil twddr_sil_float; do for mode in controller loop lqr lqr-loop kalman; do \
 	    for n in 1000 11000; do \

@@ -621,14 +621,26 @@ def test_firmware_of_a_profile_without_an_lqr_builds_and_says_so(tmp_path):
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "no lqr" in done.stderr
 
 
-def _build_and_run_loop(out: Path) -> tuple[float, float]:
+def _build_and_run_loop(out: Path, float_flags: bool = False) -> tuple[float, float]:
     """Compile ``out``'s loop.c and stubs.c with the controller library under the strict flags, run
-    it, and return the two wheel torques it prints."""
+    it, and return the two wheel torques it prints. ``float_flags``: the loop and the library as make
+    firmware builds the float build (-DTWDDR_FLOAT -Wdouble-promotion -Wconversion -Wshadow, the float
+    configuration in ``out/float``)."""
     csrc = Path(cloop.__file__).resolve().parents[1] / "csrc"
     exe = out / "loop"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}", f"-I{out}",
-                    str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"), "-lm", "-o", str(exe)],
-                   check=True)
+    base = ["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", f"-I{csrc}"]
+    if float_flags:
+        strict = [*base, "-DTWDDR_FLOAT", "-Wdouble-promotion", "-Wconversion", "-Wshadow", f"-I{out / 'float'}"]
+        # (beside the float twddr_config.h: a quoted #include looks in the including file's folder first)
+        (out / "float" / "loop.c").write_text((out / "loop.c").read_text())
+        for src in (out / "float" / "loop.c", csrc / "twddr_control.c"):
+            subprocess.run([*strict, "-c", str(src), "-o", str(out / (src.stem + ".o"))], check=True)
+        subprocess.run([*base, "-DTWDDR_FLOAT", "-c", str(out / "stubs.c"), "-o", str(out / "stubs.o")], check=True)
+        subprocess.run(["gcc", str(out / "loop.o"), str(out / "twddr_control.o"), str(out / "stubs.o"), "-lm", "-o",
+                        str(exe)], check=True)
+    else:
+        subprocess.run([*base, f"-I{out}", str(out / "loop.c"), str(out / "stubs.c"), str(csrc / "twddr_control.c"),
+                        "-lm", "-o", str(exe)], check=True)
     tl, tr = (float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
     return tl, tr
 
@@ -672,8 +684,9 @@ JITTER = 1.3323124061025417e-4  #: one LSB of the MPU-6050 gyro [rad/s]
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp_path):
-    """The manual's second firmware loop (the LQR on the Kalman filter) compiles with -std=c99 -Wall
-    -Wextra -pedantic -Werror and, against stub drivers (constant IMU readings but for an LSB of gyro noise, encoders turning at
+    """The manual's second firmware loop (the LQR on the Kalman filter; no tick counter) compiles with -std=c99 -Wall
+    -Wextra -pedantic -Werror (and for float with -Wdouble-promotion -Wconversion -Wshadow on the float
+    configuration, its torques within 1e-3 relative of the Python ones) and, against stub drivers (constant IMU readings but for an LSB of gyro noise, encoders turning at
     constant rates, the robot at the origin, target (10, 10)), gives after 100 ticks the wheel torques
     of the Python planner, LQR and SteadyKalman of the same profile driven the same way (to 1e-12 N m)."""
     from twddr_gen.firmware import kalman_gain, main as firmware_main
@@ -701,6 +714,8 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
         "void set_wheel_torques(twddr_real l, twddr_real r) { last_l = l; last_r = r; }\n"
         "int main(void) { lqr_task(10, 10); return 1; }\n")
     tl, tr = _build_and_run_loop(out)
+    assert firmware_main(["--header-only", "--precision", "float", "--out", str(out / "float")]) == 0
+    tl_f, tr_f = _build_and_run_loop(out, float_flags=True)
     s = load_profile("recommended").settings
     gain = kalman_gain(s, DEFAULT)
     kf, c, pl = gain.filter(), LQR(s.lqr, s.actuator, s.sample_time_s), Planner(s.planner)
@@ -723,3 +738,4 @@ def test_readme_lqr_and_kalman_loop_compiles_and_computes_the_python_torques(tmp
         vsp, wsp = pl.step(10.0, 10.0, 0.0, 0.0, 0.0, est[2])
         ref = c.update(vsp, wsp, est[0], est[2], est[3], alpha_dot=est[1])
     assert (tl, tr) == pytest.approx(ref, abs=1e-12) and abs(ref[0]) > 1e-3
+    assert (tl_f, tr_f) == pytest.approx(ref, rel=1e-3)  # the float build: the float build's tolerance

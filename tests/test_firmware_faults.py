@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
+import shutil
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -377,3 +381,100 @@ def test_motor_voltage_of_a_non_finite_torque_or_rate_is_zero():
         assert volt(ctypes.byref(ds), tau, w) == drv.voltage(tau, w) == 0.0
     assert volt(ctypes.byref(ds), 1e9, 0.0) == drv.voltage(1e9, 0.0) == 12.0
 
+
+# ------------------------------------------------------------ the firmware build
+CSRC = Path(cloop.__file__).resolve().parents[1] / "csrc"
+GENERATED = Path(cloop.__file__).resolve().parents[3] / "generated"
+#: make firmware's strict flags.
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-Wdouble-promotion", "-Wconversion", "-Wshadow", "-O2"]
+
+
+def _header(out: Path, precision: str, profile: str = "recommended") -> Path:
+    from twddr_gen.firmware import main as firmware_main
+
+    assert firmware_main(["--profile", profile, "--header-only", "--precision", precision, "--out", str(out)]) == 0
+    return out / "twddr_config.h"
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_injected_faults_in_the_software_in_the_loop_run_are_handled(tmp_path, precision):
+    """csrc/firmware/twddr_faults.c, built with make firmware's strict flags (-Wconversion -Wdouble-promotion
+    -Wshadow; float: the float configuration and -DTWDDR_FLOAT) against the generated plant: each of the 17
+    injected faults (NaN and inf in each IMU channel, a stuck gyro, a saturated accelerometer, dt = 0, a delay
+    of 20 samples, 16-bit encoder counters that wrap) is handled (the program's own test: no command
+    non-finite or past the torque limit, the fault state set where the input was bad and only there, zero
+    torque while latched, upright after a transient fault's reset), the flag and the sample as expected."""
+    _header(tmp_path, precision)
+    exe = tmp_path / "faults"
+    define = ["-DTWDDR_FLOAT"] if precision == "float" else []
+    subprocess.run(["gcc", *STRICT, *define, f"-I{CSRC}", f"-I{tmp_path}", f"-I{GENERATED}",
+                    str(CSRC / "firmware" / "twddr_faults.c"), str(CSRC / "twddr_control.c"),
+                    str(GENERATED / "twddr_model.c"), "-lm", "-o", str(exe)], check=True)
+    done = subprocess.run([str(exe)], capture_output=True, text=True)
+    lines = done.stdout.splitlines()
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert lines[-1].startswith("faults: 17 of 17 handled")
+    cases = {line.split(" handled")[0][6:].strip(): line for line in lines[:-1]}
+    assert len(cases) == 17
+    for channel in ("gyro_x", "gyro_y", "gyro_z"):
+        for bad in ("nan", "inf"):
+            assert "latched 0x080 at sample 500" in cases[f"{channel} {bad}"] and "upright" in cases[f"{channel} {bad}"]
+    assert "latched 0x100 at sample 500" in cases["accel_z inf"]
+    assert "latched 0x080 at sample 549" in cases["gyro stuck"] and "zero torque since" in cases["gyro stuck"]
+    assert "latched 0x100 at sample 549" in cases["accel saturated"]
+    assert "latched 0x800 at sample 500" in cases["dt 0"]
+    assert "refused (-1)" in cases["delay 20"] and "the same run as with 32-bit counters" in cases["encoder wrap 16"]
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_float_stays_float_and_the_unsupported_builds_refuse(tmp_path):
+    """The float configuration's every floating literal outside TWDDR_PARAMS and the SIL sensors' constants
+    ends in f, and with -DTWDDR_FLOAT it compiles cleanly under -Wconversion -Wdouble-promotion; a double build of
+    it is an #error; so are -DTWDDR_REAL=int, -DTWDDR_FLOAT with -DTWDDR_REAL=double and -ffast-math; and a
+    profile name that would close a C comment does not reach the header as ``*/``."""
+    header = _header(tmp_path, "float").read_text()
+    controller = header.split("static const double TWDDR_PARAMS")[0]
+    literals = re.findall(r"(?<![\w.])[-+]?(?:\d+\.\d*|\.\d+|\d+(?:\.\d*)?[eE][-+]?\d+)[eE]?[-+]?\d*f?\b", controller)
+    sil = {m.group(1) for m in re.finditer(r"#define TWDDR_(?:IMU_HEIGHT_M|GYRO_LSB|ACCEL_LSB|COUNT_RAD) (\S+)", controller)}
+    floats = [x for x in literals if x not in sil and not re.fullmatch(r"[-+]?\d+", x)]
+    assert floats and all(x.endswith("f") for x in floats), [x for x in floats if not x.endswith("f")][:5]
+    src = tmp_path / "use.c"
+    src.write_text('#include "twddr_config.h"\nint main(void) { twddr_cascade c = TWDDR_CASCADE; '
+                   "return (int)c.fault.flags; }\n")
+    ok = subprocess.run(["gcc", *STRICT, "-DTWDDR_FLOAT", f"-I{CSRC}", f"-I{tmp_path}", "-c", str(src), "-o",
+                         str(tmp_path / "use.o")], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    for flags, message in ((["-DTWDDR_REAL=double"], "float configuration"), (["-DTWDDR_REAL=int"], "float or double"),
+                           (["-DTWDDR_FLOAT", "-DTWDDR_REAL=double"], "pick one"), (["-DTWDDR_FLOAT", "-ffast-math"], "IEEE")):
+        target = str(CSRC / "twddr_control.c") if "-ffast-math" in flags else str(src)
+        bad = subprocess.run(["gcc", *STRICT, *flags, f"-I{CSRC}", f"-I{tmp_path}", "-c", target, "-o",
+                              str(tmp_path / "bad.o")], capture_output=True, text=True)
+        assert bad.returncode != 0 and "#error" in bad.stderr and message in bad.stderr, (flags, bad.stderr)
+    from twddr_gen.config.profiles import load_profile
+    from twddr_gen.firmware import config_header
+    from twddr_gen.params import DEFAULT
+
+    text = config_header("evil */ #include <x>", load_profile("recommended").settings, DEFAULT)
+    first = text.split("\n", 1)[0]
+    assert first.count("*/") == 0 and "evil?????include??x?" in first
+
+
+ARM = shutil.which("arm-none-eabi-gcc")
+
+
+@pytest.mark.skipif(ARM is None, reason="no arm-none-eabi-gcc (Debian: gcc-arm-none-eabi)")
+def test_cortex_m4f_float_build_references_no_double_or_64_bit_helper(tmp_path):
+    """The library cross-compiled for a Cortex-M4F (-mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os -DTWDDR_FLOAT, the
+    strict flags) references no __aeabi_d* (double arithmetic in software) or __aeabi_l* (64-bit) helper and
+    only float libm functions; the double build does reference __aeabi_d* (the test can tell)."""
+    flags = [*STRICT[:-1], "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os", f"-I{CSRC}"]
+    undefined = {}
+    for name, define in (("float", ["-DTWDDR_FLOAT"]), ("double", [])):
+        obj = tmp_path / f"{name}.o"
+        subprocess.run([ARM, *flags, *define, "-c", str(CSRC / "twddr_control.c"), "-o", str(obj)], check=True)
+        nm = subprocess.run([ARM.replace("gcc", "nm"), "-u", str(obj)], capture_output=True, text=True, check=True)
+        undefined[name] = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
+    assert not {s for s in undefined["float"] if s.startswith(("__aeabi_d", "__aeabi_l", "__aeabi_f2d"))}
+    assert {"sinf", "cosf", "atan2f"} <= undefined["float"] and "sin" not in undefined["float"]
+    assert any(s.startswith("__aeabi_d") for s in undefined["double"])

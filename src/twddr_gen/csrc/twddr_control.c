@@ -450,12 +450,17 @@ static twddr_real count_step(int64_t now, int64_t before, int bits)
     if (bits <= 0) {
         uint64_t d64 = (uint64_t)now - (uint64_t)before;
         uint32_t lo = (uint32_t)d64, hi = (uint32_t)(d64 >> 32);
-        twddr_real h = hi <= 0x7FFFFFFFu ? (twddr_real)(int32_t)hi : -(twddr_real)(int32_t)(~hi) - 1;
-        return h * (twddr_real)4294967296.0 + (twddr_real)lo;
+        twddr_real h;
+        if (hi != (lo & 0x80000000u ? 0xFFFFFFFFu : 0u)) { /* beyond 32 bits: hi 2^32 + lo, one rounding */
+            h = hi <= 0x7FFFFFFFu ? (twddr_real)(int32_t)hi : -(twddr_real)(int32_t)(~hi) - 1;
+            return h * (twddr_real)4294967296.0 + (twddr_real)lo;
+        }
+        d = lo; /* within 32 bits: converted as an int32_t, as below */
+    } else {
+        mask = bits >= 32 ? 0xFFFFFFFFu : ((1u << bits) - 1u);
+        d = ((uint32_t)(uint64_t)now - (uint32_t)(uint64_t)before) & mask;
+        if (d & ~(mask >> 1)) d |= ~mask; /* the sign bit of a bits-wide difference */
     }
-    mask = bits >= 32 ? 0xFFFFFFFFu : ((1u << bits) - 1u);
-    d = ((uint32_t)(uint64_t)now - (uint32_t)(uint64_t)before) & mask;
-    if (d & ~(mask >> 1)) d |= ~mask; /* the sign bit of a bits-wide difference */
     return d <= 0x7FFFFFFFu ? (twddr_real)(int32_t)d : -(twddr_real)(int32_t)(~d) - 1;
 }
 

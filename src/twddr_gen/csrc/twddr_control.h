@@ -18,7 +18,20 @@
  * float functions of libm, for a microcontroller without a double-precision unit; the README states the float build's
  * divergence from the double build over run 7.1).
  *
- * Units: SI throughout. Angles [rad], rates [rad/s], speeds [m/s], torques [N m], voltages [V].
+ * Units: SI throughout. Angles [rad], rates [rad/s], speeds [m/s], torques [N m], voltages [V]; flags
+ * and counts [-] unless stated.
+ *
+ * Interrupts: no globals, no locks; a struct belongs to one context at a time. Run the whole control
+ * sample (sensors, estimator, planner, controller, PWM) in the timer interrupt; let the main loop only
+ * read results and ask for a reset through a volatile flag the interrupt polls at its next sample; a
+ * configuration change from the main loop goes in with the timer interrupt disabled, or as a second
+ * struct swapped in by pointer inside the interrupt (docs/firmware.md).
+ *
+ * Encoders: pass a hardware counter's reading as it is and set counter_bits to its width: a counter
+ * that wraps needs no care (twddr_estimator).
+ *
+ * Build: C99, IEEE arithmetic (an #error under -ffast-math); -fno-math-errno is fine and makes sqrtf
+ * an instruction on a Cortex-M4F.
  */
 #ifndef TWDDR_CONTROL_H
 #define TWDDR_CONTROL_H
@@ -107,13 +120,13 @@ typedef struct {
     twddr_real d_gain;      /* K_D / (T_f + T_s) [output unit / measurement unit] */
     twddr_real ts_over_tt;  /* T_s / T_t [-], T_t the tracking time constant */
     twddr_real lo, hi;      /* output limits [output unit], used when has_limits */
-    int has_limits;         /* 1: saturate the output to [lo, hi]; 0: no limit */
-    int mode;               /* TWDDR_AW_* */
+    int has_limits;         /* 1: saturate the output to [lo, hi]; 0: no limit [-] */
+    int mode;               /* TWDDR_AW_* [-] */
     /* state */
     twddr_real integral;    /* I, used by the next update [output unit] */
     twddr_real derivative;  /* D of the last sample [output unit] */
     twddr_real y_prev;      /* y_{k-1} [measurement unit], valid when has_y_prev */
-    int has_y_prev;         /* 0: the next update differences against its own y (no kick) */
+    int has_y_prev;         /* 0: the next update differences against its own y (no kick) [-] */
     twddr_real raw_p, raw_i, raw_d, raw_v, raw_u; /* last sample's P, I_k, D, v [output unit], u
                                                    * (or the applied u) [output unit] */
     int refused;            /* 1: the last update refused its sample (an input or a result not finite) */
@@ -297,9 +310,9 @@ typedef struct {
     /* state */
     twddr_real alpha;       /* pitch estimate [rad] */
     twddr_real v_lp;        /* low-passed speed [m/s], valid when has_v_lp */
-    int has_v_lp;           /* 1: v_lp holds a value (set on the first sample when tau_a > 0) */
-    int started;            /* 0 before the first sample */
-    int64_t prev_counts[2]; /* counts of the last sample */
+    int has_v_lp;           /* 1: v_lp holds a value (set on the first sample when tau_a > 0) [-] */
+    int started;            /* 0 before the first sample [-] */
+    int64_t prev_counts[2]; /* counts of the last sample [counts] */
     twddr_real gyro_last[3];/* the last gyro readings (the stuck test) [rad/s] */
     int gyro_same;          /* samples in a row with those readings [samples] */
     int clip_same;          /* samples in a row with a reading at full scale [samples] */
@@ -390,11 +403,14 @@ void twddr_motor_command_lqr(const twddr_motor_driver *m, twddr_lqr *c, twddr_re
 #define TWDDR_KALMAN_NU 2
 typedef struct {
     /* configuration (the design of linear/estimation.py, KalmanGain; row-major) */
-    twddr_real A[TWDDR_KALMAN_NX * TWDDR_KALMAN_NX]; /* discrete state matrix [-] */
-    twddr_real B[TWDDR_KALMAN_NX * TWDDR_KALMAN_NU]; /* discrete input matrix [state unit per N m or V] */
-    twddr_real C[TWDDR_KALMAN_NY * TWDDR_KALMAN_NX]; /* measurement matrix */
-    twddr_real D[TWDDR_KALMAN_NY * TWDDR_KALMAN_NU]; /* the held input's part of the measurements */
-    twddr_real L[TWDDR_KALMAN_NX * TWDDR_KALMAN_NY]; /* filter gain P C^T (C P C^T + R)^-1 */
+    /* Entry (i, j) of each matrix is [unit of row i's quantity / unit of column j's], the quantities:
+     * states (alpha [rad], alpha_dot [rad/s], v [m/s], theta_dot [rad/s], gyro_bias_y [rad/s]),
+     * measurements (gyro_y [rad/s], accel_x [m/s^2], w_L [rad/s], w_R [rad/s]), inputs ([N m] or [V]). */
+    twddr_real A[TWDDR_KALMAN_NX * TWDDR_KALMAN_NX]; /* discrete state matrix [state i / state j] */
+    twddr_real B[TWDDR_KALMAN_NX * TWDDR_KALMAN_NU]; /* discrete input matrix [state i / input j] */
+    twddr_real C[TWDDR_KALMAN_NY * TWDDR_KALMAN_NX]; /* measurement matrix [measurement i / state j] */
+    twddr_real D[TWDDR_KALMAN_NY * TWDDR_KALMAN_NU]; /* the held input's part [measurement i / input j] */
+    twddr_real L[TWDDR_KALMAN_NX * TWDDR_KALMAN_NY]; /* filter gain P C^T (C P C^T + R)^-1 [state i / measurement j] */
     twddr_real ts;          /* T_s [s] */
     twddr_real count_rad;   /* encoder count [rad] */
     twddr_real r;           /* wheel radius [m] */
@@ -405,11 +421,11 @@ typedef struct {
     int persist_samples;    /* the clipped and stuck tests [samples] (0: neither), as twddr_estimator's */
     int counter_bits;       /* encoder counter width [bits] (0: counts that never wrap), as twddr_estimator's */
     /* state */
-    twddr_real x[TWDDR_KALMAN_NX];   /* the prediction x_{k|k-1} */
-    twddr_real u[TWDDR_KALMAN_NU];   /* the input of the last prediction */
-    twddr_real est[TWDDR_KALMAN_NX]; /* the last estimate x_{k|k} */
-    int started;            /* 0 before the first sample */
-    int64_t prev_counts[2]; /* counts of the last sample */
+    twddr_real x[TWDDR_KALMAN_NX];   /* the prediction x_{k|k-1} [state units] */
+    twddr_real u[TWDDR_KALMAN_NU];   /* the input of the last prediction [N m or V] */
+    twddr_real est[TWDDR_KALMAN_NX]; /* the last estimate x_{k|k} [state units] */
+    int started;            /* 0 before the first sample [-] */
+    int64_t prev_counts[2]; /* counts of the last sample [counts] */
     twddr_real gyro_last[3];/* the last gyro readings (the stuck test) [rad/s] */
     int gyro_same;          /* samples in a row with those readings [samples] */
     int clip_same;          /* samples in a row with a reading at full scale [samples] */
