@@ -478,3 +478,87 @@ def test_cortex_m4f_float_build_references_no_double_or_64_bit_helper(tmp_path):
     assert not {s for s in undefined["float"] if s.startswith(("__aeabi_d", "__aeabi_l", "__aeabi_f2d"))}
     assert {"sinf", "cosf", "atan2f"} <= undefined["float"] and "sin" not in undefined["float"]
     assert any(s.startswith("__aeabi_d") for s in undefined["double"])
+
+
+# ------------------------------------------------------------ a complete configuration
+@pytest.mark.parametrize("profile", ["recommended", "realistic"])
+def test_init_functions_compute_the_python_fields_bit_for_bit(profile):
+    """twddr_pid_init, twddr_planner_init and twddr_estimator_init, given the numbers a profile's settings hold,
+    compute the derived fields (d_keep, d_gain, ki_ts, ts_over_tt, one_minus_b; k_a, k_b, k_b_theta,
+    heading_scale; a) exactly as the Python controllers do (what cloop copies from them); out-of-range
+    numbers are refused with -1."""
+    from twddr_gen.config.profiles import load_profile
+
+    s = load_profile(profile).settings
+    py = Cascade(s.gains, s.actuator, s.sample_time_s)
+    want = S["Cascade"]()
+    cloop._fill_cascade(want, py)
+    P = ctypes.POINTER(S["Pid"])
+    init = _fn("twddr_pid_init", ctypes.c_int, P, D, D, D, D, D, D, D, ctypes.c_int, D, D, ctypes.c_int)
+    for name in ("pitch", "velocity", "yaw_rate"):
+        pid = getattr(py, f"{name}_pid")
+        g, lims = pid.gains, pid.output_limits
+        got = S["Pid"]()
+        assert init(ctypes.byref(got), g.kp, g.ki, g.kd, g.derivative_filter_s, g.setpoint_weight, pid.sample_time, 0.0,
+                    lims is not None, *(lims or (0.0, 0.0)), pid._mode) == 0
+        w = getattr(want, name)
+        for field in ("kp", "one_minus_b", "ki_ts", "d_keep", "d_gain", "ts_over_tt", "lo", "hi", "has_limits", "mode"):
+            assert getattr(got, field) == getattr(w, field), (name, field)
+    bad = S["Pid"]()
+    assert init(ctypes.byref(bad), 1.0, 1.0, 0.1, 0.01, 1.0, 0.0, 0.0, 0, 0.0, 0.0, 1) == -1  # dt = 0
+    assert init(ctypes.byref(bad), 1.0, 1.0, 0.1, 0.01, 1.0, 1e-3, 0.0, 1, 1.0, -1.0, 1) == -1  # lo > hi
+    planner = Planner(s.planner)
+    pw = S["Planner"]()
+    cloop._fill_planner(pw, planner)
+    pg = S["Planner"]()
+    for field in ("soft", "rho", "v_far", "v_near", "k_a_theta", "has_heading", "heading", "has_brake", "a_brake",
+                  "has_lat", "a_lat", "v_floor"):
+        setattr(pg, field, getattr(pw, field))
+    assert _fn("twddr_planner_init", ctypes.c_int, ctypes.POINTER(S["Planner"]), D)(
+        ctypes.byref(pg), float(s.planner.rho_theta)) == 0
+    for field in ("k_a", "k_b", "k_b_theta", "heading_scale"):
+        assert getattr(pg, field) == getattr(pw, field), field
+    es = S["Estimator"]()
+    es.ts = s.sample_time_s
+    assert _fn("twddr_estimator_init", ctypes.c_int, ctypes.POINTER(S["Estimator"]), D)(
+        ctypes.byref(es), float(s.estimator.pitch_time_constant_s)) == 0
+    tau = float(s.estimator.pitch_time_constant_s)
+    assert es.a == tau / (tau + s.sample_time_s)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_the_realistic_configuration_is_complete_and_constant(tmp_path):
+    """The realistic profile's twddr_config.h holds what its controller needs (the cascade, the planner, the
+    complementary estimator it runs, its one-sample delay, its motor driver: TWDDR_PROFILE_*, TWDDR_HAS_MOTOR),
+    each as a constant-expression initializer (*_INIT) that initializes a file-scope object (C99 6.7.8p4),
+    compiled with the strict flags in both precisions; the motor driver's numbers are MotorDriver's."""
+    from twddr_gen.config.profiles import load_profile, profile_robot
+    from twddr_gen.params import load_robot
+
+    for precision in ("double", "float"):
+        out = tmp_path / precision
+        text = _header(out, precision, "realistic").read_text()
+        for line in ("#define TWDDR_PROFILE_LQR 0", "#define TWDDR_PROFILE_ESTIMATOR 1", "#define TWDDR_DELAY_SAMPLES 1",
+                     "#define TWDDR_HAS_MOTOR 1"):
+            assert line in text
+        src = out / "use.c"
+        src.write_text('#include "twddr_config.h"\n'
+                       "static twddr_cascade c = TWDDR_CASCADE_INIT;\nstatic twddr_planner pl = TWDDR_PLANNER_INIT;\n"
+                       "static twddr_estimator e = TWDDR_ESTIMATOR_INIT;\n"
+                       "static twddr_motor_driver m = TWDDR_MOTOR_DRIVER_INIT;\nstatic twddr_delay d;\n"
+                       "int main(void) { int bad = twddr_delay_reset(&d, TWDDR_DELAY_SAMPLES);\n"
+                       '  printf("%d %d %.17g %.17g %.17g\\n", bad, d.samples, (double)m.gain, (double)m.emf, '
+                       "(double)m.v_max);\n  return (int)(c.fault.flags + pl.fault.flags + e.fault.flags); }\n")
+        src.write_text("#include <stdio.h>\n" + src.read_text())
+        define = ["-DTWDDR_FLOAT"] if precision == "float" else []
+        exe = out / "use"
+        subprocess.run(["gcc", *STRICT, *define, f"-I{CSRC}", f"-I{out}", str(src), str(CSRC / "twddr_control.c"), "-lm",
+                        "-o", str(exe)], check=True)
+        bad, samples, gain, emf, vmax = subprocess.run([str(exe)], capture_output=True, text=True,
+                                                       check=True).stdout.split()
+        assert (bad, samples) == ("0", "1")
+        motor = load_robot(profile_robot(load_profile("realistic")))[1]
+        drv = MotorDriver(motor.K_t, motor.K_b, motor.R_a, motor.n_g, motor.V_max)
+        rtol = 0.0 if precision == "double" else 1e-7
+        assert float(gain) == pytest.approx(drv._gain, rel=rtol) and float(emf) == pytest.approx(drv._emf, rel=rtol)
+        assert float(vmax) == drv.V_max

@@ -80,6 +80,35 @@ static void fault_clear(twddr_fault *f)
 }
 
 /* ------------------------------------------------------------------------------ PID */
+int twddr_pid_init(twddr_pid *pid, twddr_real kp, twddr_real ki, twddr_real kd, twddr_real tf, twddr_real b,
+                   twddr_real ts, twddr_real tt, int has_limits, twddr_real lo, twddr_real hi, int mode)
+{
+    if (!(FIN(kp) && FIN(ki) && FIN(kd) && tf >= 0 && FIN(tf) && b >= 0 && b <= 1 && ts > 0 && FIN(ts)
+          && FIN(tt) && (!has_limits || lo < hi) && mode >= TWDDR_AW_NONE && mode <= TWDDR_AW_CLAMPING))
+        return -1;
+    if (!(tt > 0)) { /* pid.py default_tracking_time */
+        if (ki != 0 && kd != 0) tt = R_SQRT(R_FABS(kd / ki));
+        else if (ki != 0 && kp != 0) tt = R_FABS(kp / ki);
+        else tt = ts;
+        tt = tt > ts ? tt : ts; /* max(tt, ts) */
+    } else if (tt < ts) {
+        return -1;
+    }
+    pid->kp = kp;
+    pid->one_minus_b = 1 - b;
+    pid->ki_ts = ki * ts;
+    pid->d_keep = tf / (tf + ts);
+    pid->d_gain = kd / (tf + ts);
+    pid->ts_over_tt = ts / tt;
+    pid->has_limits = has_limits ? 1 : 0;
+    pid->lo = has_limits ? lo : 0;
+    pid->hi = has_limits ? hi : 0;
+    pid->mode = mode;
+    twddr_pid_reset(pid, 0);
+    pid->has_y_prev = 0;
+    return 0;
+}
+
 void twddr_pid_reset(twddr_pid *pid, twddr_real measurement)
 {
     int ok = FIN(measurement);
@@ -177,6 +206,8 @@ static twddr_real rmin(twddr_real a, twddr_real b) { return b < a ? b : a; } /* 
 
 /* Python min(max(x, lo), hi) for lo <= hi, written so that a NaN gives lo, never itself */
 static twddr_real clip(twddr_real x, twddr_real lo, twddr_real hi) { return x >= lo ? (x > hi ? hi : x) : lo; }
+
+static int ts_ok(twddr_real ts) { return ts > 0 && FIN(ts); }
 
 /* Every one of the n values finite (one test per value). */
 static int all_finite(const twddr_real *x, int n)
@@ -314,6 +345,16 @@ static twddr_real round_even(twddr_real x)
     return R_NEARBYINT(x);
 }
 
+int twddr_planner_init(twddr_planner *pl, twddr_real rho_theta)
+{
+    if (!(pl->rho > 0 && FIN(pl->rho) && FIN(rho_theta)) || (pl->has_heading && !(pl->heading > 0))) return -1;
+    pl->k_a = pl->v_far / pl->rho;
+    pl->k_b = pl->rho * pl->k_a;
+    pl->k_b_theta = R_FABS(rho_theta * pl->k_a_theta);
+    pl->heading_scale = pl->has_heading ? (twddr_real)0.5 * TWDDR_PI / pl->heading : 0;
+    return twddr_planner_reset(pl, 0);
+}
+
 int twddr_planner_reset(twddr_planner *pl, twddr_real theta0)
 {
     int ok = FIN(theta0);
@@ -424,6 +465,14 @@ void twddr_motor_command(const twddr_motor_driver *m, twddr_cascade *c, twddr_re
 }
 
 /* ------------------------------------------------------- complementary estimator */
+int twddr_estimator_init(twddr_estimator *e, twddr_real tau)
+{
+    if (!(tau > 0 && FIN(tau) && ts_ok(e->ts))) return -1;
+    e->a = tau / (tau + e->ts);
+    twddr_estimator_reset(e);
+    return 0;
+}
+
 void twddr_estimator_reset(twddr_estimator *e)
 {
     e->alpha = 0;
@@ -503,8 +552,6 @@ static uint32_t reading_faults(const twddr_real gyro[3], const twddr_real accel[
     if (*same >= persist) bad |= TWDDR_FAULT_GYRO;
     return bad;
 }
-
-static int ts_ok(twddr_real ts) { return ts > 0 && FIN(ts); }
 
 static void fill_nan(twddr_real *out, int n)
 {

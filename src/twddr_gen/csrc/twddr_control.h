@@ -132,6 +132,13 @@ typedef struct {
     int refused;            /* 1: the last update refused its sample (an input or a result not finite) */
 } twddr_pid;
 
+/* The configuration from the gains (pid.py PID.__init__, the same operations): kp [output/measurement
+ * unit], ki [output/(measurement unit s)], kd [output unit s/measurement unit], tf the derivative filter
+ * [s] (>= 0), b the set-point weight [-], ts [s] (> 0), tt the tracking time [s] (<= 0: pid.py's
+ * default_tracking_time; else >= ts), lo < hi the output limits when has_limits, mode TWDDR_AW_*;
+ * the state reset. Returns 0, or -1 (nothing written) for a value out of range. */
+int twddr_pid_init(twddr_pid *pid, twddr_real kp, twddr_real ki, twddr_real kd, twddr_real tf, twddr_real b,
+                   twddr_real ts, twddr_real tt, int has_limits, twddr_real lo, twddr_real hi, int mode);
 /* Clear the state; y_{-1} = measurement (no derivative kick), I = 0 (a non-finite measurement: the
  * next update differences against its own). */
 void twddr_pid_reset(twddr_pid *pid, twddr_real measurement);
@@ -208,6 +215,11 @@ typedef struct {
     twddr_fault fault;      /* latched fault (set points 0 until twddr_planner_reset) */
 } twddr_planner;
 
+/* The derived fields from the planner's settings (planner.py Planner.__init__): k_a = v_far / rho,
+ * k_b = rho k_a, k_b_theta = |rho_theta k_a_theta|, heading_scale = pi / (2 heading) (has_heading);
+ * the other fields as given before the call (soft, rho, v_far, v_near, k_a_theta, has_*, heading,
+ * a_brake, a_lat, v_floor). Returns 0, or -1 for rho <= 0 or a heading <= 0. */
+int twddr_planner_init(twddr_planner *pl, twddr_real rho_theta);
 /* Start a run: theta_des = theta0 [rad]; clears the fault. Returns 0, or -1 (fault latched,
  * theta_des = 0) if theta0 is not finite. */
 int twddr_planner_reset(twddr_planner *pl, twddr_real theta0);
@@ -319,6 +331,10 @@ typedef struct {
     twddr_fault fault;      /* latched fault (out = NaN until twddr_estimator_reset) */
 } twddr_estimator;
 
+/* The derived field a = tau / (tau + T_s) from the pitch filter's time constant tau [s] (estimators.py
+ * ComplementaryFilter), e->ts set before the call; then the reset. Returns 0, or -1 for tau <= 0 or
+ * T_s <= 0. */
+int twddr_estimator_init(twddr_estimator *e, twddr_real tau);
 /* Before a run (and to recover from a fault): the state and the fault cleared. */
 void twddr_estimator_reset(twddr_estimator *e);
 /* One sample: gyro[3] [rad/s], accel[3] [m/s^2], counts[2] -> out[5] = {alpha_hat [rad],

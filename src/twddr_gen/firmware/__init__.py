@@ -15,7 +15,10 @@ The controller a robot runs is the C library in ``src/twddr_gen/csrc/twddr_contr
     and sensors, :func:`twddr_gen.linear.estimation.kalman_design`, whatever its ``[estimator]``
     kind; ``TWDDR_HAS_KALMAN`` is 0 where its sensors have no noise to design it from); and, for
     the software-in-the-loop program, the robot's parameter vector ``TWDDR_PARAMS`` and the RK4
-    step. No parser in C:
+    step; the complementary estimator ``TWDDR_ESTIMATOR`` (with its reading tests), the motor driver
+    ``TWDDR_MOTOR_DRIVER`` of a robot with a ``[motor]`` table, and what the profile runs
+    (``TWDDR_PROFILE_LQR``, ``TWDDR_PROFILE_ESTIMATOR``, ``TWDDR_DELAY_SAMPLES``); each as a
+    constant-expression initializer ``NAME_INIT`` beside a ``static const`` object ``NAME``. No parser in C:
     every number is the one the Python controller uses, printed to round trip
     (``repr``); a float build (``-DTWDDR_FLOAT``) rounds each to the nearest float.
 ``vectors.txt``
@@ -64,6 +67,7 @@ from ..config.sensors import G0
 from ..controllers.cascade import Cascade
 from ..controllers.estimators import KalmanGain
 from ..controllers.lqr import LQR
+from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner
 from ..linear.estimation import kalman_design
 from ..params import DEFAULT, load_robot
@@ -129,6 +133,15 @@ def c_initializer(struct: Any, indent: int = 4, precision: str = "double") -> st
     return "{\n" + "\n".join(lines) + "\n" + " " * (indent - 4) + "}"
 
 
+def _object(ctype: str, name: str, struct: Any, precision: str) -> list[str]:
+    """``#define NAME_INIT {...}`` (a constant expression: ``static twddr_x x = NAME_INIT;`` at file scope,
+    C99 6.7.8p4) and ``static const ctype NAME = NAME_INIT;``."""
+    body = c_initializer(struct, precision=precision).splitlines()
+    width = max(len(line) for line in body) + 1
+    macro = [f"#define {name}_INIT \\"] + [line.ljust(width) + "\\" for line in body[:-1]] + [body[-1]]
+    return macro + [f"static const {ctype} {name} = {name}_INIT;"]
+
+
 def _plausibility(dst: Any, sensors: Any) -> None:
     """The firmware's reading tests (``persist_samples`` in a row): a reading at its sensor's full scale
     (clipped), and the gyro repeating its three readings (stuck) where its noise moves its LSB every sample;
@@ -162,10 +175,13 @@ def _comment_safe(text: str) -> str:
     return "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "_.-+" else "?" for ch in text)
 
 
-def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None, precision: str = "double") -> str:
+def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None, precision: str = "double",
+                  drive: Any = None) -> str:
     """The text of ``twddr_config.h`` for a profile's settings and robot (module docstring); ``precision``
     ``"float"``: every literal the controller reads a float literal (``f``), the plant's own (``TWDDR_PARAMS``,
-    the SIL sensors' constants) double."""
+    the SIL sensors' constants) double. ``motor``: the Kalman filter's design for the motor-driven robot
+    (voltage inputs); ``drive``: the robot's [motor] for ``TWDDR_MOTOR_DRIVER`` (the command writes it, with
+    the torque-driven filter its test vectors replay)."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision = {precision!r}; pass one of {', '.join(PRECISIONS)}")
     S = cloop._structs(ctypes.c_double)
@@ -180,7 +196,7 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         cloop._fill_lqr(ls, lqr)
         what = "voltages V_L, V_R [V]" if lqr.voltage else "wheel torques tau_L, tau_R [N m]"
         extra += [f"/* The LQR of [lqr], commanding {what} (reset it with twddr_lqr_reset). */",
-                  f"static const twddr_lqr TWDDR_LQR = {c_initializer(ls, precision=precision)};"]
+                  *_object("twddr_lqr", "TWDDR_LQR", ls, precision)]
     gain = kalman_gain(settings, params, motor)
     extra += ["", f"#define TWDDR_HAS_KALMAN {int(gain is not None)} /* 1: TWDDR_KALMAN is designed */"]
     if gain is not None:
@@ -192,21 +208,35 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         extra += ["/* The steady-state Kalman filter for this robot and its sensors (states "
                   + ", ".join(gain.states) + "; inputs " + ", ".join(gain.inputs) + "),",
                   " * designed by twddr_gen.linear.estimation.kalman_design (reset it with twddr_kalman_reset). */",
-                  f"static const twddr_kalman TWDDR_KALMAN = {c_initializer(ks, precision=precision)};"]
+                  *_object("twddr_kalman", "TWDDR_KALMAN", ks, precision)]
     es = S["Estimator"]()
     cloop._fill_estimator(es, settings.estimator, settings.sensors, settings.sample_time_s, params)
     imu = settings.sensors.imu
     _plausibility(es, settings.sensors)
     extra += ["", "/* The complementary estimator of [estimator] and [sensors] (reset it with twddr_estimator_reset). */",
-              f"static const twddr_estimator TWDDR_ESTIMATOR = {c_initializer(es, precision=precision)};",
+              *_object("twddr_estimator", "TWDDR_ESTIMATOR", es, precision),
               f"#define TWDDR_IMU_HEIGHT_M {_literal(imu.height_m)} /* IMU above the axle [m] (the SIL sensors) */",
               f"#define TWDDR_GYRO_LSB {_literal(imu.gyro_lsb)} /* [rad/s] */",
               f"#define TWDDR_ACCEL_LSB {_literal(imu.accel_lsb)} /* [m/s^2] */",
               f"#define TWDDR_COUNT_RAD {_literal(settings.sensors.encoder.count_rad)} /* one encoder count [rad] */"]
+    kind = {"none": 0, "complementary": 1, "kalman": 2}.get(settings.estimator.kind, 0)
+    extra += ["", "/* What the profile runs: its controller, its estimator, its computation delay, its motors. */",
+              f"#define TWDDR_PROFILE_LQR {int(settings.controller == 'lqr')} /* 1: TWDDR_LQR, 0: TWDDR_CASCADE */",
+              f"#define TWDDR_PROFILE_ESTIMATOR {kind} /* 0: the exact states, 1: TWDDR_ESTIMATOR, 2: TWDDR_KALMAN */",
+              f"#define TWDDR_DELAY_SAMPLES {int(settings.delay_samples)} /* twddr_delay_reset(&d, TWDDR_DELAY_SAMPLES) */",
+              "#if TWDDR_DELAY_SAMPLES > TWDDR_DELAY_MAX",
+              "#error \"the profile's delay_samples is above TWDDR_DELAY_MAX\"",
+              "#endif",
+              f"#define TWDDR_HAS_MOTOR {int(drive is not None)} /* 1: TWDDR_MOTOR_DRIVER is the robot's [motor] */"]
+    if drive is not None:
+        drv = MotorDriver(drive.K_t, drive.K_b, drive.R_a, drive.n_g, drive.V_max)
+        ds = S["Driver"](drv._gain, drv._emf, drv.V_max)
+        extra += ["/* The robot's motors: torque demands to armature voltages (twddr_motor_command). */",
+                  *_object("twddr_motor_driver", "TWDDR_MOTOR_DRIVER", ds, precision)]
     ts = settings.sample_time_s
     nsub = substeps(ts, settings.max_step_s)
     p = ", ".join(_literal(v) for v in model.param_vector(params).tolist())
-    kind = {"double": 2, "float": 1}[precision]
+    real_kind = {"double": 2, "float": 1}[precision]
     guard = [] if precision == "double" else [
         "#if TWDDR_REAL_KIND != 1",
         "#error \"this twddr_config.h is the float configuration (--precision float): build with -DTWDDR_FLOAT\"",
@@ -221,17 +251,17 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         "#include <math.h>",
         "#include \"twddr_control.h\"",
         *guard,
-        f"#define TWDDR_CONFIG_REAL_KIND {kind} /* the type of its literals (TWDDR_REAL_KIND: 1 float, 2 double) */",
+        f"#define TWDDR_CONFIG_REAL_KIND {real_kind} /* the type of its literals (TWDDR_REAL_KIND: 1 float, 2 double) */",
         "",
         f"#define TWDDR_SAMPLE_TIME_S {_literal(ts, precision)} /* controller period T_s [s] */",
         f"#define TWDDR_N_SUB {nsub} /* RK4 steps per period in the software-in-the-loop plant */",
         f"#define TWDDR_MODEL_ID \"{model.model_id()}\" /* the generated model the SIL plant must be */",
         "",
         "/* The cascade of Fig. 9, all three loops on (reset it with twddr_cascade_reset before a run). */",
-        f"static const twddr_cascade TWDDR_CASCADE = {c_initializer(cs, precision=precision)};",
+        *_object("twddr_cascade", "TWDDR_CASCADE", cs, precision),
         "",
         "/* The planner of eq. (58)-(67) (reset it with twddr_planner_reset). */",
-        f"static const twddr_planner TWDDR_PLANNER = {c_initializer(ps, precision=precision)};",
+        *_object("twddr_planner", "TWDDR_PLANNER", ps, precision),
         *extra,
         "",
         "/* The robot's parameter vector of the generated model (model.param_vector), for the SIL plant. */",
@@ -317,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = profile_robot(profile)
     except ProfileError as exc:
         return fail(PROG, str(exc))
-    params = load_robot(path)[0] if path else DEFAULT  # the torque-driven robot (module docstring)
+    params, motor = load_robot(path)[:2] if path else (DEFAULT, None)  # the vectors: torque-driven (module docstring)
     try:
         check_output_folder(args.out)
     except OutputError as exc:
@@ -325,7 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     s = profile.settings
     if args.header_only:
         with output_folder(Path(args.out), keep_others=True) as tmp:
-            (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision),
+            (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision, drive=motor),
                                                 encoding="utf-8")
         print(f"wrote twddr_config.h ({args.precision}) to {args.out}/")
         return 0
@@ -335,7 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     kalman_rows = kalman_vectors(s, params, gain, args.duration) if gain is not None else None
     what = f"{VECTOR_RUN}, profile {profile.name}, Python loop"
     with output_folder(Path(args.out), keep_others=True) as tmp:
-        (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision), encoding="utf-8")
+        (tmp / "twddr_config.h").write_text(config_header(profile.name, s, params, precision=args.precision, drive=motor), encoding="utf-8")
         _write_vectors(tmp / "vectors.txt", rows, what, VECTOR_COLUMNS)
         if lqr_rows is not None:
             _write_vectors(tmp / "vectors_lqr.txt", lqr_rows, what + ", the LQR", LQR_VECTOR_COLUMNS)
