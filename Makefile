@@ -213,6 +213,13 @@ firmware: $(STAMP)
 	  if arm-none-eabi-nm -u $(FW)/twddr_control_m4f.o | grep -q '__aeabi_[dl]'; then \
 	    echo "Cortex-M4F float build references double-precision or 64-bit helpers:"; arm-none-eabi-nm -u $(FW)/twddr_control_m4f.o | grep '__aeabi_[dl]'; exit 1; \
 	  else echo "Cortex-M4F float build: no __aeabi_d* (double) or __aeabi_l* (64-bit) helper referenced"; fi; \
+	  echo "arm-none-eabi-gcc $(M4FLAGS) -I$(CSRC) -nostartfiles -Wl,-e,twddr_planner_step --specs=nosys.specs $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_control_m4f.elf"; \
+	  arm-none-eabi-gcc $(M4FLAGS) -I$(CSRC) -nostartfiles -Wl,-e,twddr_planner_step --specs=nosys.specs $(CSRC)/twddr_control.c -lm -o $(FW)/twddr_control_m4f.elf || exit 1; \
+	  echo "Cortex-M4F float build linked with newlib's libm (every library function kept), size [bytes]:"; arm-none-eabi-size $(FW)/twddr_control_m4f.elf | sed 's/^/  /'; \
+	  if arm-none-eabi-nm $(FW)/twddr_control_m4f.elf | grep -q '__aeabi_[dl]'; then echo "the linked image holds __aeabi_d*/__aeabi_l* helpers"; exit 1; fi; \
+	  echo "stack with libm [bytes] (worst chain from the linked image's prologues, python -m tools.m4_stack):"; \
+	  $(PY) -m tools.m4_stack $(FW)/twddr_control_m4f.elf twddr_cascade_update twddr_planner_step twddr_estimator_update \
+	    twddr_kalman_update twddr_lqr_update twddr_motor_command twddr_motor_command_lqr sinf cosf atan2f hypotf remainderf || exit 1; \
 	else echo "arm-none-eabi-gcc is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi); no Cortex-M4F build"; fi
 	@if command -v valgrind >/dev/null 2>&1; then \
 	  for build in twddr_sil twddr_sil_float; do for mode in controller loop lqr lqr-loop kalman; do \

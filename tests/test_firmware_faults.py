@@ -389,28 +389,46 @@ GENERATED = Path(cloop.__file__).resolve().parents[3] / "generated"
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-Wdouble-promotion", "-Wconversion", "-Wshadow", "-O2"]
 
 
+_HEADERS: dict[tuple[str, str], str] = {}
+
+
 def _header(out: Path, precision: str, profile: str = "recommended") -> Path:
+    """``out/twddr_config.h`` of ``python -m twddr_gen.firmware --header-only`` (each written once per session)."""
     from twddr_gen.firmware import main as firmware_main
 
-    assert firmware_main(["--profile", profile, "--header-only", "--precision", precision, "--out", str(out)]) == 0
+    key = (profile, precision)
+    if key not in _HEADERS:
+        assert firmware_main(["--profile", profile, "--header-only", "--precision", precision, "--out", str(out)]) == 0
+        _HEADERS[key] = (out / "twddr_config.h").read_text()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "twddr_config.h").write_text(_HEADERS[key])
     return out / "twddr_config.h"
 
 
+@pytest.fixture(scope="module")
+def model_object(tmp_path_factory):
+    """generated/twddr_model.c compiled once (double in both builds: the plant), with the strict flags."""
+    obj = tmp_path_factory.mktemp("model") / "twddr_model.o"
+    subprocess.run(["gcc", *STRICT, f"-I{GENERATED}", "-c", str(GENERATED / "twddr_model.c"), "-o", str(obj)], check=True)
+    return obj
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
-@pytest.mark.parametrize("precision", ["double", "float"])
-def test_injected_faults_in_the_software_in_the_loop_run_are_handled(tmp_path, precision):
+@pytest.mark.parametrize("precision", ["float", pytest.param("double", marks=pytest.mark.slow)])
+def test_injected_faults_in_the_software_in_the_loop_run_are_handled(tmp_path, precision, model_object):
     """csrc/firmware/twddr_faults.c, built with make firmware's strict flags (-Wconversion -Wdouble-promotion
     -Wshadow; float: the float configuration and -DTWDDR_FLOAT) against the generated plant: each of the 17
     injected faults (NaN and inf in each IMU channel, a stuck gyro, a saturated accelerometer, dt = 0, a delay
     of 20 samples, 16-bit encoder counters that wrap) is handled (the program's own test: no command
     non-finite or past the torque limit, the fault state set where the input was bad and only there, zero
-    torque while latched, upright after a transient fault's reset), the flag and the sample as expected."""
+    torque while latched, upright after a transient fault's reset), the flag and the sample as expected
+    (the double build in the slow tier; make firmware runs both)."""
     _header(tmp_path, precision)
     exe = tmp_path / "faults"
     define = ["-DTWDDR_FLOAT"] if precision == "float" else []
     subprocess.run(["gcc", *STRICT, *define, f"-I{CSRC}", f"-I{tmp_path}", f"-I{GENERATED}",
                     str(CSRC / "firmware" / "twddr_faults.c"), str(CSRC / "twddr_control.c"),
-                    str(GENERATED / "twddr_model.c"), "-lm", "-o", str(exe)], check=True)
+                    str(model_object), "-lm", "-o", str(exe)], check=True)
     done = subprocess.run([str(exe)], capture_output=True, text=True)
     lines = done.stdout.splitlines()
     assert done.returncode == 0, done.stdout + done.stderr
@@ -463,21 +481,44 @@ def test_float_stays_float_and_the_unsupported_builds_refuse(tmp_path):
 ARM = shutil.which("arm-none-eabi-gcc")
 
 
+M4F = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os"]
+
+
+def _m4f_undefined(tmp_path: Path, define: list[str]) -> set[str]:
+    obj = tmp_path / f"m4f{len(define)}.o"
+    subprocess.run([ARM, *STRICT[:-1], *M4F, *define, f"-I{CSRC}", "-c", str(CSRC / "twddr_control.c"), "-o", str(obj)],
+                   check=True)
+    nm = subprocess.run([ARM.replace("gcc", "nm"), "-u", str(obj)], capture_output=True, text=True, check=True)
+    return {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
+
+
 @pytest.mark.skipif(ARM is None, reason="no arm-none-eabi-gcc (Debian: gcc-arm-none-eabi)")
 def test_cortex_m4f_float_build_references_no_double_or_64_bit_helper(tmp_path):
     """The library cross-compiled for a Cortex-M4F (-mfloat-abi=hard -mfpu=fpv4-sp-d16 -Os -DTWDDR_FLOAT, the
-    strict flags) references no __aeabi_d* (double arithmetic in software) or __aeabi_l* (64-bit) helper and
-    only float libm functions; the double build does reference __aeabi_d* (the test can tell)."""
-    flags = [*STRICT[:-1], "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os", f"-I{CSRC}"]
-    undefined = {}
-    for name, define in (("float", ["-DTWDDR_FLOAT"]), ("double", [])):
-        obj = tmp_path / f"{name}.o"
-        subprocess.run([ARM, *flags, *define, "-c", str(CSRC / "twddr_control.c"), "-o", str(obj)], check=True)
-        nm = subprocess.run([ARM.replace("gcc", "nm"), "-u", str(obj)], capture_output=True, text=True, check=True)
-        undefined[name] = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
-    assert not {s for s in undefined["float"] if s.startswith(("__aeabi_d", "__aeabi_l", "__aeabi_f2d"))}
-    assert {"sinf", "cosf", "atan2f"} <= undefined["float"] and "sin" not in undefined["float"]
-    assert any(s.startswith("__aeabi_d") for s in undefined["double"])
+    strict flags) references no __aeabi_d* (double arithmetic in software), __aeabi_l* (64-bit) or __aeabi_f2d
+    helper and only float libm functions."""
+    undefined = _m4f_undefined(tmp_path, ["-DTWDDR_FLOAT"])
+    assert not {s for s in undefined if s.startswith(("__aeabi_d", "__aeabi_l", "__aeabi_f2d"))}
+    assert {"sinf", "cosf", "atan2f"} <= undefined and not {"sin", "cos", "atan2"} & undefined
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(ARM is None, reason="no arm-none-eabi-gcc (Debian: gcc-arm-none-eabi)")
+def test_cortex_m4f_double_build_does_and_the_linked_float_image_does_not(tmp_path):
+    """The check above can tell: the double build references __aeabi_d*; the float build linked with newlib's
+    libm holds no __aeabi_d*/__aeabi_l* either, and tools/m4_stack.py finds the libm calls of the planner and the
+    estimator in it."""
+    from tools.m4_stack import analyse
+
+    assert any(s.startswith("__aeabi_d") for s in _m4f_undefined(tmp_path, []))
+    elf = tmp_path / "m4f.elf"
+    subprocess.run([ARM, *STRICT[:-1], *M4F, "-DTWDDR_FLOAT", f"-I{CSRC}", "-nostartfiles", "-Wl,-e,twddr_planner_step",
+                    "--specs=nosys.specs", str(CSRC / "twddr_control.c"), "-lm", "-o", str(elf)], check=True)
+    nm = subprocess.run([ARM.replace("gcc", "nm"), str(elf)], capture_output=True, text=True, check=True).stdout
+    assert "__aeabi_d" not in nm and "__aeabi_l" not in nm
+    frame, calls, _ = analyse(str(elf))
+    assert frame["twddr_planner_step"] > 0 and {"cosf", "atan2f", "sqrtf"} <= calls["twddr_planner_step"]
+    assert frame["twddr_estimator_update"] > 0 and {"sinf", "cosf"} <= calls["twddr_estimator_update"]
 
 
 # ------------------------------------------------------------ a complete configuration
@@ -527,15 +568,17 @@ def test_init_functions_compute_the_python_fields_bit_for_bit(profile):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
-def test_the_realistic_configuration_is_complete_and_constant(tmp_path):
+@pytest.mark.parametrize("precision", ["float", pytest.param("double", marks=pytest.mark.slow)])
+def test_the_realistic_configuration_is_complete_and_constant(tmp_path, precision):
     """The realistic profile's twddr_config.h holds what its controller needs (the cascade, the planner, the
     complementary estimator it runs, its one-sample delay, its motor driver: TWDDR_PROFILE_*, TWDDR_HAS_MOTOR),
     each as a constant-expression initializer (*_INIT) that initializes a file-scope object (C99 6.7.8p4),
-    compiled with the strict flags in both precisions; the motor driver's numbers are MotorDriver's."""
+    compiled with the strict flags (the double build in the slow tier); the motor driver's numbers are
+    MotorDriver's."""
     from twddr_gen.config.profiles import load_profile, profile_robot
     from twddr_gen.params import load_robot
 
-    for precision in ("double", "float"):
+    for precision in (precision,):
         out = tmp_path / precision
         text = _header(out, precision, "realistic").read_text()
         for line in ("#define TWDDR_PROFILE_LQR 0", "#define TWDDR_PROFILE_ESTIMATOR 1", "#define TWDDR_DELAY_SAMPLES 1",
