@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from .docs import configuration_markdown
+import sys
+
+from .docs import main
 
 if __name__ == "__main__":
-    print(configuration_markdown(), end="")
+    sys.exit(main())

@@ -6,14 +6,21 @@ committed docs/CONFIGURATION.md is what it prints, so the table cannot drift fro
 
 from __future__ import annotations
 
+import argparse
+import sys
+from typing import Sequence
+
 from ..controllers.cascade import LoopGains
+from ..core.cli import Parser, UsageError, command
 from ..params import Motor, Params
 from ..core.schema import markdown_table
 from .profiles import ProfileMeta
 from .settings import SCALARS_TABLE, SimSettings
 from .targets import Targets
 
-__all__ = ["configuration_markdown"]
+__all__ = ["PROG", "configuration_markdown", "main"]
+
+PROG = "python -m twddr_gen.config"
 
 
 def configuration_markdown() -> str:
@@ -53,3 +60,17 @@ def configuration_markdown() -> str:
         "",
     ]
     return "\n".join(parts)
+
+
+@command(PROG)
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m twddr_gen.config``: the markdown on stdout; it takes no arguments (exit 2 for any)."""
+    p = Parser(prog=PROG, description="Print the documentation of every file setting (markdown) on stdout; "
+               "redirect it to write a file: python -m twddr_gen.config > CONFIGURATION.md")
+    p.add_argument("extra", nargs="*", help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.extra:
+        raise UsageError(f"takes no arguments ({args.extra[0]!r} given); to write a file, redirect the output: "
+                         f"{PROG} > {args.extra[0]}")
+    sys.stdout.write(configuration_markdown())
+    return 0

@@ -63,7 +63,30 @@ def check_output_folder(dest: str | Path) -> Path:
     target = dest.resolve()
     if target == here or target in here.parents:
         raise OutputError(f"{dest} is the current directory or holds it; give a folder of its own, e.g. out/")
+    _check_writable(dest)
     return dest
+
+
+def _check_writable(dest: Path) -> None:
+    """Raise :class:`OutputError` unless a folder can be made where :func:`output_folder` makes its own.
+
+    The temporary folder goes beside ``dest`` (in its parent, created if missing): a probe
+    folder is made and removed in the nearest existing one of the parent and its ancestors.
+    A read-only file system or folder, a folder of another user, ``/proc`` fail here, before
+    any work (a full disk can only fail on the write itself).
+    """
+    base = dest.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    try:
+        probe = tempfile.mkdtemp(prefix=".twddr-probe-", dir=base)
+    except OSError as exc:
+        raise OutputError(f"{dest}: cannot write in {base} ({exc.strerror or type(exc).__name__}); give a folder "
+                          "you may write") from None
+    try:
+        os.rmdir(probe)
+    except OSError:  # pragma: no cover - made a moment ago
+        pass
 
 
 def _carry_over(old: Path, new: Path) -> None:

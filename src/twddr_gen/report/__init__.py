@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder, output_folder
 from ..params import DEFAULT, Motor, Params, load_robot
 from ..config.profiles import Profile, load_profile, profile_robot
@@ -415,6 +415,7 @@ def _lqr_section(results: dict[str, tuple[Profile, dict[str, dict[str, Any]]]], 
     return lines + [""]
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     p = Parser(prog=PROG, description="Section 7 with the paper, recommended and realistic profiles side by side.")

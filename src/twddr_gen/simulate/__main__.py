@@ -34,7 +34,7 @@ from typing import Sequence
 
 from ..core.errors import TwddrError
 from .. import model
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder
 from ..config.gains import TABLE1, load_gain_file
 from ..config.settings import CONTROLLERS
@@ -83,6 +83,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     try:
@@ -97,8 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         ("--duration-scale", args.duration_scale), ("--mu", args.mu)):
         if value is not None and not (math.isfinite(value) and value > 0.0):
             return fail(PROG, f"{name} {value:g} must be a positive number")
-    if args.seed is not None and args.seed < 0:
-        return fail(PROG, f"--seed {args.seed} must be an integer >= 0")
+    if args.seed is not None and not 0 <= args.seed < 2 ** 32:
+        return fail(PROG, f"--seed {args.seed} must be an integer in [0, {2 ** 32 - 1}]")
     if args.plant == "mujoco" and not mujoco_available():
         return fail(PROG, MISSING_MESSAGE)
     try:

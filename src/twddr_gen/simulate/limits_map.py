@@ -35,7 +35,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, NullLocator
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder, output_folder
 from ..config.gains import load_gains
 from ..config.profiles import load_profile
@@ -297,6 +297,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 and one line on stderr for bad input)."""
     try:

@@ -69,7 +69,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
+from ..core.output import check_output_folder
 from ..config.gains import TABLE1, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
@@ -172,6 +173,7 @@ def _count(name: str, lo: int):
     return parse
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (module docstring)."""
     try:
@@ -234,6 +236,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _BadInput(f"--out {out}: cannot create {parent} ({exc.strerror})") from None
+        try:
+            check_output_folder(out)
+        except TwddrError as exc:
+            raise _BadInput(f"--out {exc}") from None
 
         if args.method == "lqr":
             pid_only = [name for name, value in (("--pm", args.pm), ("--gm", args.gm), ("--ms", args.ms),
