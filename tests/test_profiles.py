@@ -60,7 +60,7 @@ BAD = {
     "not-a-number": ('[actuator]\ntorque_limit_Nm = "lots"\n', "actuator.torque_limit_Nm = 'lots' is not a number"),
     "negative": ("[planner]\nv_far = -1.0\n", "planner.v_far = -1 m/s must be >= 0"),
     "gain-missing": ("[gains.pitch]\nkp = 1.0\nki = 1.0\nkd = 0.0\n", "gains.pitch.derivative_filter_s is missing"),
-    "seed": ("[simulation]\nseed = -3\n", "simulation.seed = -3 must be an integer >= 0"),
+    "seed": ("[simulation]\nseed = -3\n", "simulation.seed = -3 must be an integer in [0, 4294967295]"),
     "toml": ("[planner\n", "not valid TOML"),
     "tune": ("[tune]\npm_deg = 120.0\n", "tune.pm_deg = 120 deg must be in (0, 90)"),
 }

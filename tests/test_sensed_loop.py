@@ -62,9 +62,9 @@ def test_the_mpu6050_run_is_reproducible_and_its_estimate_within_the_target():
 
 
 def test_a_sensor_rate_other_than_the_controllers_is_refused():
-    s = S.replace(estimator=ON, sensors=SensorSettings(dataclasses.replace(MPU6050, rate_hz=500.0)))
+    """Refused with the settings themselves (a SettingError, a ValueError), before any run."""
     with pytest.raises(ValueError, match="rate_hz") as err:
-        _run("7.1", s)
+        S.replace(estimator=ON, sensors=SensorSettings(dataclasses.replace(MPU6050, rate_hz=500.0)))
     assert "\n" not in str(err.value)
 
 

@@ -32,12 +32,12 @@ from dataclasses import MISSING, asdict, dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .core.errors import TwddrError
-from .core.cli import Parser, fail
+from .core.cli import Parser, command, fail
 from .core.schema import SettingError, check, read, setting, settings_of
 
 __all__ = [
@@ -56,6 +56,10 @@ __all__ = [
     "example_motor",
     "EXAMPLE_ROBOT",
 ]
+
+
+#: The command that checks a robot file (:func:`main`).
+PROG = "python -m twddr_gen.params"
 
 
 class ParamsError(TwddrError, ValueError):
@@ -151,6 +155,19 @@ class Motor:
 
     def __post_init__(self) -> None:
         check(self)
+        # What the wheel sees of the motor: beyond these the linear model's matrices span more
+        # than a float's precision and the designs (LQR, Kalman, loops) are singular.
+        stall = self.n_g * self.K_t * self.V_max / self.R_a
+        damping = self.n_g ** 2 * self.K_t * self.K_b / self.R_a
+        rotor = self.n_g ** 2 * self.J_m
+        for what, value, unit, keys in (("stall torque n_g K_t V_max / R_a", stall, "N m", "n_g, K_t, V_max, R_a"),
+                                        ("back-EMF damping n_g^2 K_t K_b / R_a", damping, "N m s/rad",
+                                         "n_g, K_t, K_b, R_a"),
+                                        ("reflected rotor inertia n_g^2 J_m", rotor, "kg m^2", "n_g, J_m")):
+            if not value <= MOTOR_AT_WHEEL_MAX:
+                raise SettingError(keys.split(", ")[1], f"gives a {what} of {value:.3g} {unit} per wheel, above "
+                                   f"{MOTOR_AT_WHEEL_MAX:g}: the linear model would be singular; check {keys} "
+                                   "and their units (N m/A, V s/rad, ohm)")
 
     def as_array(self) -> np.ndarray:
         """Motor vector in the order of :data:`MOTOR_NAMES` (float64, shape (6,))."""
@@ -159,6 +176,10 @@ class Motor:
     def as_dict(self) -> dict[str, float]:
         return {n: float(v) for n, v in asdict(self).items()}
 
+
+#: The largest stall torque [N m], back-EMF damping [N m s/rad] and reflected rotor inertia [kg m^2]
+#: a motor may put at its wheel (the example motor's: 6.4, 0.086, 8.7e-4).
+MOTOR_AT_WHEEL_MAX = 1e6
 
 #: Names, in the order of the motor vector of the generated code.
 MOTOR_NAMES: tuple[str, ...] = tuple(f.name for f, _ in settings_of(Motor))
@@ -252,6 +273,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamsError(f"{path}: cannot read parameter file ({exc.strerror}); check the path") from None
+    except UnicodeDecodeError:
+        raise ParamsError(f"{path}: not UTF-8 text; give a TOML robot file") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -308,14 +331,15 @@ def example_motor() -> Motor:
     return motor
 
 
-def main(argv: list[str] | None = None) -> int:
+@command(PROG)
+def main(argv: Sequence[str] | None = None) -> int:
     """``python -m twddr_gen.params [FILE]``: check a parameter file and print the result.
 
     Prints every parameter with its value and unit, marking those that took Table 1's
     default, then the ``[motor]`` table when the file has one. Exit code 0 when valid, 2 with a one-line message on stderr when not.
     """
 
-    prog = "python -m twddr_gen.params"
+    prog = PROG
     ap = Parser(prog=prog, description="Check a robot parameter file (TOML) against Table 1's keys.")
     ap.add_argument("file", nargs="?", help="TOML file of parameters (omit to print Table 1)")
     try:

@@ -151,7 +151,7 @@ def _read_text(path: Path) -> str:
     except OSError as exc:
         raise GainsError(f"{path}: cannot read gain file ({exc.strerror}); check the path") from None
     except UnicodeDecodeError:
-        raise GainsError(f"{path}: not a UTF-8 text file; give a TOML gain file") from None
+        raise GainsError(f"{path}: not UTF-8 text; give a TOML gain file") from None
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -39,7 +39,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..core.errors import TwddrError
-from ..core.schema import SettingError, check, read, setting, settings_of, toml_lines, toml_value
+from ..core.schema import (NAME_CHARS, SettingError, check, is_safe_name, read, safe_name, setting, settings_of,
+                           toml_lines, toml_value)
 from ..controllers.lqr import LQRGains
 from .gains import gains_toml_lines, lqr_toml_lines
 from .sensors import EstimatorSettings, SensorSettings
@@ -215,15 +216,20 @@ def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name:
                     raise SettingError(f"{table}.{key}", f"is not a {table} key; valid keys are {', '.join(keys)}")
         settings: SimSettings = read(SimSettings, rest, scalars_table=SCALARS_TABLE,
                                      other_tables=(META_TABLE, TUNE_TABLE, UNCERTAINTY_TABLE))
+        settings.check_designable()
         targets = read(Targets, tune, table=TUNE_TABLE)
         given = {k: getattr(targets, k) for k in TUNE_KEYS if k in tune}
         robot = read(ProfileMeta, {"robot": meta["robot"]} if "robot" in meta else {}, table=META_TABLE).robot
     except SettingError as exc:
         raise ProfileError(f"{source}: {exc}") from None
-    pname = meta.get("name", name if name is not None else Path(source).stem)
+    # the name reaches generated C (twddr_config.h), file names and the default out/<name>
+    pname = meta.get("name", name if name is not None else safe_name(Path(source).stem))
     desc = meta.get("description", "")
     if not isinstance(pname, str) or not pname.strip():
         raise ProfileError(f"{source}: profile.name = {pname!r} must be a non-empty string")
+    if not is_safe_name(pname):
+        raise ProfileError(f"{source}: profile.name = {pname!r} may hold {NAME_CHARS} only; rename it, "
+                           "e.g. my-robot")
     if not isinstance(desc, str):
         raise ProfileError(f"{source}: profile.description = {desc!r} must be a string")
     if robot is not None and _robot_path(robot, source) is None:
@@ -247,7 +253,7 @@ def _resolve(name_or_path: str | Path) -> tuple[str, str, str | None]:
     except OSError as exc:
         raise ProfileError(f"{path}: cannot read profile ({exc.strerror}); check the path") from None
     except UnicodeDecodeError:
-        raise ProfileError(f"{path}: not a UTF-8 text file; give a TOML profile") from None
+        raise ProfileError(f"{path}: not UTF-8 text; give a TOML profile") from None
 
 
 def load_profile(name_or_path: str | Path = DEFAULT_PROFILE) -> Profile:

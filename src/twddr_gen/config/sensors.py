@@ -135,12 +135,12 @@ class EstimatorSettings:
     acceleration_filter_s: float = setting(0.02, "s", "time constant of the forward acceleration from the "
                                            "encoders' speed, taken off the accelerometer (0: not compensated)", ge=0)
     process_force_N: float = setting(5.0, "N", "kalman: standard deviation of the unknown force on the body per "
-                                     "sample (process noise)", gt=0)
+                                     "sample (process noise)", gt=0, le=1e6)
     process_torque_Nm: float = setting(1.0, "N m", "kalman: standard deviation of the unknown yaw torque per "
-                                       "sample (process noise)", gt=0)
+                                       "sample (process noise)", gt=0, le=1e6)
     process_wheel_torque_Nm: float = setting(1.0, "N m", "kalman: standard deviation of each wheel's torque "
                                              "error per sample (process noise at the plant input; a motor "
-                                             "robot's as the voltage of that stall torque)", ge=0)
+                                             "robot's as the voltage of that stall torque)", ge=0, le=1e6)
 
     def __post_init__(self) -> None:
         check(self)

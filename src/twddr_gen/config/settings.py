@@ -95,6 +95,11 @@ class MovingTargetSettings:
         return self.radius_m * self.angular_speed_rad_s
 
 
+#: Steps of the plant a run may take (its length over the smaller of the sample time and the RK4
+#: step): a bound on its memory and time. The shipped profiles' longest run is 60 s at 1 ms (6e4).
+MAX_STEPS_PER_RUN = 1_000_000
+
+
 @dataclass(frozen=True)
 class RunLengths:
     """Simulated length of each experiment [s] (paper: 7.2 4.5 s, 7.4 41 s)."""
@@ -114,6 +119,11 @@ class RunLengths:
             raise SettingError("duration scale", f"= {factor!r} must be a positive number")
         return RunLengths(*(getattr(self, f) * factor for f in
                             ("force_s", "torque_s", "stationary_s", "moving_s", "moving_disturbed_s")))
+
+    def as_items(self) -> tuple[tuple[str, float], ...]:
+        """``(key, length)`` of each run, in declaration order."""
+        return tuple((f, float(getattr(self, f))) for f in
+                     ("force_s", "torque_s", "stationary_s", "moving_s", "moving_disturbed_s"))
 
     def uniform(self, duration_s: float) -> "RunLengths":
         """Every run ``duration_s`` long."""
@@ -145,7 +155,7 @@ class SimSettings:
                                    gt=0)
     max_step_s: float = setting(1e-3, "s", "largest RK4 step of the plant", gt=0)
     mu: float = setting(1.0, "", "friction coefficient for the slip flag (traction > mu x normal load)", gt=0)
-    seed: int = setting(0, "", "seed of the random disturbances (same seed, same run)", ge=0)
+    seed: int = setting(0, "", "seed of the random disturbances (same seed, same run)", ge=0, le=2 ** 32 - 1)
     delay_samples: int = setting(0, "", "computation delay: the controller's output from samples at t_k acts "
                                  "at t_k + delay_samples T_s (0: the paper's)", ge=0, le=1000)
     sensors: SensorSettings = section(SensorSettings, "the IMU and the wheel encoders (used when an estimator runs)")
@@ -157,6 +167,21 @@ class SimSettings:
 
     def __post_init__(self) -> None:
         check(self)
+        for name, length in self.run_lengths.as_items():
+            if not self.sample_time_s < length:
+                raise SettingError("sample_time_s", f"= {self.sample_time_s!r} s is not shorter than run_lengths."
+                                   f"{name} = {length!r} s: the run would be one sample; give a sample time "
+                                   "far below the run's length")
+            if length / min(self.sample_time_s, self.max_step_s) > MAX_STEPS_PER_RUN:
+                raise SettingError("sample_time_s", f"= {self.sample_time_s!r} s with max_step_s = "
+                                   f"{self.max_step_s!r} s makes run_lengths.{name} = {length!r} s "
+                                   f"{length / min(self.sample_time_s, self.max_step_s):.3g} steps, more than "
+                                   f"the {MAX_STEPS_PER_RUN:.0e} a run may take (its memory); give a longer "
+                                   "sample time or a shorter run")
+        sensed = self.estimator.kind != "none" or self.sensors != SensorSettings()
+        if sensed and abs(self.sensors.imu.rate_hz * self.sample_time_s - 1.0) > 1e-9:
+            raise SettingError("sensors.imu.rate_hz", f"= {self.sensors.imu.rate_hz!r} Hz must be the controller's "
+                               f"rate 1/sample_time_s = {1.0 / self.sample_time_s:.6g} Hz; set them equal")
         if self.controller == "lqr":
             if not self.lqr.designed:
                 raise SettingError("controller", "= 'lqr' needs an [lqr] table with K; design it with python -m "
@@ -169,6 +194,22 @@ class SimSettings:
     def replace(self, **changes: Any) -> "SimSettings":
         """A copy with some fields changed (validated)."""
         return replace(self, **changes)
+
+    def check_designable(self) -> None:
+        """Raise :class:`SettingError` where a command could not design what the settings ask for from
+        them alone: the Kalman filter of ``estimator.kind = "kalman"`` weighs each sensor by its noise.
+
+        A file's settings (a profile) are checked so when loaded; code that gives the filter's gain
+        itself may run it on noiseless sensors.
+        """
+        if self.estimator.kind == "kalman":
+            imu, f = self.sensors.imu, 1.0 / self.sample_time_s
+            for key, density, lsb in (("gyro", imu.gyro_noise_density, imu.gyro_lsb),
+                                      ("accel", imu.accel_noise_density, imu.accel_lsb)):
+                if not density ** 2 * f + lsb ** 2 / 12.0 > 0.0:
+                    raise SettingError(f"sensors.imu.{key}_noise_density", f"= {density!r} and {key}_lsb = "
+                                       f"{lsb!r}: estimator kind = 'kalman' needs the {key}'s noise to weigh it; "
+                                       "give a noise density or an LSB, or use kind = 'complementary'")
 
 
 #: The table of a profile that holds :class:`SimSettings`' own scalar settings.

@@ -64,6 +64,8 @@ MOMENT_NAMES: tuple[str, ...] = ("S_x", "S_y", "S_z")
 _INERTIAS = ("I_x", "I_y", "I_z")
 #: Draws of one run's robot before a sample that is not a valid robot is an error.
 MAX_REDRAWS = 100
+#: Draws of a truncated normal before its range is an error (each falls in it with probability 0.95).
+MAX_TRUNCATED_TRIES = 1000
 
 
 class UncertaintyError(TwddrError, ValueError):
@@ -89,6 +91,9 @@ class Distribution:
             raise SettingError("relative", "and low/high both given: give one range")
         if self.low is not None and self.high is not None and not self.low < self.high:
             raise SettingError("low", f"= {self.low:g} must be below high = {self.high:g}")
+        if self.low is not None and self.high is not None and not math.isfinite(self.high - self.low):
+            raise SettingError("low", f"= {self.low!r} and high = {self.high!r}: the range's width is beyond a "
+                               "float's; give a range of the parameter's size")
 
     def bounds(self, nominal: float) -> tuple[float, float]:
         """The range ``(low, high)`` about ``nominal``."""
@@ -104,10 +109,14 @@ class Distribution:
             return float(rng.uniform(lo, hi))
         centre = nominal if self.relative is not None else 0.5 * (lo + hi)
         sigma = 0.25 * (hi - lo)
-        while True:  # rejection: accepts about 95 % of draws
+        if not (math.isfinite(sigma) and math.isfinite(centre)):
+            raise UncertaintyError(f"the range [{lo!r}, {hi!r}] about {nominal!r} is beyond a float's; narrow it")
+        for _ in range(MAX_TRUNCATED_TRIES):  # rejection: accepts about 95 % of draws
             x = float(rng.normal(centre, sigma))
             if lo <= x <= hi:
                 return x
+        raise UncertaintyError(f"no draw of the normal about {centre!r} fell in [{lo!r}, {hi!r}] in "
+                               f"{MAX_TRUNCATED_TRIES} tries; give a wider range or distribution = \"uniform\"")
 
     def toml(self) -> str:
         """The inline table, e.g. ``{ relative = 0.2 }``."""
@@ -198,7 +207,8 @@ DEFAULT_UNCERTAINTY = Uncertainty(tuple(
 ))
 
 
-def uncertainty_from_mapping(data: Mapping[str, Any], source: str = "uncertainty") -> Uncertainty:
+def uncertainty_from_mapping(data: Mapping[str, Any], source: str = "uncertainty", *,
+                             table: str = "uncertainty") -> Uncertainty:
     """Validate ``{name: {relative|low,high, distribution}}`` into an :class:`Uncertainty`.
 
     Raises
@@ -208,18 +218,19 @@ def uncertainty_from_mapping(data: Mapping[str, Any], source: str = "uncertainty
         table, a bad range or distribution.
     """
     entries = []
+    prefix = f"{table}." if table else ""
     for name, body in data.items():
         if not isinstance(body, dict):
-            raise UncertaintyError(f"{source}: uncertainty.{name} = {body!r} must be a table such as "
+            raise UncertaintyError(f"{source}: {prefix}{name} = {body!r} must be a table such as "
                                    "{ relative = 0.2 } or { low = 0.3, high = 1.5 }")
         try:
-            entries.append((name, read(Distribution, body, table=f"uncertainty.{name}", what="distribution")))
+            entries.append((name, read(Distribution, body, table=f"{prefix}{name}", what="distribution")))
         except SettingError as exc:
             raise UncertaintyError(f"{source}: {exc}") from None
     try:
         return Uncertainty(tuple(entries))
     except UncertaintyError as exc:
-        raise UncertaintyError(f"{source}: uncertainty: {exc}") from None
+        raise UncertaintyError(f"{source}: {table or 'uncertainty'}: {exc}") from None
 
 
 def load_uncertainty(path: str | Path) -> Uncertainty:
@@ -236,12 +247,28 @@ def load_uncertainty(path: str | Path) -> Uncertainty:
     except OSError as exc:
         raise UncertaintyError(f"{path}: cannot read the uncertainty file ({exc.strerror}); check the path") \
             from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise UncertaintyError(f"{path}: not UTF-8 text; give a TOML uncertainty file") from None
+    except tomllib.TOMLDecodeError as exc:
         raise UncertaintyError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
-    if set(data) == {"uncertainty"} and isinstance(data["uncertainty"], dict):
-        data = data["uncertainty"]
+    profile_tables = sorted(set(data) & PROFILE_TABLES)
+    if profile_tables:
+        raise UncertaintyError(f"{path} is a profile (it has [{profile_tables[0]}]), not an uncertainty file; give "
+                               "it as --profile (its [uncertainty] is used) or give an uncertainty file")
+    if "uncertainty" in data:
+        if not isinstance(data["uncertainty"], dict):
+            raise UncertaintyError(f"{path}: uncertainty = {data['uncertainty']!r} must be a table [uncertainty]")
+        others = [k for k in data if k != "uncertainty"]
+        if others:
+            raise UncertaintyError(f"{path}: has both the table [uncertainty] and the top-level key {others[0]}; "
+                                   "give every entry in one place (all under [uncertainty], or all top-level)")
+        return uncertainty_from_mapping(data["uncertainty"], str(path))
     return uncertainty_from_mapping(data, str(path))
 
+
+#: Tables of a profile file (twddr_gen.config.profiles) that an uncertainty file never has.
+PROFILE_TABLES = frozenset({"profile", "simulation", "gains", "planner", "actuator", "disturbances", "moving_target",
+                            "run_lengths", "sensors", "estimator", "lqr", "tune"})
 
 assert math.isclose(sum(body_moments(Params()).values()), 0.5 * (Params().I_x + Params().I_y + Params().I_z))
 

@@ -36,6 +36,7 @@ twddr_gen.core.schema.SettingError: V_max = -1 V must be positive
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, Iterator, Mapping
 
@@ -53,7 +54,26 @@ __all__ = [
     "toml_value",
     "toml_lines",
     "markdown_table",
+    "NAME_CHARS",
+    "is_safe_name",
+    "safe_name",
 ]
+
+#: The characters of a name that reaches generated C, file names or paths (a profile's): letters,
+#: digits and ``. _ + -``, starting with a letter or digit, at most 64 of them.
+NAME_CHARS = "letters, digits, '.', '_', '+' and '-' (starting with a letter or digit, at most 64)"
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
+
+
+def is_safe_name(name: object) -> bool:
+    """Whether ``name`` is of :data:`NAME_CHARS` (so it can be a file name and sit in a C comment)."""
+    return isinstance(name, str) and _NAME.fullmatch(name) is not None
+
+
+def safe_name(text: str) -> str:
+    """``text`` made a name of :data:`NAME_CHARS`: every other character becomes ``_``."""
+    out = re.sub(r"[^A-Za-z0-9._+-]", "_", text)[:64]
+    return out if out and out[0].isalnum() else ("p" + out)[:64]
 
 _KINDS = ("float", "int", "bool", "str", "matrix")
 
@@ -98,6 +118,8 @@ class Spec:
         if self.choices:
             return "one of " + ", ".join(self.choices)
         if self.kind == "int":
+            if lo and hi:
+                return f"an integer in {lo[0]}{lo[1]:.0f}, {hi[1]:.0f}{hi[0]}"
             return "an integer" + (f" >= {lo[1]:g}" if lo and lo[0] == "[" else
                                    f" > {lo[1]:g}" if lo else "")
         if lo and hi:
@@ -206,15 +228,27 @@ def sections_of(cls: Any) -> Iterator[tuple[Field[Any], type]]:
 
 
 def _shown(value: Any) -> str:
+    """A value as the user wrote it, as near as the parsed TOML tells: ``%g`` where that is the
+    number, all its digits where ``%g`` would round it."""
     if isinstance(value, float):
-        return f"{value:g}"
+        short = f"{value:g}"
+        return short if not math.isfinite(value) or float(short) == value else repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and len(str(value)) > 20:
+        text = str(value)
+        return f"{text[:6]}...({len(text)} digits)"
     return repr(value)
 
 
+#: A float's range: numbers beyond it have no float (an integer of 309 digits).
+FLOAT_MAX = 1.7976931348623157e308
+
+
 def _fail(name: str, value: Any, spec: Spec, text: str) -> SettingError:
-    number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    number = (isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) <= FLOAT_MAX
+              and math.isfinite(value))
     unit = f" {spec.unit}" if spec.unit and spec.kind == "float" and number else ""
-    return SettingError(name, f"= {_shown(value)}{unit} {text}")
+    shown = repr(value) if isinstance(value, float) and spec.kind != "float" else _shown(value)  # 0.0 for an int
+    return SettingError(name, f"= {shown}{unit} {text}")
 
 
 def coerce(name: str, value: Any, spec: Spec) -> Any:
@@ -242,7 +276,10 @@ def coerce(name: str, value: Any, spec: Spec) -> Any:
             raise _fail(name, value, spec, f"is unknown; give {spec.bounds_text()}")
         return value
     if spec.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int) or not _within(float(value), spec):
+        if isinstance(value, bool) or not isinstance(value, int):
+            hint = " (written without a decimal point)" if isinstance(value, float) else ""
+            raise _fail(name, value, spec, f"must be {spec.bounds_text()}{hint}")
+        if not _within(value, spec):
             raise _fail(name, value, spec, f"must be {spec.bounds_text()}")
         return int(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -254,6 +291,9 @@ def coerce(name: str, value: Any, spec: Spec) -> Any:
             hint = f"give a number in {spec.unit}" if spec.unit else "give a number"
             off = "; leave the key out to switch it off" if spec.optional else ""
             raise _fail(name, value, spec, f"is not a number; {hint}{off}") from None
+    if isinstance(value, int) and abs(value) > FLOAT_MAX:
+        raise _fail(name, value, spec, f"is outside a float's range (+-{FLOAT_MAX:.3g}); give a number "
+                    + (f"in {spec.unit}" if spec.unit else "of sensible size"))
     v = float(value)
     if not math.isfinite(v):
         raise _fail(name, value, spec, "is not finite; give a finite number")
@@ -274,13 +314,15 @@ def _matrix(name: str, value: Any, spec: Spec) -> tuple[tuple[float, ...], ...]:
             raise SettingError(name, f"row {i} has {len(row)} numbers and row 0 {len(rows[0])}; give rows of "
                                "one length")
         for j, x in enumerate(row):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+            if (isinstance(x, bool) or not isinstance(x, (int, float)) or (isinstance(x, int) and abs(x) > FLOAT_MAX)
+                    or not math.isfinite(float(x))):
                 raise SettingError(name, f"[{i}][{j}] = {x!r} is not a finite number; give finite numbers")
         out.append(tuple(float(x) for x in row))
     return tuple(out)
 
 
-def _within(v: float, spec: Spec) -> bool:
+def _within(v: float | int, spec: Spec) -> bool:
+    """``v`` within the bounds (an int compared exactly: a huge one never becomes a float)."""
     return ((spec.gt is None or v > spec.gt) and (spec.ge is None or v >= spec.ge)
             and (spec.lt is None or v < spec.lt) and (spec.le is None or v <= spec.le))
 
