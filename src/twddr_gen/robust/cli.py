@@ -30,8 +30,8 @@ from pathlib import Path
 from typing import Sequence
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
-from ..core.output import check_output_folder
+from ..core.cli import Parser, UsageError, command, fail
+from ..core.output import OutputError, check_output_folder
 from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..config.settings import CONTROLLERS
 from ..core.schema import SettingError
@@ -41,13 +41,15 @@ from ..closedloop.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_av
 from ..linear.estimation import kalman_for
 from ..closedloop.scenarios import SCENARIO_IDS
 from ..closedloop.study import plan_runs, run_chunk
-from .execute import SchedulerError, execute
+from .execute import SchedulerError, check_scheduler, execute
 from .outputs import write_study
 from .roa_output import roa_main
 
 __all__ = ["PROG", "main"]
 
 PROG = "python -m twddr_gen.robust"
+#: Runs per scenario a study may take (``--runs``): 9 scenarios of it take hours on two cores.
+MAX_RUNS = 100_000
 
 
 def _parser() -> Parser:
@@ -84,6 +86,7 @@ def _scenarios(names: Sequence[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; returns the exit code (module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -94,13 +97,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios = _scenarios(args.scenarios)
         if args.runs < 1:
             raise UsageError(f"--runs {args.runs} must be at least 1")
-        if args.seed < 0:
-            raise UsageError(f"--seed {args.seed} must be an integer >= 0")
+        if args.runs > MAX_RUNS:
+            raise UsageError(f"--runs {args.runs} is above {MAX_RUNS} runs per scenario; give at most {MAX_RUNS} "
+                             "(a study's rates are within 0.3 % at that many)")
+        if not 0 <= args.seed < 2 ** 32:
+            raise UsageError(f"--seed {args.seed} must be an integer in [0, {2 ** 32 - 1}]")
         if args.workers < 1:
             raise UsageError(f"--workers {args.workers} must be at least 1")
+        if args.scheduler is not None:
+            check_scheduler(args.scheduler)
         if args.plant == "mujoco" and not mujoco_available():
             raise UsageError(MISSING_MESSAGE)
-        check_output_folder(args.out)
+        try:
+            check_output_folder(args.out)
+        except OutputError as exc:
+            raise UsageError(f"--out {exc}") from None
         profile = load_profile(args.profile)
         robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
         nominal, motor, _ = load_robot(robot) if robot else (DEFAULT, None, [])

@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import logging
 import math
+import re
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -30,14 +33,79 @@ from ..config.settings import SimSettings
 from ..closedloop import cloop
 from ..closedloop.study import Run, chunks, run_chunk, summarize
 
-__all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "StudyRun", "chunk_size", "execute"]
+__all__ = ["CONNECT_TIMEOUT_S", "CONNECT_DEADLINE_S", "SchedulerError", "StudyRun", "check_scheduler", "chunk_size",
+           "execute"]
 
 #: How long ``--scheduler ADDRESS`` may take to answer before it is a bad address [s].
 CONNECT_TIMEOUT_S = 5.0
+#: The whole connection to ``--scheduler`` (connect, handshake, the client's start), whatever the
+#: address does (a web server, a listener that never speaks) [s].
+CONNECT_DEADLINE_S = 15.0
+#: The forms of a scheduler's address: ``tcp://host:port`` (``tls``, ``ws``, ``wss`` too) or ``host:port``.
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(?:[A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}/?")
 
 
 class SchedulerError(TwddrError, OSError):
     """The scheduler at ``--scheduler`` did not answer; the message says what to do."""
+
+
+def check_scheduler(address: str) -> str:
+    """``address`` if it has the form of a Dask scheduler's (``tcp://host:port``), else :class:`SchedulerError`.
+
+    Checked before any work; whether something answers there is :func:`execute`'s to find out.
+    """
+    m = _ADDRESS.fullmatch(address)
+    port = int(address.rstrip("/").rpartition(":")[2]) if m else 0
+    if not m or not 0 < port < 65536:
+        raise SchedulerError(f"--scheduler {address!r} is not a scheduler's address; give tcp://HOST:PORT as "
+                             "`dask scheduler` prints it (e.g. tcp://127.0.0.1:8786), or leave --scheduler out "
+                             "for a LocalCluster")
+    return address
+
+
+def _connect(address: str) -> Client:
+    """A client of the scheduler at ``address`` within :data:`CONNECT_DEADLINE_S`, else :class:`SchedulerError`."""
+    check_scheduler(address)
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except BaseException as exc:  # handed to the caller's thread
+            box["error"] = exc
+
+    worker = threading.Thread(target=connect, name="twddr-connect", daemon=True)
+    worker.start()
+    worker.join(CONNECT_DEADLINE_S)
+    fix = (f"start one (`dask scheduler`, then `dask worker {address}`) or leave --scheduler out for a "
+           "LocalCluster")
+    if worker.is_alive():  # connected, but nothing answers as a scheduler would
+        raise SchedulerError(f"--scheduler {address} did not complete a Dask handshake within "
+                             f"{CONNECT_DEADLINE_S:g} s (is it a Dask scheduler?); {fix}")
+    if "error" in box:
+        exc = box["error"]
+        if isinstance(exc, (OSError, TimeoutError, ValueError)):
+            raise SchedulerError(f"--scheduler {address} did not answer within {CONNECT_TIMEOUT_S:g} s "
+                                 f"({type(exc).__name__}); {fix}") from None
+        raise exc
+    return box["client"]
+
+
+def _local_cluster(workers: int) -> LocalCluster:
+    """A LocalCluster whose worker processes ignore Ctrl-C (the command reports it once and closes them).
+
+    A process started while SIGINT is ignored keeps ignoring it (Python installs its handler only
+    over the default one), so the workers print no tracebacks of their own; a Ctrl-C during
+    the cluster's start (a second or two) is not seen.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                            silence_logs=logging.ERROR)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 @dataclass(frozen=True)
@@ -104,20 +172,15 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
     Raises
     ------
     SchedulerError
-        ``scheduler`` did not answer within :data:`CONNECT_TIMEOUT_S`.
+        ``scheduler`` is no address (:func:`check_scheduler`), did not answer within
+        :data:`CONNECT_TIMEOUT_S` or did not complete the connection within :data:`CONNECT_DEADLINE_S`.
     """
     cluster: LocalCluster | None = None
     if scheduler:
-        try:
-            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
-        except (OSError, TimeoutError) as exc:
-            raise SchedulerError(f"--scheduler {scheduler} did not answer within {CONNECT_TIMEOUT_S:g} s "
-                                 f"({type(exc).__name__}); start one (`dask scheduler`, then `dask worker "
-                                 f"{scheduler}`) or leave --scheduler out for a LocalCluster") from None
+        client = _connect(scheduler)
         label = scheduler
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+        cluster = _local_cluster(workers)
         client = Client(cluster)
         label = "LocalCluster"
     try:

@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder, output_folder
 from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
 from ..params import DEFAULT, load_robot
@@ -47,6 +47,8 @@ from ..closedloop.roa import DEFAULT_GRID, RegionOfAttraction, check_grid, initi
 __all__ = ["PROG", "JSON_NAME", "PNG_NAME", "DEFAULT_OUT", "plot_roa", "write_roa", "roa_main"]
 
 PROG = "python -m twddr_gen.robust roa"
+#: The finest ``--grid``: 2 grids of 201 x 201 are 80802 runs (the default's 2 x 21 x 21 take seconds).
+MAX_GRID = 201
 JSON_NAME = "roa.json"
 PNG_NAME = "roa.png"
 DEFAULT_OUT = "out/robust"
@@ -173,12 +175,17 @@ def _grid(text: str) -> int:
         raise ValueError(f"--grid {text!r} is not an integer; give an odd number of points per axis, e.g. "
                          f"{DEFAULT_GRID}") from None
     try:
-        return check_grid(n)
+        grid = check_grid(n)
     except ValueError:
         raise ValueError(f"--grid {n} must be an odd integer >= 3 (each axis runs through 0), e.g. "
                          f"{DEFAULT_GRID}") from None
+    if grid > MAX_GRID:
+        raise ValueError(f"--grid {n} is above {MAX_GRID} points per axis (2 grids of {n} x {n} = {2 * n * n} runs); "
+                         f"give an odd number from 3 to {MAX_GRID}, e.g. {DEFAULT_GRID}")
+    return grid
 
 
+@command(PROG)
 def roa_main(argv: Sequence[str] | None = None) -> int:
     """The ``roa`` sub-command; returns the exit code (2 and one line on stderr for bad input).
 
