@@ -52,10 +52,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import model
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
+from ..core.errors import TwddrError
 from ..core.output import OutputError, check_output_folder, output_folder
-from ..config.profiles import ProfileError, load_profile, profile_robot
+from ..config.profiles import load_profile, profile_robot
 from ..config.sensors import G0
+from ..core.schema import safe_name
 from ..controllers.cascade import Cascade
 from ..controllers.estimators import KalmanGain
 from ..controllers.lqr import LQR
@@ -161,7 +163,7 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
     nsub = substeps(ts, settings.max_step_s)
     p = ", ".join(_literal(v) for v in model.param_vector(params).tolist())
     return "\n".join([
-        f"/* twddr_config.h: the controller of profile {profile_name!r}, written by `{PROG}`.",
+        f"/* twddr_config.h: the controller of profile '{safe_name(profile_name)}', written by `{PROG}`.",
         " * Do not edit: rerun the command (or `make firmware`). Every number is the Python controller's",
         " * (twddr_gen.closedloop.cloop fills the structs from the Cascade and Planner the simulator runs). */",
         "#ifndef TWDDR_CONFIG_H",
@@ -243,6 +245,7 @@ def _write_vectors(path: Path, rows: np.ndarray, what: str, columns: Sequence[st
         np.savetxt(f, rows, fmt="%.17g")
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 on bad input, nothing written)."""
     ap = Parser(prog=PROG, description=__doc__.splitlines()[0])
@@ -257,15 +260,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.duration) and 0 < args.duration <= 600):
         return fail(PROG, f"--duration {args.duration:g} must be in (0, 600] s")
     try:
-        profile = load_profile(args.profile)
-        path = profile_robot(profile)
-    except ProfileError as exc:
-        return fail(PROG, str(exc))
-    params = load_robot(path)[0] if path else DEFAULT  # the torque-driven robot (module docstring)
-    try:
         check_output_folder(args.out)
     except OutputError as exc:
         return fail(PROG, f"--out {exc}")
+    try:
+        profile = load_profile(args.profile)
+        path = profile_robot(profile)
+        params = load_robot(path)[0] if path else DEFAULT  # the torque-driven robot (module docstring)
+    except TwddrError as exc:
+        return fail(PROG, str(exc))
     s = profile.settings
     rows = vectors(s, params, args.duration)
     lqr_rows = lqr_vectors(s, params, args.duration) if s.lqr.designed else None
