@@ -14,14 +14,18 @@ at once (:mod:`twddr_gen.core.output`), so either way nothing is left half-writt
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
+import signal
 import sys
+import threading
 import warnings
-from typing import Callable, NoReturn, Protocol, Sequence
+from typing import Callable, Iterator, NoReturn, Protocol, Sequence
 
 from .errors import TwddrError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "Parser", "UsageError", "command", "fail", "one_line"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "Parser", "UsageError", "command", "fail", "one_line",
+           "children_deaf_to_ctrl_c"]
 
 EXIT_BAD_INPUT = 2
 #: Ctrl-C: 128 + SIGINT, as a shell reports it.
@@ -62,6 +66,26 @@ def _os_message(exc: OSError) -> str:
     why = exc.strerror or type(exc).__name__
     return (f"{where}: cannot write ({why}); give --out a folder you may write, on a disk with space, "
             "and check the paths given")
+
+
+@contextlib.contextmanager
+def children_deaf_to_ctrl_c() -> Iterator[None]:
+    """Within the block (in the main thread), SIGINT is ignored.
+
+    A process started inside keeps ignoring it: an ignored signal stays ignored through
+    ``exec``, and Python installs its KeyboardInterrupt handler only over the default one (a
+    blocked mask would not do: the spawn of a process clears it). Worker processes started so
+    print no traceback of their own on Ctrl-C; the command reports it once and closes them. A
+    Ctrl-C during the block itself is not seen: keep the block to the processes' start.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def command(prog: str) -> Callable[[Callable[..., int]], Main]:

@@ -77,6 +77,7 @@ from __future__ import annotations
 import itertools
 import math
 import multiprocessing
+import multiprocessing.forkserver
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -86,6 +87,7 @@ import control as ct
 import numpy as np
 
 from ..config.targets import Targets
+from ..core.cli import children_deaf_to_ctrl_c
 from ..controllers.cascade import LoopGains
 from ..controllers.pid import PIDGains
 from ..params import DEFAULT, Motor, Params
@@ -399,6 +401,9 @@ def _process_pool(workers: int) -> ProcessPoolExecutor:
     """Worker processes for the design's evaluations: ``forkserver`` ones (no fork of a process
     that already runs BLAS threads), ``spawn`` where there is no forkserver (Windows)."""
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    if method == "forkserver":  # its processes inherit its ignored SIGINT: no worker's traceback on Ctrl-C
+        with children_deaf_to_ctrl_c():
+            multiprocessing.forkserver.ensure_running()
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
 
 

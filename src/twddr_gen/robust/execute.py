@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 import math
 import re
-import signal
 import threading
 import time
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from typing import Any, Callable, Sequence
 
 from distributed import Client, LocalCluster, as_completed
 
+from ..core.cli import children_deaf_to_ctrl_c
 from ..core.errors import TwddrError
 from .. import model
 from ..config.settings import SimSettings
@@ -40,7 +40,7 @@ __all__ = ["CONNECT_TIMEOUT_S", "CONNECT_DEADLINE_S", "SchedulerError", "StudyRu
 CONNECT_TIMEOUT_S = 5.0
 #: The whole connection to ``--scheduler`` (connect, handshake, the client's start), whatever the
 #: address does (a web server, a listener that never speaks) [s].
-CONNECT_DEADLINE_S = 15.0
+CONNECT_DEADLINE_S = 10.0
 #: The forms of a scheduler's address: ``tcp://host:port`` (``tls``, ``ws``, ``wss`` too) or ``host:port``.
 _ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(?:[A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}/?")
 
@@ -91,21 +91,23 @@ def _connect(address: str) -> Client:
     return box["client"]
 
 
-def _local_cluster(workers: int) -> LocalCluster:
-    """A LocalCluster whose worker processes ignore Ctrl-C (the command reports it once and closes them).
+def _local_cluster(workers: int) -> tuple[LocalCluster, Client]:
+    """A LocalCluster whose worker processes are deaf to Ctrl-C, and its client.
 
-    A process started while SIGINT is ignored keeps ignoring it (Python installs its handler only
-    over the default one), so the workers print no tracebacks of their own; a Ctrl-C during
-    the cluster's start (a second or two) is not seen.
+    The workers start with SIGINT ignored (:func:`twddr_gen.core.cli.children_deaf_to_ctrl_c`),
+    so they print no tracebacks of their own; the command reports the interrupt once and closes
+    them. A Ctrl-C during the cluster's start (about 2 s) is not seen.
     """
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    cluster: LocalCluster | None = None
     try:
-        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                            silence_logs=logging.ERROR)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        with children_deaf_to_ctrl_c():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
+        return cluster, Client(cluster)
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
 
 
 @dataclass(frozen=True)
@@ -180,8 +182,7 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
         client = _connect(scheduler)
         label = scheduler
     else:
-        cluster = _local_cluster(workers)
-        client = Client(cluster)
+        cluster, client = _local_cluster(workers)
         label = "LocalCluster"
     try:
         n_workers = len(client.scheduler_info()["workers"]) or workers
