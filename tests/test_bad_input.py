@@ -180,6 +180,7 @@ BAD_PROFILES: dict[str, tuple[str | bytes, str]] = {
     "name_not_string": ("[profile]\nname = 3\n", "profile.name"),
     "unknown_table": ("[simulations]\nseed = 1\n", "[simulations]"),
     "robot_missing": ('[profile]\nrobot = "no_such_robot"\n', "profile.robot"),
+    "tune_samples_huge": ("[tune]\nrobust_samples = 1000000000\n", "tune.robust_samples"),
     "uncertainty_width": ("[uncertainty]\nm = { low = -1.7e308, high = 1.7e308 }\n", "float"),
 }
 
@@ -283,6 +284,13 @@ BAD_OPTIONS: list[tuple[str, list[str], str]] = [
     ("robust", ["--scheduler", "tcp://host"], "--scheduler 'tcp://host'"),
     ("robust", ["--scheduler", "tcp://host:99999"], "--scheduler"),
     ("robust", ["7.9"], "7.9"),
+    ("robust", ["--workers", "100000"], "--workers 100000"),
+    ("robust", ["--seed", str(2 ** 40)], "--seed"),
+    ("tune", ["--workers", "100000"], "--workers 100000 is above 256"),
+    ("tune", ["--robust", "--robust-samples", "1000000000"], "--robust-samples 1000000000 is above 10000"),
+    ("tune", ["--robust", "--check-samples", "1000000000"], "--check-samples"),
+    ("limits_map", ["--recovery", "1e9"], "--recovery"),
+    ("limits_map", ["--tol", "1e-300"], "--tol"),
     ("roa", ["--grid", "100001"], "--grid 100001 is above 201"),
     ("roa", ["--grid", "4"], "--grid 4"),
     ("roa", ["--grid", "x"], "--grid 'x'"),

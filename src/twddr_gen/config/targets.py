@@ -82,11 +82,12 @@ class Targets:
     pitch_setpoint_weight: float = setting(1.0, "", "set-point weight b of the designed pitch PID, "
                                            "K_P (b r - y) (1: eq. 68)", ge=0, le=1)
     robust: bool = setting(False, doc="design for the uncertainty set (python -m twddr_gen.tune --robust)")
-    robust_samples: int = setting(4, "", "robust design: drawn robots every target must hold on", ge=0)
+    robust_samples: int = setting(4, "", "robust design: drawn robots every target must hold on", ge=0, le=10000)
     pool_samples: int = setting(32, "", "robust design: drawn robots the worst violators are taken from, "
-                                "round by round", ge=0)
-    check_samples: int = setting(32, "", "robust design: further drawn robots it is only checked on", ge=0)
-    robust_seed: int = setting(0, "", "robust design: seed of the draws", ge=0)
+                                "round by round", ge=0, le=10000)
+    check_samples: int = setting(32, "", "robust design: further drawn robots it is only checked on", ge=0,
+                                le=10000)
+    robust_seed: int = setting(0, "", "robust design: seed of the draws", ge=0, le=2 ** 32 - 1)
 
     def __post_init__(self) -> None:
         check(self)

@@ -50,6 +50,8 @@ __all__ = ["PROG", "main"]
 PROG = "python -m twddr_gen.robust"
 #: Runs per scenario a study may take (``--runs``): 9 scenarios of it take hours on two cores.
 MAX_RUNS = 100_000
+#: LocalCluster worker processes (``--workers``).
+MAX_WORKERS = 256
 
 
 def _parser() -> Parser:
@@ -102,8 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "(a study's rates are within 0.3 % at that many)")
         if not 0 <= args.seed < 2 ** 32:
             raise UsageError(f"--seed {args.seed} must be an integer in [0, {2 ** 32 - 1}]")
-        if args.workers < 1:
-            raise UsageError(f"--workers {args.workers} must be at least 1")
+        if not 1 <= args.workers <= MAX_WORKERS:
+            raise UsageError(f"--workers {args.workers} must be from 1 to {MAX_WORKERS}")
         if args.scheduler is not None:
             check_scheduler(args.scheduler)
         if args.plant == "mujoco" and not mujoco_available():

@@ -308,10 +308,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         limits = parse_limits(args.limits)
     except ValueError as exc:
         return fail(PROG, str(exc))
-    if not (math.isfinite(args.recovery) and args.recovery > 0.0):
-        return fail(PROG, f"--recovery {args.recovery:g} must be a positive number of seconds")
-    if not (math.isfinite(args.tol) and 0.0 < args.tol < 1.0):
-        return fail(PROG, f"--tol {args.tol:g} must be a relative tolerance in (0, 1)")
+    if not (math.isfinite(args.recovery) and 0.0 < args.recovery <= 600.0):
+        return fail(PROG, f"--recovery {args.recovery:g} must be a number of seconds in (0, 600]")
+    if not (math.isfinite(args.tol) and 1e-6 <= args.tol < 1.0):
+        return fail(PROG, f"--tol {args.tol:g} must be a relative tolerance in [1e-06, 1)")
     try:
         check_output_folder(args.out)
     except OutputError as exc:

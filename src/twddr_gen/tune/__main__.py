@@ -87,6 +87,9 @@ EXIT_OK = 0
 EXIT_TARGETS_NOT_MET = 3
 
 PROG = "python -m twddr_gen.tune"
+#: Bounds of the robust design's draws (each a model every candidate is evaluated on) and its processes.
+MAX_SAMPLES = 10000
+MAX_WORKERS = 256
 
 
 class _BadInput(TwddrError):
@@ -143,17 +146,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uncertainty", metavar="F",
                    help="with --robust: uncertainty file (default: the profile's [uncertainty], else masses and "
                         "lengths +-20 %%, c 0.3-1.5, body moments +-20 %%)")
-    p.add_argument("--robust-samples", metavar="N", type=_count("--robust-samples", 0), default=None,
+    p.add_argument("--robust-samples", metavar="N", type=_count("--robust-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: drawn robots the design must hold on (default: the profile's, else 4)")
-    p.add_argument("--pool-samples", metavar="N", type=_count("--pool-samples", 0), default=None,
+    p.add_argument("--pool-samples", metavar="N", type=_count("--pool-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: drawn robots the worst violators join the design from (default: the "
                         "profile's, else 32)")
-    p.add_argument("--check-samples", metavar="N", type=_count("--check-samples", 0), default=None,
+    p.add_argument("--check-samples", metavar="N", type=_count("--check-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: further drawn robots the design is only checked on (default: the "
                         "profile's, else 32)")
-    p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0), default=None,
+    p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0, 2 ** 32 - 1), default=None,
                    help="with --robust: seed of the draws (default: the profile's, else 0)")
-    p.add_argument("--workers", metavar="N", type=_count("--workers", 1), default=os.cpu_count() or 1,
+    p.add_argument("--workers", metavar="N", type=_count("--workers", 1, MAX_WORKERS), default=os.cpu_count() or 1,
                    help="a robust design's (--robust, or a profile's [tune] robust): processes its models are "
                         f"evaluated in (default: one per core, {os.cpu_count() or 1} here); the design is the same "
                         "with any number")
@@ -161,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _count(name: str, lo: int):
+def _count(name: str, lo: int, hi: int):
     def parse(text: str) -> int:
         try:
             n = int(text)
@@ -169,6 +172,8 @@ def _count(name: str, lo: int):
             raise argparse.ArgumentTypeError(f"{name} {text!r} is not an integer; give an integer >= {lo}") from None
         if n < lo:
             raise argparse.ArgumentTypeError(f"{name} {n} is out of range; give an integer >= {lo}")
+        if n > hi:
+            raise argparse.ArgumentTypeError(f"{name} {n} is above {hi}; give an integer from {lo} to {hi}")
         return n
     return parse
 
