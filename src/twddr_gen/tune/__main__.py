@@ -71,6 +71,7 @@ from typing import Any, Sequence
 from ..core.errors import TwddrError
 from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import check_output_folder
+from ..core.schema import SettingError
 from ..config.gains import TABLE1, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
@@ -209,6 +210,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             targets = profile.targets(**overrides)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
+        try:  # the 7.1 check and the LQR run the profile at the design's sample time: refused now, not after it
+            profile.settings.replace(sample_time_s=targets.sample_time_s,
+                                     max_step_s=min(profile.settings.max_step_s, targets.sample_time_s))
+        except SettingError as exc:
+            what = "--sample-time" if args.sample_time is not None else "the design's sample time"
+            raise _BadInput(f"{what} {targets.sample_time_s:g} s does not fit profile {profile.name}: {exc}") from None
         try:
             motor: Motor | None = None
             robot = args.params or profile_robot(profile)
