@@ -60,10 +60,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import model
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
+from ..core.errors import TwddrError
 from ..core.output import OutputError, check_output_folder, output_folder
-from ..config.profiles import ProfileError, load_profile, profile_robot
+from ..config.profiles import load_profile, profile_robot
 from ..config.sensors import G0
+from ..core.schema import safe_name
 from ..controllers.cascade import Cascade
 from ..controllers.estimators import KalmanGain
 from ..controllers.lqr import LQR
@@ -170,11 +172,6 @@ def kalman_gain(settings: Any, params: Any, motor: Any = None) -> KalmanGain | N
         return None
 
 
-def _comment_safe(text: str) -> str:
-    """``text`` for a C comment: letters, digits and ``_ . - +`` kept, anything else (``*/`` included) ``?``."""
-    return "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "_.-+" else "?" for ch in text)
-
-
 def config_header(profile_name: str, settings: Any, params: Any, motor: Any = None, precision: str = "double",
                   drive: Any = None) -> str:
     """The text of ``twddr_config.h`` for a profile's settings and robot (module docstring); ``precision``
@@ -242,7 +239,7 @@ def config_header(profile_name: str, settings: Any, params: Any, motor: Any = No
         "#error \"this twddr_config.h is the float configuration (--precision float): build with -DTWDDR_FLOAT\"",
         "#endif"]
     return "\n".join([
-        f"/* twddr_config.h: the controller of profile '{_comment_safe(profile_name)}' ({precision}), written by `{PROG}`.",
+        f"/* twddr_config.h: the controller of profile '{safe_name(profile_name)}' ({precision}), written by `{PROG}`.",
         " * Do not edit: rerun the command (or `make firmware`). Every number is the Python controller's",
         " * (twddr_gen.closedloop.cloop fills the structs from the Cascade and Planner the simulator runs). */",
         "#ifndef TWDDR_CONFIG_H",
@@ -326,6 +323,7 @@ def _write_vectors(path: Path, rows: np.ndarray, what: str, columns: Sequence[st
         np.savetxt(f, rows, fmt="%.17g")
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 on bad input, nothing written)."""
     ap = Parser(prog=PROG, description=__doc__.splitlines()[0])
@@ -343,15 +341,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.duration) and 0 < args.duration <= 600):
         return fail(PROG, f"--duration {args.duration:g} must be in (0, 600] s")
     try:
-        profile = load_profile(args.profile)
-        path = profile_robot(profile)
-    except ProfileError as exc:
-        return fail(PROG, str(exc))
-    params, motor = load_robot(path)[:2] if path else (DEFAULT, None)  # the vectors: torque-driven (module docstring)
-    try:
         check_output_folder(args.out)
     except OutputError as exc:
         return fail(PROG, f"--out {exc}")
+    try:
+        profile = load_profile(args.profile)
+        path = profile_robot(profile)
+        params, motor = load_robot(path)[:2] if path else (DEFAULT, None)  # the vectors: torque-driven (module docstring)
+    except TwddrError as exc:
+        return fail(PROG, str(exc))
     s = profile.settings
     if args.header_only:
         with output_folder(Path(args.out), keep_others=True) as tmp:

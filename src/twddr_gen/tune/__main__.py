@@ -69,7 +69,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..core.errors import TwddrError
-from ..core.cli import Parser, UsageError, fail
+from ..core.cli import Parser, UsageError, command, fail
+from ..core.output import check_output_folder
+from ..core.schema import SettingError
 from ..config.gains import TABLE1, load_gains
 from ..config.profiles import ProfileError, load_profile, profile_robot
 from ..controllers.pid import DEFAULT_SAMPLE_TIME_S
@@ -86,6 +88,9 @@ EXIT_OK = 0
 EXIT_TARGETS_NOT_MET = 3
 
 PROG = "python -m twddr_gen.tune"
+#: Bounds of the robust design's draws (each a model every candidate is evaluated on) and its processes.
+MAX_SAMPLES = 10000
+MAX_WORKERS = 256
 
 
 class _BadInput(TwddrError):
@@ -142,17 +147,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--uncertainty", metavar="F",
                    help="with --robust: uncertainty file (default: the profile's [uncertainty], else masses and "
                         "lengths +-20 %%, c 0.3-1.5, body moments +-20 %%)")
-    p.add_argument("--robust-samples", metavar="N", type=_count("--robust-samples", 0), default=None,
+    p.add_argument("--robust-samples", metavar="N", type=_count("--robust-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: drawn robots the design must hold on (default: the profile's, else 4)")
-    p.add_argument("--pool-samples", metavar="N", type=_count("--pool-samples", 0), default=None,
+    p.add_argument("--pool-samples", metavar="N", type=_count("--pool-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: drawn robots the worst violators join the design from (default: the "
                         "profile's, else 32)")
-    p.add_argument("--check-samples", metavar="N", type=_count("--check-samples", 0), default=None,
+    p.add_argument("--check-samples", metavar="N", type=_count("--check-samples", 0, MAX_SAMPLES), default=None,
                    help="with --robust: further drawn robots the design is only checked on (default: the "
                         "profile's, else 32)")
-    p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0), default=None,
+    p.add_argument("--robust-seed", metavar="S", type=_count("--robust-seed", 0, 2 ** 32 - 1), default=None,
                    help="with --robust: seed of the draws (default: the profile's, else 0)")
-    p.add_argument("--workers", metavar="N", type=_count("--workers", 1), default=os.cpu_count() or 1,
+    p.add_argument("--workers", metavar="N", type=_count("--workers", 1, MAX_WORKERS), default=os.cpu_count() or 1,
                    help="a robust design's (--robust, or a profile's [tune] robust): processes its models are "
                         f"evaluated in (default: one per core, {os.cpu_count() or 1} here); the design is the same "
                         "with any number")
@@ -160,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _count(name: str, lo: int):
+def _count(name: str, lo: int, hi: int):
     def parse(text: str) -> int:
         try:
             n = int(text)
@@ -168,10 +173,13 @@ def _count(name: str, lo: int):
             raise argparse.ArgumentTypeError(f"{name} {text!r} is not an integer; give an integer >= {lo}") from None
         if n < lo:
             raise argparse.ArgumentTypeError(f"{name} {n} is out of range; give an integer >= {lo}")
+        if n > hi:
+            raise argparse.ArgumentTypeError(f"{name} {n} is above {hi}; give an integer from {lo} to {hi}")
         return n
     return parse
 
 
+@command(PROG)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (module docstring)."""
     try:
@@ -202,6 +210,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             targets = profile.targets(**overrides)
         except ValueError as exc:
             raise _BadInput(str(exc)) from None
+        try:  # the 7.1 check and the LQR run the profile at the design's sample time: refused now, not after it
+            profile.settings.replace(sample_time_s=targets.sample_time_s,
+                                     max_step_s=min(profile.settings.max_step_s, targets.sample_time_s))
+        except SettingError as exc:
+            what = "--sample-time" if args.sample_time is not None else "the design's sample time"
+            raise _BadInput(f"{what} {targets.sample_time_s:g} s does not fit profile {profile.name}: {exc}") from None
         try:
             motor: Motor | None = None
             robot = args.params or profile_robot(profile)
@@ -234,6 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _BadInput(f"--out {out}: cannot create {parent} ({exc.strerror})") from None
+        try:
+            check_output_folder(out)
+        except TwddrError as exc:
+            raise _BadInput(f"--out {exc}") from None
 
         if args.method == "lqr":
             pid_only = [name for name, value in (("--pm", args.pm), ("--gm", args.gm), ("--ms", args.ms),
