@@ -475,7 +475,7 @@ def test_float_stays_float_and_the_unsupported_builds_refuse(tmp_path):
 
     text = config_header("evil */ #include <x>", load_profile("recommended").settings, DEFAULT)
     first = text.split("\n", 1)[0]
-    assert first.count("*/") == 0 and "evil?????include??x?" in first
+    assert first.count("*/") == 0 and "'evil_____include__x_'" in first  # core.schema.safe_name's form
 
 
 ARM = shutil.which("arm-none-eabi-gcc")
