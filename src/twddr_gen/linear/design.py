@@ -89,7 +89,7 @@ from ..config.targets import Targets
 from ..controllers.cascade import LoopGains
 from ..controllers.pid import PIDGains
 from ..params import DEFAULT, Motor, Params
-from .analysis import LoopAnalysis, analyse_loop, loop_transfer_function
+from .analysis import LoopAnalysis, analyse_loop
 from .checks import TargetCheck, check_targets
 from .loops import (
     PITCH_SIGN,
@@ -100,11 +100,13 @@ from .loops import (
     velocity_loop,
     yaw_rate_loop,
 )
-from .margins import Margins, frequency_grid, loop_margins
+from .margins import Margins, frequency_grid, loop_margins, loop_response
+from .pid import pid_coefficients
 from .response import ModalResponse, step_metrics
 from .sampled import SampledSetup, sampled_closed_loop, sampled_setup, spectral_radius
 from .search import CountedObjective, grid_then_simplex, log_start, natural_scale, nelder_mead, prune_kd
-from .transfer import closed_loop_poles, poles, transfer_function
+from .transfer import (Coefficients, closed_loop_poles, loop_coefficients, plant_coefficients, poles,
+                       siso_coefficients, transfer_function)
 
 __all__ = [
     "Targets",
@@ -183,6 +185,7 @@ class _Evaluator:
         # pitch: alpha/u, and the balance plant the pitch and velocity PIDs run on
         self.pitch = pitch_loop(params, motor)
         self.pitch_plant_tf = transfer_function(self.pitch.signed_plant)
+        self.pitch_plant = siso_coefficients(self.pitch_plant_tf)
         self.balance = balance_plant(params, motor)
         names = list(self.balance.output_labels)
         self.c_alpha = self.balance.C[names.index("alpha")][None, :]
@@ -199,6 +202,7 @@ class _Evaluator:
         # yaw
         self.yaw = yaw_rate_loop(params, motor)
         self.yaw_plant_tf = transfer_function(self.yaw.signed_plant)
+        self.yaw_plant = siso_coefficients(self.yaw_plant_tf)
         self.yaw_sampled = sampled_setup(self.yaw, ts)
         # horizons and time grids
         cap = targets.crossover_limit_for("yaw_rate")
@@ -216,7 +220,7 @@ class _Evaluator:
         return _gains(log_gains, loop, self.targets)
 
     # -- shared frequency-domain checks
-    def _freq(self, part: _Part, L: ct.TransferFunction, cap: float) -> Margins:
+    def _freq(self, part: _Part, L: Coefficients, cap: float) -> Margins:
         tg = self.targets
         w = frequency_grid(L, 40, delay=self.delay, nyquist=self.nyquist)
         m = loop_margins(L, w, refine=False, delay=self.delay)
@@ -236,7 +240,7 @@ class _Evaluator:
         # derivative's bump) falls between the points of this coarse grid, so ask for 0.95
         above = w[w > cap]
         if above.size:
-            peak = float(np.max(np.abs(np.asarray(L(1j * above)).ravel())))
+            peak = float(np.max(np.abs(loop_response(L, 1j * above))))
             v["crossover limit"] = max(v["crossover limit"], math.log(peak / 0.95) if peak > 0.95 else 0.0)
         part.metrics.update(pm=m.pm, gm_up_db=m.gm_up_db, ms=m.ms, crossover=wc,
                             lowest_crossover=m.lowest_crossover,
@@ -278,7 +282,7 @@ class _Evaluator:
     # -- the three loops
     def pitch_part(self, ga: PIDGains, cap: float) -> _Part:
         part = _Part()
-        L = loop_transfer_function(ga, self.pitch_plant_tf)
+        L = loop_coefficients(pid_coefficients(ga), self.pitch_plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part
@@ -323,8 +327,8 @@ class _Evaluator:
         Aa, Ba, _, _ = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
         cv = np.zeros((1, Aa.shape[0]))
         cv[0, : self.c_v.size] = self.c_v
-        plant = transfer_function(ct.ss(Aa, Ba * VELOCITY_SIGN, cv, np.zeros((1, 1))))
-        L = loop_transfer_function(gv, plant)
+        plant = plant_coefficients(Aa, Ba * VELOCITY_SIGN, cv, np.zeros((1, 1)), "the velocity plant")
+        L = loop_coefficients(pid_coefficients(gv), plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part
@@ -345,7 +349,7 @@ class _Evaluator:
 
     def yaw_part(self, gy: PIDGains) -> _Part:
         part = _Part()
-        L = loop_transfer_function(gy, self.yaw_plant_tf)
+        L = loop_coefficients(pid_coefficients(gy), self.yaw_plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part

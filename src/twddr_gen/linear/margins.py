@@ -22,7 +22,12 @@ means nothing); and it returns every crossing but not which of them bound the st
 gain range. On a rational :math:`L` the two agree to 1e-9, which
 ``tests/test_tune_analysis.py`` checks, and the design targets are checked in the tests
 against ``control.stability_margins`` on a Pade-delayed loop. The frequency response
-itself is python-control's (``L(1j w)``).
+itself is python-control's (``L(1j w)``), or, for a loop given as its coefficients
+``(num, den)`` (:data:`twddr_gen.linear.transfer.Coefficients`, what the design search
+passes: no object per candidate), the same arithmetic on the arrays
+(:func:`twddr_gen.linear.transfer.frequency_response`); ``tests/test_loops.py`` checks that
+both give the same margins, and that they equal ``control.stability_margins`` on every
+design model.
 """
 
 from __future__ import annotations
@@ -34,15 +39,16 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
-from .transfer import dc_limit, poles, relative_degree, siso_coefficients, zeros
+from .transfer import Coefficients, coefficients, dc_limit, frequency_response, poles, relative_degree, zeros
 
 __all__ = ["Margins", "frequency_grid", "loop_margins", "loop_response"]
 
 
-def loop_response(L: ct.TransferFunction, s: np.ndarray | complex, delay: float = 0.0) -> np.ndarray:
-    """:math:`L(s)\\,e^{-s\\tau}` (python-control's evaluation of ``L``)."""
+def loop_response(L: ct.TransferFunction | Coefficients, s: np.ndarray | complex, delay: float = 0.0
+                  ) -> np.ndarray:
+    """:math:`L(s)\\,e^{-s\\tau}` (python-control's evaluation of ``L``, or the same on its coefficients)."""
     s = np.asarray(s, dtype=complex)
-    out = np.asarray(L(s), dtype=complex)
+    out = frequency_response(L, s)
     return out * np.exp(-s * delay) if delay else out
 
 
@@ -91,7 +97,7 @@ class Margins:
         return min(self.gain_crossovers) if self.gain_crossovers else math.nan
 
 
-def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: float = 0.0,
+def frequency_grid(L: ct.TransferFunction | Coefficients, points_per_decade: int = 60, delay: float = 0.0,
                    nyquist: float | None = None) -> np.ndarray:
     """Log grid [rad/s] covering every root of ``L`` and every crossover.
 
@@ -107,7 +113,7 @@ def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: f
     hi = float(mags.max()) * 100.0 if mags.size else 1e2
     lo, hi = max(lo, 1e-5), min(max(hi, 10 * lo), 1e9)
     rel = relative_degree(L)
-    while hi < 1e9 and rel > 0 and abs(complex(L(1j * hi))) > 1e-2:
+    while hi < 1e9 and rel > 0 and abs(complex(frequency_response(L, 1j * hi))) > 1e-2:
         hi *= 10.0
     if delay > 0:  # a half-sample delay models a sampled loop only below the Nyquist frequency
         hi = min(hi, math.pi / (2.0 * delay) if nyquist is None else nyquist)
@@ -116,15 +122,16 @@ def frequency_grid(L: ct.TransferFunction, points_per_decade: int = 60, delay: f
     return np.logspace(math.log10(lo), math.log10(hi), n)
 
 
-def loop_margins(L: ct.TransferFunction, w: np.ndarray | None = None, refine: bool = True,
+def loop_margins(L: ct.TransferFunction | Coefficients, w: np.ndarray | None = None, refine: bool = True,
                  delay: float = 0.0) -> Margins:
     """Gain crossovers and phase margins, negative-real-axis crossings, Ms of ``L``.
 
     Parameters
     ----------
-    L : control.TransferFunction
+    L : control.TransferFunction or (num, den)
         The loop transfer function :math:`L = C G`, origin pairs cancelled
-        (:func:`twddr_gen.linear.transfer.cancel_origin`).
+        (:func:`twddr_gen.linear.transfer.cancel_origin`), or its coefficients
+        (:func:`twddr_gen.linear.transfer.loop_coefficients`).
     w : ndarray, optional
         Frequency grid [rad/s]; :func:`frequency_grid` by default.
     refine : bool
@@ -180,7 +187,7 @@ def loop_margins(L: ct.TransferFunction, w: np.ndarray | None = None, refine: bo
     kk = list(-1.0 / np.real(v180[neg]))
     dc = dc_limit(L)
     rel = relative_degree(L)
-    num, den = siso_coefficients(L)
+    num, den = coefficients(L)
     if math.isfinite(dc) and dc < 0:
         w180.insert(0, 0.0)
         kk.insert(0, -1.0 / dc)

@@ -62,6 +62,7 @@ __all__ = [
     "PIDMatrices",
     "pid_matrices",
     "pid_state_space",
+    "pid_coefficients",
     "pid_transfer_function",
     "pid_setpoint_transfer_function",
     "pid_2dof_transfer_functions",
@@ -186,6 +187,12 @@ def pid_transfer_function(gains: PIDGains) -> control.TransferFunction:
     control.TransferFunction
         SISO, input ``e`` (error ``r - y``), output ``u``.
     """
+    num, den = pid_coefficients(gains)
+    return control.tf(num, den, inputs="e", outputs="u", name="pid")
+
+
+def pid_coefficients(gains: PIDGains) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator of :func:`pid_transfer_function` (highest power first), no object built."""
     kp, ki, kd, tf_ = gains.kp, gains.ki, gains.kd, gains.derivative_filter_s
     if kd == 0.0:  # no derivative: the filter factor (T_f s + 1) cancels, leave it out
         num, den = ([kp, ki], [1.0, 0.0]) if ki != 0.0 else ([kp], [1.0])
@@ -195,7 +202,7 @@ def pid_transfer_function(gains: PIDGains) -> control.TransferFunction:
     else:
         num = [kp * tf_ + kd, kp]
         den = [tf_, 1.0]
-    return control.tf(_trim(num), _trim(den), inputs="e", outputs="u", name="pid")
+    return np.array(_trim(num), float), np.array(_trim(den), float)
 
 
 def pid_setpoint_transfer_function(gains: PIDGains, derivative_on: str = "measurement"

@@ -16,6 +16,16 @@ zeros (``control.zeros``) and gain with every root closer to the origin than
 trailing zero) then keep exact factors :math:`s^k`, which :func:`cancel_origin`
 divides out. Everything else is python-control: ``*``, ``feedback``, ``minreal``,
 ``poles``, ``zeros``, evaluation.
+
+Loops as arrays. The design search evaluates thousands of candidate loops; building a
+python-control object for each costs more than the numbers it holds. The functions below
+that take a SISO system also take its coefficients ``(num, den)`` (:data:`Coefficients`,
+highest power first): :func:`plant_coefficients` is :func:`transfer_function` without the
+object, :func:`loop_coefficients` the product :math:`C G` with origin pairs cancelled as
+``control.TransferFunction.__mul__`` and :func:`cancel_origin` compute it, and
+:func:`frequency_response` the evaluation ``L(s)`` as python-control's ``horner`` computes
+it (``polyval(num, s) / polyval(den, s)``). The same operations in the same order give the
+same numbers, bit for bit; ``tests/test_loops.py`` checks them against the objects.
 """
 
 from __future__ import annotations
@@ -24,9 +34,16 @@ import math
 
 import control as ct
 import numpy as np
+import scipy.linalg
 
 __all__ = [
     "ORIGIN_RTOL",
+    "Coefficients",
+    "coefficients",
+    "invariant_zeros",
+    "plant_coefficients",
+    "loop_coefficients",
+    "frequency_response",
     "transfer_function",
     "cancel_origin",
     "origin_order",
@@ -43,9 +60,53 @@ __all__ = [
 ORIGIN_RTOL: float = 1e-9
 
 
+#: A SISO transfer function as arrays: numerator and denominator, highest power first.
+Coefficients = tuple[np.ndarray, np.ndarray]
+
+
 def siso_coefficients(sys: ct.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
     """Numerator and denominator coefficients (highest power first) of a SISO system."""
     return np.asarray(sys.num[0][0], float), np.asarray(sys.den[0][0], float)
+
+
+def coefficients(sys: ct.TransferFunction | Coefficients) -> Coefficients:
+    """``(num, den)`` of a SISO transfer function, or the pair itself when given one."""
+    if isinstance(sys, tuple):
+        return sys
+    return siso_coefficients(sys)
+
+
+def frequency_response(sys: ct.TransferFunction | Coefficients, s: np.ndarray | complex) -> np.ndarray:
+    """``sys(s)``: python-control's evaluation of a SISO transfer function, or the same
+    arithmetic (``polyval(num, s) / polyval(den, s)``, ``TransferFunction.horner``) on its
+    coefficients. The shape of ``s``."""
+    if not isinstance(sys, tuple):
+        return np.asarray(sys(s), dtype=complex)
+    num, den = sys
+    x = np.atleast_1d(np.asarray(s)).astype(complex, copy=False)
+    with np.errstate(all="ignore"):
+        out = np.polyval(num, x) / np.polyval(den, x)
+    return out.reshape(np.shape(s))
+
+
+def _trim_leading(c: np.ndarray) -> np.ndarray:
+    """Leading zero coefficients dropped (all zeros: ``[0.0]``), as python-control stores them."""
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else np.zeros(1)
+
+
+def loop_coefficients(controller: Coefficients, plant: Coefficients) -> Coefficients:
+    """:math:`C G` with the common exact factor :math:`s^k` divided out: the coefficients of
+    ``cancel_origin(C * G)`` for python-control objects ``C`` and ``G``, computed as
+    ``TransferFunction.__mul__`` computes them (``polymul`` of the numerators and of the
+    denominators, the numerator added to zero, leading zeros dropped)."""
+    num = _trim_leading(np.polyadd(np.zeros(len(np.polymul(controller[1], plant[1]))),
+                                   np.polymul(controller[0], plant[0])).astype(float))
+    den = _trim_leading(np.asarray(np.polymul(controller[1], plant[1]), float))
+    k = min(_trailing_zeros(num), _trailing_zeros(den))
+    if k:
+        num, den = num[:-k], den[:-k]
+    return num, den
 
 
 def _snap(roots: np.ndarray, tol: float) -> np.ndarray:
@@ -54,30 +115,25 @@ def _snap(roots: np.ndarray, tol: float) -> np.ndarray:
     return np.where(small, r.real + 0j, r)
 
 
-def transfer_function(sys: ct.StateSpace, name: str | None = None) -> ct.TransferFunction:
-    """Transfer function of a SISO state-space system with exact roots at the origin.
+def invariant_zeros(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Finite invariant zeros of a square system: ``control.zeros`` of ``control.ss(A, B, C, D)``
+    without the object (its SciPy path: the QZ eigenvalues of ``[A B; C D]`` against
+    ``[I 0; 0 0]``, infinite ones left out)."""
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+    if not A.size:
+        return np.array([])
+    pencil = np.concatenate((np.concatenate((A, B), axis=1), np.concatenate((C, D), axis=1)), axis=0)
+    M = np.pad(np.eye(A.shape[0]), ((0, C.shape[0]), (0, B.shape[1])), "constant")
+    return np.array([x for x in scipy.linalg.eigvals(pencil, M, overwrite_a=True) if not np.isinf(x)],
+                    dtype=complex)
 
-    Poles are ``eig(A)``, zeros the invariant zeros (``control.zeros``), both snapped to 0
-    within :data:`ORIGIN_RTOL` and origin pairs cancelled; the gain is fitted to the
-    frequency response and the result checked against it at five frequencies (relative
-    error < 1e-6, else ``RuntimeError``).
 
-    Parameters
-    ----------
-    sys : control.StateSpace
-        SISO.
-    name : str, optional
-        Name of the result (default ``sys.name``).
-
-    Returns
-    -------
-    control.TransferFunction
-        With ``sys``'s input and output labels.
-    """
-    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
-    labels = dict(inputs=list(sys.input_labels), outputs=list(sys.output_labels), name=name or sys.name)
+def plant_coefficients(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, name: str = "the plant"
+                       ) -> Coefficients:
+    """:func:`transfer_function`'s coefficients of the SISO system ``(A, B, C, D)``, no object built."""
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
     poles = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
-    zeros = np.asarray(ct.zeros(sys), dtype=complex) if A.size else np.zeros(0, complex)
+    zeros = invariant_zeros(A, B, C, D) if A.size else np.zeros(0, complex)
     zeros = zeros[np.isfinite(zeros)]
     allr = np.concatenate([zeros, poles])
     tol = ORIGIN_RTOL * (max(1.0, float(np.max(np.abs(allr)))) if allr.size else 1.0)
@@ -103,13 +159,38 @@ def transfer_function(sys: ct.StateSpace, name: str | None = None) -> ct.Transfe
 
     g0 = response(probes[0])
     if g0 == 0:
-        return ct.tf([0.0], [1.0], **labels)
+        return np.zeros(1), np.ones(1)
     gain = float((g0 / rational(probes[0])).real)
     num = gain * num
     for w in probes[1:]:
         ref = response(w)
         if abs(rational(w) - ref) > 1e-6 * max(abs(ref), 1e-300):
-            raise RuntimeError(f"transfer function of {sys.name} disagrees with its state space at {w:.3g} rad/s")
+            raise RuntimeError(f"transfer function of {name} disagrees with its state space at {w:.3g} rad/s")
+    return _trim_leading(np.asarray(num, float)), _trim_leading(np.asarray(den, float))
+
+
+def transfer_function(sys: ct.StateSpace, name: str | None = None) -> ct.TransferFunction:
+    """Transfer function of a SISO state-space system with exact roots at the origin.
+
+    Poles are ``eig(A)``, zeros the invariant zeros (``control.zeros``), both snapped to 0
+    within :data:`ORIGIN_RTOL` and origin pairs cancelled; the gain is fitted to the
+    frequency response and the result checked against it at five frequencies (relative
+    error < 1e-6, else ``RuntimeError``). :func:`plant_coefficients` computes the coefficients.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        SISO.
+    name : str, optional
+        Name of the result (default ``sys.name``).
+
+    Returns
+    -------
+    control.TransferFunction
+        With ``sys``'s input and output labels.
+    """
+    labels = dict(inputs=list(sys.input_labels), outputs=list(sys.output_labels), name=name or sys.name)
+    num, den = plant_coefficients(sys.A, sys.B, sys.C, sys.D, sys.name)
     return ct.tf(num, den, **labels)
 
 
@@ -133,9 +214,9 @@ def cancel_origin(sys: ct.TransferFunction, name: str | None = None, inputs: str
                  name=name or sys.name)
 
 
-def origin_order(sys: ct.TransferFunction) -> int:
+def origin_order(sys: ct.TransferFunction | Coefficients) -> int:
     """Poles minus zeros at exactly :math:`s = 0` (integrators > 0, differentiators < 0)."""
-    num, den = siso_coefficients(sys)
+    num, den = coefficients(sys)
     return _trailing_zeros(den) - _trailing_zeros(num)
 
 
@@ -144,15 +225,15 @@ def _degree(c: np.ndarray) -> int:
     return len(c) - 1 - int(nz[0]) if nz.size else 0
 
 
-def relative_degree(sys: ct.TransferFunction) -> int:
+def relative_degree(sys: ct.TransferFunction | Coefficients) -> int:
     """Number of poles minus number of zeros."""
-    num, den = siso_coefficients(sys)
+    num, den = coefficients(sys)
     return _degree(den) - _degree(num)
 
 
-def dc_limit(sys: ct.TransferFunction) -> float:
+def dc_limit(sys: ct.TransferFunction | Coefficients) -> float:
     """Limit at :math:`s \\to 0`: finite, :math:`\\pm\\infty` with integrators, 0 with zeros at 0."""
-    num, den = siso_coefficients(sys)
+    num, den = coefficients(sys)
     kn, kd = _trailing_zeros(num), _trailing_zeros(den)
     lead = float(num[len(num) - 1 - kn] / den[len(den) - 1 - kd])
     if kd > kn:
@@ -162,19 +243,19 @@ def dc_limit(sys: ct.TransferFunction) -> float:
     return lead
 
 
-def poles(sys: ct.TransferFunction) -> np.ndarray:
+def poles(sys: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Poles of a SISO transfer function (``sys.poles()`` without its common-denominator pass)."""
-    return np.roots(siso_coefficients(sys)[1])
+    return np.roots(coefficients(sys)[1])
 
 
-def zeros(sys: ct.TransferFunction) -> np.ndarray:
+def zeros(sys: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Zeros of a SISO transfer function (as ``sys.zeros()``)."""
-    return np.roots(siso_coefficients(sys)[0])
+    return np.roots(coefficients(sys)[0])
 
 
-def closed_loop_poles(L: ct.TransferFunction) -> np.ndarray:
+def closed_loop_poles(L: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Poles of ``control.feedback(L, 1)``: the roots of :math:`D_L + N_L` [1/s]."""
-    num, den = siso_coefficients(L)
+    num, den = coefficients(L)
     n = max(len(num), len(den))
     return np.roots(np.pad(den, (n - len(den), 0)) + np.pad(num, (n - len(num), 0)))
 
