@@ -26,7 +26,7 @@ from twddr_gen.linear.analysis import loop_transfer_function
 from twddr_gen.linear.margins import frequency_grid, loop_margins, loop_response
 from twddr_gen.linear.pid import pid_coefficients, pid_transfer_function
 from twddr_gen.linear.transfer import (closed_loop_poles, invariant_zeros, loop_coefficients, plant_coefficients,
-                                       siso_coefficients, transfer_function)
+                                       roots, siso_coefficients, transfer_function)
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.tune import robust_models
 
@@ -109,3 +109,14 @@ def test_arrays_are_the_objects_and_margins_are_control_margins(index):
             assert down.size == 0, (label, name)
         else:
             assert m.gm_down == pytest.approx(float(np.max(down)), rel=1e-9), (label, name)
+
+
+def test_roots_are_numpy_roots():
+    # exact: the same companion matrix and eigenvalue call (real and complex roots, roots at the
+    # origin from trailing zeros, leading zeros, a constant, all zeros)
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=n) for n in range(1, 9)] + [np.array([0.0, 0.0, 2.0, 3.0, 0.0, 0.0]),
+                                                         np.array([5.0]), np.zeros(3), np.array([1.0, 0.0, 4.0])]
+    for p in cases:
+        ours, theirs = roots(p), np.roots(p)
+        assert ours.dtype == theirs.dtype and np.array_equal(ours, theirs), p

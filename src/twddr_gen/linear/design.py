@@ -179,6 +179,7 @@ class _Evaluator:
         self.spec = (params, targets, motor)
         self.key = next(_EVALUATOR_KEYS)
         self._pitch_memo: tuple[tuple[PIDGains, float], _Part] | None = None
+        self._closed_pitch_memo: tuple[PIDGains, list] | None = None
         self.delay = targets.loop_delay_s
         self.nyquist = math.pi / targets.sample_time_s
         ts = targets.sample_time_s
@@ -287,7 +288,7 @@ class _Evaluator:
         if part.unstable:
             return part
         self._freq(part, L, cap)
-        A, B, C, D = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
+        A, B, C, D = self._pitch_closed_loop(ga)[:4]
         t = self.t_pitch
         response = self._time_costs(part, A, B, C, D, t, self.force_column, impulse=True)
         if response is None:
@@ -302,6 +303,28 @@ class _Evaluator:
         self._sampled(part, self.pitch_sampled, self.pitch_sampled.measurements, [(ga, PITCH_SIGN)],
                       md.hidden_origin())
         return part
+
+    def _pitch_closed_loop(self, ga: PIDGains) -> list:
+        """The balance plant under the pitch PID ``ga``: ``[A, B, C, D]`` of
+        :func:`~twddr_gen.linear.loops.closed_loop_matrices`, then (once :meth:`_velocity_plant`
+        asked) the velocity row over its states and the velocity plant's coefficients; remembered
+        for the last ``ga`` (the velocity stages hold the pitch gains while they search)."""
+        memo = self._closed_pitch_memo
+        if memo is None or memo[0] != ga:
+            memo = self._closed_pitch_memo = (ga, list(closed_loop_matrices(self.balance.A, self.balance.B,
+                                                                            self.c_alpha, ga, PITCH_SIGN)))
+        return memo[1]
+
+    def _velocity_plant(self, ga: PIDGains) -> tuple[np.ndarray, np.ndarray, np.ndarray, Coefficients]:
+        """``A, B`` of the pitch loop closed by ``ga``, the velocity row ``cv`` over its states and
+        the coefficients of the velocity plant ``v/alpha_ref``."""
+        closed = self._pitch_closed_loop(ga)
+        if len(closed) == 4:
+            A, B = closed[0], closed[1]
+            cv = np.zeros((1, A.shape[0]))
+            cv[0, : self.c_v.size] = self.c_v
+            closed += [cv, plant_coefficients(A, B * VELOCITY_SIGN, cv, np.zeros((1, 1)), "the velocity plant")]
+        return closed[0], closed[1], closed[4], closed[5]
 
     def pitch_part_memo(self, ga: PIDGains, cap: float) -> _Part:
         """:meth:`pitch_part`, remembered for the last candidate (a cascade cost asks for the
@@ -324,10 +347,7 @@ class _Evaluator:
     def velocity_part(self, ga: PIDGains, gv: PIDGains, pitch_lowest_crossover: float) -> _Part:
         part = _Part()
         # v/alpha_ref with the pitch loop closed (states: balance plant, pitch PID)
-        Aa, Ba, _, _ = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
-        cv = np.zeros((1, Aa.shape[0]))
-        cv[0, : self.c_v.size] = self.c_v
-        plant = plant_coefficients(Aa, Ba * VELOCITY_SIGN, cv, np.zeros((1, 1)), "the velocity plant")
+        Aa, Ba, cv, plant = self._velocity_plant(ga)
         L = loop_coefficients(pid_coefficients(gv), plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:

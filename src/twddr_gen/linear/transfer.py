@@ -49,6 +49,7 @@ __all__ = [
     "origin_order",
     "relative_degree",
     "dc_limit",
+    "roots",
     "poles",
     "zeros",
     "closed_loop_poles",
@@ -85,8 +86,17 @@ def frequency_response(sys: ct.TransferFunction | Coefficients, s: np.ndarray | 
     num, den = sys
     x = np.atleast_1d(np.asarray(s)).astype(complex, copy=False)
     with np.errstate(all="ignore"):
-        out = np.polyval(num, x) / np.polyval(den, x)
+        out = _polyval(num, x) / _polyval(den, x)
     return out.reshape(np.shape(s))
+
+
+def _polyval(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``numpy.polyval(p, x)`` (Horner's steps ``y = y x + c`` from ``y = 0``), in place."""
+    y = np.zeros_like(x)
+    for c in p:
+        y *= x
+        y += c
+    return y
 
 
 def _trim_leading(c: np.ndarray) -> np.ndarray:
@@ -100,9 +110,10 @@ def loop_coefficients(controller: Coefficients, plant: Coefficients) -> Coeffici
     ``cancel_origin(C * G)`` for python-control objects ``C`` and ``G``, computed as
     ``TransferFunction.__mul__`` computes them (``polymul`` of the numerators and of the
     denominators, the numerator added to zero, leading zeros dropped)."""
-    num = _trim_leading(np.polyadd(np.zeros(len(np.polymul(controller[1], plant[1]))),
-                                   np.polymul(controller[0], plant[0])).astype(float))
-    den = _trim_leading(np.asarray(np.polymul(controller[1], plant[1]), float))
+    # np.polymul is np.convolve of the operands with their leading zeros dropped; adding 0.0 is
+    # TransferFunction's sum with its zero start (it turns -0.0 into 0.0)
+    num = _trim_leading(np.convolve(_trim_leading(controller[0]), _trim_leading(plant[0])) + 0.0)
+    den = _trim_leading(np.convolve(_trim_leading(controller[1]), _trim_leading(plant[1])))
     k = min(_trailing_zeros(num), _trailing_zeros(den))
     if k:
         num, den = num[:-k], den[:-k]
@@ -243,21 +254,40 @@ def dc_limit(sys: ct.TransferFunction | Coefficients) -> float:
     return lead
 
 
+def roots(p: np.ndarray) -> np.ndarray:
+    """``numpy.roots(p)`` of a real coefficient array, the same steps with less checking (the
+    companion matrix's eigenvalues, then the roots at the origin of the trailing zeros)."""
+    p = np.asarray(p, float)
+    nz = np.flatnonzero(p)
+    if not nz.size:
+        return np.array([])
+    trailing = len(p) - int(nz[-1]) - 1
+    p = p[int(nz[0]):int(nz[-1]) + 1]
+    n = len(p)
+    if n > 1:
+        A = np.diag(np.ones(n - 2), -1)
+        A[0, :] = -p[1:] / p[0]
+        r = np.linalg.eigvals(A)
+    else:
+        r = np.array([])
+    return np.concatenate((r, np.zeros(trailing, r.dtype)))
+
+
 def poles(sys: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Poles of a SISO transfer function (``sys.poles()`` without its common-denominator pass)."""
-    return np.roots(coefficients(sys)[1])
+    return roots(coefficients(sys)[1])
 
 
 def zeros(sys: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Zeros of a SISO transfer function (as ``sys.zeros()``)."""
-    return np.roots(coefficients(sys)[0])
+    return roots(coefficients(sys)[0])
 
 
 def closed_loop_poles(L: ct.TransferFunction | Coefficients) -> np.ndarray:
     """Poles of ``control.feedback(L, 1)``: the roots of :math:`D_L + N_L` [1/s]."""
     num, den = coefficients(L)
     n = max(len(num), len(den))
-    return np.roots(np.pad(den, (n - len(den), 0)) + np.pad(num, (n - len(num), 0)))
+    return roots(np.pad(den, (n - len(den), 0)) + np.pad(num, (n - len(num), 0)))
 
 
 def closed_loop(Lr: ct.TransferFunction, L: ct.TransferFunction, inputs: str = "r", outputs: str = "y",
