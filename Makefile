@@ -15,6 +15,7 @@
 #   make bench            benchmarks: simulation speed
 #   make bench-derive     benchmark: `make derive` from scratch
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
+#   make bench-tune       benchmark: the gain design (Table 1, a short robust design): wall times, where the time goes
 #   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
 #   make docs             docs/CONFIGURATION.md from the setting declarations, then the manual (Sphinx, MyST):
 #                         docs/*.md and the API reference -> docs/_build/html/; any warning fails it
@@ -29,7 +30,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust demo figures clean
+.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust bench-tune demo figures clean
 
 venv: $(STAMP)
 
@@ -100,6 +101,9 @@ bench-derive: $(STAMP)
 
 bench-robust: $(STAMP)
 	$(PY) -m tools.bench_robust
+
+bench-tune: $(STAMP)
+	$(PY) -m tools.bench_tune --save
 
 # A short study of each profile (20 runs per scenario, default uncertainty; for the recommended
 # profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and

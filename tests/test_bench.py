@@ -8,6 +8,8 @@ is found by ``make test`` and not at the next measurement.
 
 from __future__ import annotations
 
+import cProfile
+import pstats
 import re
 import runpy
 import sys
@@ -16,6 +18,7 @@ import pytest
 
 from tools import bench
 from tools import bench_robust as robust_bench
+from tools import bench_tune
 
 NUMBER = r"([0-9]+(?:\.[0-9]+)?)"
 
@@ -64,3 +67,27 @@ def test_python_m_entry_points(module, argv, code, monkeypatch, capsys):
         assert captured.out.startswith("#") and "|" in captured.out
     else:
         assert len(captured.err.strip().splitlines()) == 1 and "--runs" in captured.err
+
+
+def test_bench_tune_counts_a_part_once_and_counts_calls():
+    """tools.bench_tune's shares: a part's time is its functions' time over the calls from outside
+    the part (a part that calls itself, or one of its functions another, is not counted twice);
+    its counts are the calls. A profile of three small functions, the numbers exact."""
+    def inner() -> int:
+        return sum(range(2000))
+
+    def outer() -> int:
+        return inner() + inner()
+
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(3):
+        outer()
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    here = __file__.replace("\\", "/").rsplit("/", 1)[-1]
+    both = ((here, "outer"), (here, "inner"))
+    outer_cum = sum(v[3] for k, v in stats.items() if k[2] == "outer")
+    assert bench_tune._part_seconds(stats, both) == pytest.approx(outer_cum, rel=1e-12)
+    assert bench_tune._calls(stats, ((here, "inner"),)) == 6
+    assert bench_tune._calls(stats, both) == 9
