@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from twddr_gen.linear.design import _Evaluator
 from twddr_gen.tune.__main__ import main as tune_main
 from .hoststat import StealMeter
 
@@ -42,11 +43,16 @@ TABLE1_ARGS: tuple[str, ...] = ()
 SHORT_ROBUST_ARGS: tuple[str, ...] = ("--profile", "recommended", "--robust-samples", "0", "--pool-samples", "8",
                                       "--check-samples", "8", "--workers", "1")
 
+#: One model's parts of a candidate (``_Evaluator``'s methods, not the robust design's methods of
+#: the same names that combine them), by their code's first line.
+_EVALUATOR_PARTS: tuple[tuple[str, str, int], ...] = tuple(
+    ("linear/design.py", f.__name__, f.__code__.co_firstlineno)
+    for f in (_Evaluator.pitch_part, _Evaluator.velocity_part, _Evaluator.yaw_part))
+
 #: Parts of a tune run: (label, functions as (file suffix, name)); a function's time is counted
 #: only where its caller is outside the part, so a part never counts itself twice.
-PARTS: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
-    ("candidate evaluations (the search)", (("linear/design.py", "pitch_part"), ("linear/design.py", "velocity_part"),
-                                             ("linear/design.py", "yaw_part"))),
+PARTS: tuple[tuple[str, tuple[tuple[Any, ...], ...]], ...] = (
+    ("candidate evaluations (the search: each model's parts)", _EVALUATOR_PARTS),
     ("  loops built (PID x plant, the velocity plant's transfer function)",
      (("linear/analysis.py", "loop_transfer_function"), ("linear/transfer.py", "transfer_function"),
       ("linear/transfer.py", "loop_coefficients"), ("linear/transfer.py", "plant_coefficients"))),
@@ -57,6 +63,7 @@ PARTS: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ("  sampled closed loop", (("linear/design.py", "_sampled"),)),
     ("full analyses (analyse_loop: baseline, designed, design models, check draws)",
      (("linear/analysis.py", "analyse_loop"),)),
+    ("  of which the check of the design models and the check draws", (("linear/design.py", "check_models"),)),
     ("7.1 closed-loop check and input-loop section", (("tune/report.py", "closed_loop_71_section"),
                                                      ("tune/input_loop_report.py", "input_loop_section"))),
     ("report (figures, report.md)", (("tune/__init__.py", "write_outputs"),)),
@@ -65,7 +72,7 @@ PARTS: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
 )
 
 #: Deterministic counts: (label, functions whose calls are summed).
-COUNTS: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
+COUNTS: tuple[tuple[str, tuple[tuple[Any, ...], ...]], ...] = (
     ("candidate evaluations (pitch, velocity, yaw parts)", PARTS[0][1]),
     ("python-control TransferFunction objects built", (("control/xferfcn.py", "__init__"),)),
     ("python-control StateSpace objects built", (("control/statesp.py", "__init__"),)),
@@ -92,11 +99,14 @@ def _walls(cases: Sequence[tuple[str, Sequence[str]]], runs: int) -> dict[str, l
     return walls
 
 
-def _matches(key: tuple[str, int, str], funcs: Sequence[tuple[str, str]]) -> bool:
-    return any(key[0].replace("\\", "/").endswith(f) and key[2] == name for f, name in funcs)
+def _matches(key: tuple[str, int, str], funcs: Sequence[tuple[Any, ...]]) -> bool:
+    """``key`` (pstats: file, line, name) is one of ``funcs`` ((file suffix, name) or (file suffix,
+    name, first line))."""
+    return any(key[0].replace("\\", "/").endswith(f[0]) and key[2] == f[1] and (len(f) < 3 or key[1] == f[2])
+               for f in funcs)
 
 
-def _part_seconds(stats: dict[Any, Any], funcs: Sequence[tuple[str, str]]) -> float:
+def _part_seconds(stats: dict[Any, Any], funcs: Sequence[tuple[Any, ...]]) -> float:
     """Cumulative time of ``funcs`` over the calls from outside them (a call from a frame the
     profiler did not see start has no caller: it counts whole)."""
     total = 0.0
@@ -107,7 +117,7 @@ def _part_seconds(stats: dict[Any, Any], funcs: Sequence[tuple[str, str]]) -> fl
     return total
 
 
-def _calls(stats: dict[Any, Any], funcs: Sequence[tuple[str, str]]) -> int:
+def _calls(stats: dict[Any, Any], funcs: Sequence[tuple[Any, ...]]) -> int:
     return sum(v[1] for key, v in stats.items() if _matches(key, funcs))
 
 
