@@ -25,15 +25,21 @@ from twddr_gen.linear import loops
 from twddr_gen.linear.analysis import loop_transfer_function
 from twddr_gen.linear.margins import frequency_grid, loop_margins, loop_response
 from twddr_gen.linear.pid import pid_coefficients, pid_transfer_function
+from twddr_gen.linear.search import CountedObjective, grid_then_simplex, log_start, natural_scale, prune_kd
 from twddr_gen.linear.transfer import (closed_loop_poles, invariant_zeros, loop_coefficients, plant_coefficients,
                                        roots, siso_coefficients, transfer_function)
 from twddr_gen.params import DEFAULT, load_robot
 from twddr_gen.tune import robust_models
 
 
+#: The pool robots the recommended design's constraint generation adds to its design models (its
+#: report's "Robust design" table lists them).
+ADDED_FROM_POOL = ("draw 7", "draw 17", "draw 29", "draw 16")
+
+
 def _design_models():
-    """The recommended profile's robot, its design models and its pool (every robot the robust
-    design scores), with its shipped gains and targets."""
+    """The recommended profile's robot and every design model of its robust design (both ends of
+    c, its drawn robots, the pool robots it adds), with its shipped gains and targets."""
     profile = load_profile("recommended")
     targets = profile.targets()
     robot = profile_robot(profile)
@@ -41,7 +47,9 @@ def _design_models():
     uncertainty, _ = choose_uncertainty(None, profile.uncertainty, profile.name)
     design, pool, _ = robust_models(uncertainty, params, targets.robust_samples, targets.pool_samples,
                                     targets.check_samples, targets.robust_seed)
-    return [("nominal", params)] + design + pool, profile.settings.gains, targets, motor
+    added = [m for m in pool if m[0] in ADDED_FROM_POOL]
+    assert len(added) == len(ADDED_FROM_POOL)
+    return [("nominal", params)] + design + added, profile.settings.gains, targets, motor
 
 
 MODELS, GAINS, TARGETS, MOTOR = _design_models()
@@ -120,3 +128,26 @@ def test_roots_are_numpy_roots():
     for p in cases:
         ours, theirs = roots(p), np.roots(p)
         assert ours.dtype == theirs.dtype and np.array_equal(ours, theirs), p
+
+
+def test_search_finds_a_known_minimum_and_prunes_a_useless_derivative():
+    # The 3-gain search of the design (linear.search) on a cost whose minimum is known: a quadratic
+    # in log-gains around (ln 2, ln 30, ln 0.01), its grid centred two decades off on every axis.
+    # Nelder-Mead's tolerances (xatol 1e-3 in log-gain) bound the error: 5e-3 in each log-gain.
+    # Every grid point and simplex vertex is counted once (the cache), and a derivative gain that
+    # changes nothing is set to exactly 0 by prune_kd.
+    target = np.log([2.0, 30.0, 0.01])
+    f = CountedObjective(lambda x: float(np.sum((x - target) ** 2)))
+    x = grid_then_simplex(f, target + math.log(100.0), log_start(PIDGains(1.0, 10.0, 0.1)))
+    assert np.max(np.abs(x - target)) < 5e-3
+    assert f.evaluations >= 7 ** 3 and f.evaluations == len(f.cache)
+    assert log_start(PIDGains(1.0, 1.0, 0.0)) == []
+
+    def cost(g: PIDGains) -> tuple[float, bool]:
+        return (g.kp - 2.0) ** 2 + (g.ki - 30.0) ** 2, True  # kd plays no part
+
+    assert prune_kd(cost, PIDGains(2.0, 30.0, 1e-9)).kd == 0.0
+    assert prune_kd(lambda g: ((g.kd - 0.5) ** 2, True), PIDGains(2.0, 30.0, 0.5)).kd == 0.5  # kd = 0 costs 0.25
+    # the natural scale of 1/(s + 4): w_n = 4, K_P = |G(4j)|^-1 = 4 sqrt(2), K_I = K_P w_n, K_D = K_P / w_n
+    kp = 4.0 * math.sqrt(2.0)
+    assert np.allclose(natural_scale(ct.tf([1.0], [1.0, 4.0])), np.log([kp, kp * 4.0, kp / 4.0]), rtol=0, atol=1e-12)
