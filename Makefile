@@ -15,6 +15,7 @@
 #   make bench            benchmarks: simulation speed -> docs/bench/sim.json, docs/benchmarks.md
 #   make bench-derive     benchmark: `make derive` from scratch -> docs/bench/derive.json
 #   make bench-robust     benchmark: 1000 runs of 7.1 through the study's LocalCluster (and once in the Python loop)
+#   make bench-tune       benchmark: the gain design (Table 1, a short robust design): wall times, where the time goes
 #   make bench-commands   benchmark: make test, make test-all, make demo, the gain designs -> docs/bench/cmd_*.json
 #   make check-bench      fail where docs/benchmarks.md or a quoted figure is not what docs/bench/*.json give
 #   make figures          make demo, copy the manual's figures to docs/figures/, rewrite its measured tables
@@ -32,7 +33,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 export MPLBACKEND ?= Agg
 
-.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust bench-commands check-bench demo figures clean
+.PHONY: test-all test-no-avx512 firmware demo-runs demo-tune-recommended docs venv derive check-generated check-install test lint typecheck contract bench bench-derive bench-robust bench-tune bench-commands check-bench demo figures clean
 
 venv: $(STAMP)
 
@@ -115,6 +116,9 @@ bench-commands: $(STAMP)
 
 check-bench: $(STAMP)
 	$(PY) -m tools.benchdata --check
+
+bench-tune: $(STAMP)
+	$(PY) -m tools.bench_tune --save
 
 # A short study of each profile (20 runs per scenario, default uncertainty; for the recommended
 # profile the scenarios that differ: 7.3c, 7.3d and 7.4cw are mirror images of 7.3a, 7.3b and

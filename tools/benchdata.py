@@ -169,7 +169,7 @@ def load(data: Path = DATA) -> dict[str, Record]:
 
 #: The benches in the page's order.
 ORDER = ("cmd_make_test", "cmd_make_test_all", "cmd_make_demo", "cmd_tune_table1", "cmd_tune_recommended", "sim",
-         "robust", "derive")
+         "tune", "robust", "derive")
 
 
 def _num(value: float, unit: str) -> str:
@@ -238,8 +238,8 @@ host of this CPU, whatever else the host does). The load average and the CPU tim
 hypervisor stole (`/proc/stat`) while the bench ran say how quiet the host was.
 
 How each bench measures is in its module's docstring: `tools/bench.py` (the simulation's speed),
-`tools/bench_robust.py` (a study through Dask), `tools/bench_derive.py` (`make derive` from
-scratch), `tools/bench_commands.py` (the commands a user waits for: the tests, the demo, the
+`tools/bench_robust.py` (a study through Dask), `tools/bench_tune.py` (the gain design),
+`tools/bench_derive.py` (`make derive` from scratch), `tools/bench_commands.py` (the commands a user waits for: the tests, the demo, the
 gain design).
 """
 

@@ -91,7 +91,7 @@ from ..core.cli import children_deaf_to_ctrl_c
 from ..controllers.cascade import LoopGains
 from ..controllers.pid import PIDGains
 from ..params import DEFAULT, Motor, Params
-from .analysis import LoopAnalysis, analyse_loop, loop_transfer_function
+from .analysis import LoopAnalysis, analyse_loop
 from .checks import TargetCheck, check_targets
 from .loops import (
     PITCH_SIGN,
@@ -102,11 +102,13 @@ from .loops import (
     velocity_loop,
     yaw_rate_loop,
 )
-from .margins import Margins, frequency_grid, loop_margins
+from .margins import Margins, frequency_grid, loop_margins, loop_response
+from .pid import pid_coefficients
 from .response import ModalResponse, step_metrics
 from .sampled import SampledSetup, sampled_closed_loop, sampled_setup, spectral_radius
 from .search import CountedObjective, grid_then_simplex, log_start, natural_scale, nelder_mead, prune_kd
-from .transfer import closed_loop_poles, poles, transfer_function
+from .transfer import (Coefficients, closed_loop_poles, loop_coefficients, plant_coefficients, poles,
+                       siso_coefficients, transfer_function)
 
 __all__ = [
     "Targets",
@@ -179,12 +181,14 @@ class _Evaluator:
         self.spec = (params, targets, motor)
         self.key = next(_EVALUATOR_KEYS)
         self._pitch_memo: tuple[tuple[PIDGains, float], _Part] | None = None
+        self._closed_pitch_memo: tuple[PIDGains, list] | None = None
         self.delay = targets.loop_delay_s
         self.nyquist = math.pi / targets.sample_time_s
         ts = targets.sample_time_s
         # pitch: alpha/u, and the balance plant the pitch and velocity PIDs run on
         self.pitch = pitch_loop(params, motor)
         self.pitch_plant_tf = transfer_function(self.pitch.signed_plant)
+        self.pitch_plant = siso_coefficients(self.pitch_plant_tf)
         self.balance = balance_plant(params, motor)
         names = list(self.balance.output_labels)
         self.c_alpha = self.balance.C[names.index("alpha")][None, :]
@@ -201,6 +205,7 @@ class _Evaluator:
         # yaw
         self.yaw = yaw_rate_loop(params, motor)
         self.yaw_plant_tf = transfer_function(self.yaw.signed_plant)
+        self.yaw_plant = siso_coefficients(self.yaw_plant_tf)
         self.yaw_sampled = sampled_setup(self.yaw, ts)
         # horizons and time grids
         cap = targets.crossover_limit_for("yaw_rate")
@@ -218,7 +223,7 @@ class _Evaluator:
         return _gains(log_gains, loop, self.targets)
 
     # -- shared frequency-domain checks
-    def _freq(self, part: _Part, L: ct.TransferFunction, cap: float) -> Margins:
+    def _freq(self, part: _Part, L: Coefficients, cap: float) -> Margins:
         tg = self.targets
         w = frequency_grid(L, 40, delay=self.delay, nyquist=self.nyquist)
         m = loop_margins(L, w, refine=False, delay=self.delay)
@@ -238,7 +243,7 @@ class _Evaluator:
         # derivative's bump) falls between the points of this coarse grid, so ask for 0.95
         above = w[w > cap]
         if above.size:
-            peak = float(np.max(np.abs(np.asarray(L(1j * above)).ravel())))
+            peak = float(np.max(np.abs(loop_response(L, 1j * above))))
             v["crossover limit"] = max(v["crossover limit"], math.log(peak / 0.95) if peak > 0.95 else 0.0)
         part.metrics.update(pm=m.pm, gm_up_db=m.gm_up_db, ms=m.ms, crossover=wc,
                             lowest_crossover=m.lowest_crossover,
@@ -280,12 +285,12 @@ class _Evaluator:
     # -- the three loops
     def pitch_part(self, ga: PIDGains, cap: float) -> _Part:
         part = _Part()
-        L = loop_transfer_function(ga, self.pitch_plant_tf)
+        L = loop_coefficients(pid_coefficients(ga), self.pitch_plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part
         self._freq(part, L, cap)
-        A, B, C, D = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
+        A, B, C, D = self._pitch_closed_loop(ga)[:4]
         t = self.t_pitch
         response = self._time_costs(part, A, B, C, D, t, self.force_column, impulse=True)
         if response is None:
@@ -300,6 +305,28 @@ class _Evaluator:
         self._sampled(part, self.pitch_sampled, self.pitch_sampled.measurements, [(ga, PITCH_SIGN)],
                       md.hidden_origin())
         return part
+
+    def _pitch_closed_loop(self, ga: PIDGains) -> list:
+        """The balance plant under the pitch PID ``ga``: ``[A, B, C, D]`` of
+        :func:`~twddr_gen.linear.loops.closed_loop_matrices`, then (once :meth:`_velocity_plant`
+        asked) the velocity row over its states and the velocity plant's coefficients; remembered
+        for the last ``ga`` (the velocity stages hold the pitch gains while they search)."""
+        memo = self._closed_pitch_memo
+        if memo is None or memo[0] != ga:
+            memo = self._closed_pitch_memo = (ga, list(closed_loop_matrices(self.balance.A, self.balance.B,
+                                                                            self.c_alpha, ga, PITCH_SIGN)))
+        return memo[1]
+
+    def _velocity_plant(self, ga: PIDGains) -> tuple[np.ndarray, np.ndarray, np.ndarray, Coefficients]:
+        """``A, B`` of the pitch loop closed by ``ga``, the velocity row ``cv`` over its states and
+        the coefficients of the velocity plant ``v/alpha_ref``."""
+        closed = self._pitch_closed_loop(ga)
+        if len(closed) == 4:
+            A, B = closed[0], closed[1]
+            cv = np.zeros((1, A.shape[0]))
+            cv[0, : self.c_v.size] = self.c_v
+            closed += [cv, plant_coefficients(A, B * VELOCITY_SIGN, cv, np.zeros((1, 1)), "the velocity plant")]
+        return closed[0], closed[1], closed[4], closed[5]
 
     def pitch_part_memo(self, ga: PIDGains, cap: float) -> _Part:
         """:meth:`pitch_part`, remembered for the last candidate (a cascade cost asks for the
@@ -322,11 +349,8 @@ class _Evaluator:
     def velocity_part(self, ga: PIDGains, gv: PIDGains, pitch_lowest_crossover: float) -> _Part:
         part = _Part()
         # v/alpha_ref with the pitch loop closed (states: balance plant, pitch PID)
-        Aa, Ba, _, _ = closed_loop_matrices(self.balance.A, self.balance.B, self.c_alpha, ga, PITCH_SIGN)
-        cv = np.zeros((1, Aa.shape[0]))
-        cv[0, : self.c_v.size] = self.c_v
-        plant = transfer_function(ct.ss(Aa, Ba * VELOCITY_SIGN, cv, np.zeros((1, 1))))
-        L = loop_transfer_function(gv, plant)
+        Aa, Ba, cv, plant = self._velocity_plant(ga)
+        L = loop_coefficients(pid_coefficients(gv), plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part
@@ -347,7 +371,7 @@ class _Evaluator:
 
     def yaw_part(self, gy: PIDGains) -> _Part:
         part = _Part()
-        L = loop_transfer_function(gy, self.yaw_plant_tf)
+        L = loop_coefficients(pid_coefficients(gy), self.yaw_plant)
         part.unstable = _unstable_cost(closed_loop_poles(L))
         if part.unstable:
             return part
