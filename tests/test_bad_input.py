@@ -203,7 +203,7 @@ def test_a_profile_name_never_reaches_c_or_a_path(tmp_path):
     from_stem.write_text("")
     prof = firmware.load_profile(str(from_stem))
     assert prof.name == "my_profile__x"
-    header = firmware.config_header("x */ int injected = 1; /*", prof.settings, firmware.DEFAULT)
+    header = firmware.config_header("x */ int injected = 1; /*", prof.settings, params_mod.DEFAULT)
     first = header.splitlines()[0]
     assert first.count("/*") == 1 and "*/" not in first and "injected" in first and " = 1" not in first
 

@@ -24,13 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..config.profiles import Profile, load_profile, profile_robot
+from ..config.profiles import Profile, load_profile, robot_for
 from ..config.uncertainty import Uncertainty, choose_uncertainty
 from ..linear.design import Design, design_gains
 from ..linear.estimation import kalman_for
 from ..config.gains import TABLE1
 from ..core.errors import TwddrError
-from ..params import DEFAULT, Motor, Params, load_robot
+from ..params import Motor, Params
 from ..robust.execute import execute
 from ..closedloop.contact import PLANTS
 from ..closedloop.engine import Trajectory
@@ -70,11 +70,8 @@ def _robot(profile: Profile, params: RobotLike) -> tuple[Params, Motor | None]:
     """The robot a call runs: ``params`` (a file or Params), else the profile's, else Table 1."""
     if isinstance(params, Params):
         return params, None
-    robot = params if params is not None else profile_robot(profile)
-    if robot is None:
-        return DEFAULT, None
-    p, motor, _ = load_robot(robot)
-    return p, motor
+    chosen = robot_for(profile, None if params is None else str(params))
+    return chosen.params, chosen.motor
 
 
 def _settings(profile: Profile, motor: Motor | None, seed: int | None, controller: str | None):

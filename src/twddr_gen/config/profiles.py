@@ -42,6 +42,7 @@ from ..core.errors import TwddrError
 from ..core.schema import (NAME_CHARS, SettingError, check, is_safe_name, read, safe_name, setting, settings_of,
                            toml_lines, toml_value)
 from ..controllers.lqr import LQRGains
+from ..params import DEFAULT, Motor, Params, load_robot
 from .gains import gains_toml_lines, lqr_toml_lines
 from .sensors import EstimatorSettings, SensorSettings
 from .settings import SCALARS_TABLE, SimSettings
@@ -55,6 +56,8 @@ __all__ = [
     "Profile",
     "ProfileMeta",
     "ProfileError",
+    "Robot",
+    "robot_for",
     "ROBOTS",
     "profile_robot",
     "profile_from_mapping",
@@ -176,6 +179,34 @@ def profile_robot(profile: Profile) -> str | None:
         raise ProfileError(f"{profile.source or profile.name}: profile.robot = {profile.robot!r} is no shipped robot "
                            f"({', '.join(ROBOTS)}) and no file; give one of those or a robot TOML path")
     return str(path)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """The robot a command runs for a profile (:func:`robot_for`)."""
+
+    params: Params  #: its parameters (Table 1 when neither the command nor the profile names a file)
+    motor: Motor | None  #: its [motor] table, None for a torque-driven robot
+    path: str | None  #: the file it came from, None for Table 1
+    defaulted: list[str]  #: the parameters the file left out (Table 1's values)
+
+
+def robot_for(profile: Profile, override: str | None = None) -> Robot:
+    """The robot of a run: the file ``override`` (a command's ``--params``) if given, else the
+    profile's ``[profile] robot``, else Table 1.
+
+    Raises
+    ------
+    ProfileError
+        The profile names a robot file that is not there.
+    twddr_gen.params.ParamsError
+        The robot file does not read (one line naming the file and the key).
+    """
+    path = override or profile_robot(profile)
+    if not path:
+        return Robot(DEFAULT, None, None, [])
+    params, motor, defaulted = load_robot(path)
+    return Robot(params, motor, str(path), defaulted)
 
 
 def profile_from_mapping(data: Mapping[str, Any], source: str = "profile", name: str | None = None) -> Profile:

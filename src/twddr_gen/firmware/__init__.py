@@ -63,7 +63,7 @@ from .. import model
 from ..core.cli import Parser, UsageError, command, fail
 from ..core.errors import TwddrError
 from ..core.output import OutputError, check_output_folder, output_folder
-from ..config.profiles import load_profile, profile_robot
+from ..config.profiles import load_profile, robot_for
 from ..config.sensors import G0
 from ..core.schema import safe_name
 from ..controllers.cascade import Cascade
@@ -72,7 +72,6 @@ from ..controllers.lqr import LQR
 from ..controllers.motor_driver import MotorDriver
 from ..controllers.planner import Planner
 from ..linear.estimation import kalman_design
-from ..params import DEFAULT, load_robot
 from ..closedloop import cloop
 from ..closedloop.engine import RunSpec, simulate, substeps
 from ..closedloop.scenarios import build_scenario
@@ -346,8 +345,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, f"--out {exc}")
     try:
         profile = load_profile(args.profile)
-        path = profile_robot(profile)
-        params, motor = load_robot(path)[:2] if path else (DEFAULT, None)  # the vectors: torque-driven (module docstring)
+        chosen = robot_for(profile)  # the vectors: torque-driven (module docstring)
+        params, motor = chosen.params, chosen.motor
     except TwddrError as exc:
         return fail(PROG, str(exc))
     s = profile.settings

@@ -32,11 +32,10 @@ from typing import Sequence
 from ..core.errors import TwddrError
 from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder
-from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
+from ..config.profiles import DEFAULT_PROFILE, load_profile, robot_for
 from ..config.settings import CONTROLLERS
 from ..core.schema import SettingError
 from ..config.uncertainty import choose_uncertainty
-from ..params import DEFAULT, load_robot
 from ..closedloop.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
 from ..linear.estimation import kalman_for
 from ..closedloop.scenarios import SCENARIO_IDS
@@ -115,8 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OutputError as exc:
             raise UsageError(f"--out {exc}") from None
         profile = load_profile(args.profile)
-        robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
-        nominal, motor, _ = load_robot(robot) if robot else (DEFAULT, None, [])
+        chosen = robot_for(profile, args.params)  # --params overrides the profile's [profile] robot
+        nominal, motor = chosen.params, chosen.motor
         uncertainty, unc_text = choose_uncertainty(args.uncertainty, profile.uncertainty, profile.name)
         if args.plant == "mujoco":
             try:

@@ -40,8 +40,7 @@ from matplotlib.patches import Patch
 from ..core.errors import TwddrError
 from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder, output_folder
-from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
-from ..params import DEFAULT, load_robot
+from ..config.profiles import DEFAULT_PROFILE, load_profile, robot_for
 from ..closedloop.roa import DEFAULT_GRID, RegionOfAttraction, check_grid, initial_pitch_command, region_of_attraction
 
 __all__ = ["PROG", "JSON_NAME", "PNG_NAME", "DEFAULT_OUT", "plot_roa", "write_roa", "roa_main"]
@@ -208,8 +207,8 @@ def roa_main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, f"--out {exc}")
     try:
         profile = load_profile(args.profile)
-        robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
-        params, motor, defaulted = load_robot(robot) if robot else (DEFAULT, None, [])
+        chosen = robot_for(profile, args.params)  # --params overrides the profile's [profile] robot
+        robot, params, motor, defaulted = chosen.path, chosen.params, chosen.motor, chosen.defaulted
     except TwddrError as exc:
         return fail(PROG, str(exc))
     if motor is not None:

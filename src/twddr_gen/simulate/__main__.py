@@ -38,10 +38,9 @@ from ..core.cli import Parser, UsageError, command, fail
 from ..core.output import OutputError, check_output_folder
 from ..config.gains import TABLE1, load_gain_file
 from ..config.settings import CONTROLLERS
-from ..config.profiles import DEFAULT_PROFILE, load_profile, profile_robot
+from ..config.profiles import DEFAULT_PROFILE, load_profile, robot_for
 from ..core.schema import SettingError
 from ..closedloop.contact import MISSING_MESSAGE, PLANTS, check_robot, mujoco_available
-from ..params import DEFAULT, load_robot
 from .runner import expand_scenarios, run_experiments
 
 PROG = "python -m twddr_gen.simulate"
@@ -104,8 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(PROG, MISSING_MESSAGE)
     try:
         profile = load_profile(args.profile)
-        robot = args.params or profile_robot(profile)  # --params overrides the profile's [profile] robot
-        params, motor, defaulted = load_robot(robot) if robot else (DEFAULT, None, [])
+        chosen = robot_for(profile, args.params)  # --params overrides the profile's [profile] robot
+        robot, params, motor, defaulted = chosen.path, chosen.params, chosen.motor, chosen.defaulted
         gains, lqr = (load_gain_file(args.gains) if args.gains else (None, None))
         gains = gains or profile.settings.gains
         lqr = lqr or profile.settings.lqr
