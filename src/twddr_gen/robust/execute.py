@@ -205,10 +205,18 @@ def execute(runs: Sequence[Run], settings: SimSettings, *, workers: int = 2, sch
             if progress is not None:
                 progress(done, len(runs), time.perf_counter() - t0)
         wall = time.perf_counter() - t0
+    except KeyboardInterrupt:
+        # Closing after an interrupt, distributed's and tornado's shutdown callbacks may log errors of
+        # their own (a gather cancelled half-way); the command reports the interrupt in its one line.
+        logging.disable(logging.CRITICAL)
+        raise
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            logging.disable(logging.NOTSET)
     flat = [row for part in results if part is not None for row in part]
     if len(flat) != len(runs):  # pragma: no cover - as_completed yields every future
         raise RuntimeError(f"{len(runs) - len(flat)} runs came back without a result")
